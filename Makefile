@@ -1,0 +1,42 @@
+# r900ssl: the two commands a new user needs are `make quickstart` and `make test`.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# Off-screen MuJoCo rendering on the CPU goes through Mesa (EGL); set MUJOCO_GL=osmesa to switch.
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+# Keep each test process on one BLAS thread: the suite runs two processes on two cores.
+TEST_ENV := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 LP_NUM_THREADS=1 WANDB_MODE=offline
+
+.PHONY: quickstart test setup sysdeps bench lint clean
+
+setup: sysdeps $(STAMP)
+
+# Reinstall only when the dependency list changed (the package itself is installed editable).
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+# Debian packages for off-screen OpenGL (EGL + Mesa llvmpipe); installed only when missing.
+sysdeps:
+	@bash scripts/ensure_gl.sh
+
+quickstart: setup
+	$(BIN)/python -m r900ssl.study +study=quickstart
+
+test: setup
+	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile -q
+
+bench: setup
+	$(BIN)/python bench/bench_data.py
+	$(BIN)/python bench/bench_sim.py
+	$(BIN)/python bench/bench_pretrain.py
+	$(BIN)/python bench/bench_policy.py
+
+lint: setup
+	$(BIN)/ruff check r900ssl tests bench
+
+clean:
+	rm -rf $(VENV) outputs multirun .pytest_cache

@@ -1,0 +1,1 @@
+"""Training engine shared by every objective and policy head: one trainer, many objectives."""
