@@ -31,13 +31,15 @@ half-written file under the final name.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import uuid
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any, Self
 
 import h5py
 import numpy as np
@@ -110,8 +112,13 @@ def _expected_shape(field_name: str, n: str | int, image_hw: tuple[int, int] | N
     return f"({n}, {width})"
 
 
-_DTYPES = {"top_rgb": np.uint8, "bottom_rgb": np.uint8, "proprio": np.float32, "actions": np.float32,
-           "flags": np.uint8}
+_DTYPES = {
+    "top_rgb": np.uint8,
+    "bottom_rgb": np.uint8,
+    "proprio": np.float32,
+    "actions": np.float32,
+    "flags": np.uint8,
+}
 
 
 def _check_array(episode: str, field_name: str, shape: tuple, dtype: np.dtype, n: int | None) -> int:
@@ -121,9 +128,10 @@ def _check_array(episode: str, field_name: str, shape: tuple, dtype: np.dtype, n
     if field_name in ("top_rgb", "bottom_rgb"):
         ok = len(shape) == 4 and shape[3] == 3 and shape[1] > 0 and shape[2] > 0
     else:
-        ok = len(shape) == 2 and shape[1] == {"proprio": PROPRIO_DIM, "actions": ACTION_DIM, "flags": 3}[
-            field_name
-        ]
+        ok = (
+            len(shape) == 2
+            and shape[1] == {"proprio": PROPRIO_DIM, "actions": ACTION_DIM, "flags": 3}[field_name]
+        )
     if ok and n is not None and shape[0] != n:
         ok = False
     if not ok:
@@ -145,7 +153,9 @@ def _check_attrs(episode: str, attrs: dict[str, Any]) -> None:
     if missing:
         raise DataError(f"episode {episode!r}: missing attribute(s) {', '.join(missing)}")
     if attrs["task"] not in TASKS:
-        raise DataError(f"episode {episode!r}: attribute task is {attrs['task']!r}; choices: {', '.join(TASKS)}")
+        raise DataError(
+            f"episode {episode!r}: attribute task is {attrs['task']!r}; choices: {', '.join(TASKS)}"
+        )
     if attrs["subtask"] not in SUBTASKS:
         raise DataError(
             f"episode {episode!r}: attribute subtask is {attrs['subtask']!r}; choices: {', '.join(SUBTASKS)}"
@@ -170,7 +180,9 @@ def _check_attrs(episode: str, attrs: dict[str, Any]) -> None:
             try:
                 json.dumps(value)
             except TypeError as err:
-                raise DataError(f"episode {episode!r}: attribute meta is not JSON-serialisable ({err})") from None
+                raise DataError(
+                    f"episode {episode!r}: attribute meta is not JSON-serialisable ({err})"
+                ) from None
         elif key not in _START_ATTRS and not isinstance(value, (bool, int, float, str, np.generic)):
             raise DataError(
                 f"episode {episode!r}: attribute {key!r} is a {type(value).__name__}; "
@@ -187,10 +199,14 @@ def validate_episode(ep: Episode) -> int:
         value = getattr(ep, name)
         if value is None:
             if name not in _OPTIONAL_FIELDS:
-                raise DataError(f"episode {ep.name!r}: {name} is missing, expected {_expected_shape(name, 'n', None)}")
+                raise DataError(
+                    f"episode {ep.name!r}: {name} is missing, expected {_expected_shape(name, 'n', None)}"
+                )
             continue
         if not hasattr(value, "shape") or not hasattr(value, "dtype"):
-            raise DataError(f"episode {ep.name!r}: {name} is a {type(value).__name__}, expected a numpy array")
+            raise DataError(
+                f"episode {ep.name!r}: {name} is a {type(value).__name__}, expected a numpy array"
+            )
         # Cameras may differ in resolution (the real cell: 1280x720 top, 640x480 bottom); n may not.
         n = _check_array(ep.name, name, tuple(value.shape), value.dtype, n)
     if n == 0:
@@ -246,7 +262,9 @@ class EpisodeWriter:
         if compression not in ("lzf", "gzip", None):
             raise unknown_choice("compression", compression, ["lzf", "gzip", "None"])
         if not self.path.parent.is_dir():
-            raise DataError(f"episode file {str(self.path)!r}: directory {str(self.path.parent)!r} does not exist")
+            raise DataError(
+                f"episode file {str(self.path)!r}: directory {str(self.path.parent)!r} does not exist"
+            )
         self.compression = compression
         self.tmp_path = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
         if append and self.path.exists():
@@ -266,7 +284,9 @@ class EpisodeWriter:
             raise DataError(f"episode file {str(self.path)!r}: writer is already closed")
         n = validate_episode(ep)
         if ep.name in self._data:
-            raise DataError(f"episode {ep.name!r}: already in {str(self.path)!r}; episode names must be unique")
+            raise DataError(
+                f"episode {ep.name!r}: already in {str(self.path)!r}; episode names must be unique"
+            )
         group = self._data.create_group(ep.name)
         for name in FIELDS:
             value = getattr(ep, name)
@@ -301,13 +321,12 @@ class EpisodeWriter:
         """Drop everything written; ``path`` is left untouched."""
         if not self._closed:
             self._closed = True
-            try:
+            # The file may be in a broken state; removing it is all that matters.
+            with contextlib.suppress(OSError, RuntimeError, ValueError):
                 self._file.close()
-            except Exception:  # the file may be in a broken state; removing it is all that matters
-                pass
         self.tmp_path.unlink(missing_ok=True)
 
-    def __enter__(self) -> "EpisodeWriter":
+    def __enter__(self) -> EpisodeWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -362,7 +381,9 @@ class EpisodeReader:
             for name in sorted(f["data"].keys()):
                 if name in self._where:
                     other = self.files[self._where[name]]
-                    raise DataError(f"episode {name!r} is in both {str(other)!r} and {str(path)!r}; names must be unique")
+                    raise DataError(
+                        f"episode {name!r} is in both {str(other)!r} and {str(path)!r}; names must be unique"
+                    )
                 self._where[name] = index
                 self._lengths[name] = self._check_stored(name, f["data"][name])
 
@@ -375,7 +396,9 @@ class EpisodeReader:
             try:
                 handle = h5py.File(self.files[index], "r")
             except OSError as err:
-                raise DataError(f"episode file {str(self.files[index])!r} cannot be read as HDF5 ({err})") from None
+                raise DataError(
+                    f"episode file {str(self.files[index])!r} cannot be read as HDF5 ({err})"
+                ) from None
             self._handles[index] = handle
         return handle
 
@@ -394,7 +417,9 @@ class EpisodeReader:
 
     def _group(self, name: str) -> h5py.Group:
         if name not in self._where:
-            raise DataError(f"episode {name!r} not found; {len(self)} episodes, e.g. {', '.join(self.names()[:3])}")
+            raise DataError(
+                f"episode {name!r} not found; {len(self)} episodes, e.g. {', '.join(self.names()[:3])}"
+            )
         return self._open(self._where[name])["data"][name]
 
     def names(self) -> list[str]:
@@ -427,7 +452,7 @@ class EpisodeReader:
     def __getitem__(self, name: str) -> Episode:
         """The episode with lazy ``h5py.Dataset`` arrays (read on slicing)."""
         group = self._group(name)
-        arrays = {f: group[_FIELD_PATH[f]] if _FIELD_PATH[f] in group else None for f in FIELDS}
+        arrays = {f: group.get(_FIELD_PATH[f]) for f in FIELDS}
         return Episode(name=name, attrs=self.attrs(name), **arrays)
 
     def load(self, name: str, fields: Iterable[str] | None = None) -> Episode:
@@ -464,14 +489,8 @@ class EpisodeReader:
             handle.close()
         self._handles = {}
 
-    def __enter__(self) -> "EpisodeReader":
+    def __enter__(self) -> EpisodeReader:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass

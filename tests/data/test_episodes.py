@@ -14,8 +14,15 @@ from r900ssl.errors import ConfigError, DataError
 
 def make_episode(name="ep_0000", n=5, hw=(12, 16), rng=None, bottom=True, **attrs):
     rng = rng or np.random.default_rng(0)
-    base = {"success": True, "task": "stack_two_layer", "subtask": "grasp", "stage": "S1", "seed": 7,
-            "green_start": (0.01, -0.02, 0.005), "red_start": (-0.03, 0.04, 0.005)}
+    base = {
+        "success": True,
+        "task": "stack_two_layer",
+        "subtask": "grasp",
+        "stage": "S1",
+        "seed": 7,
+        "green_start": (0.01, -0.02, 0.005),
+        "red_start": (-0.03, 0.04, 0.005),
+    }
     base.update(attrs)
     return Episode(
         name=name,
@@ -101,18 +108,16 @@ def test_append_adds_to_existing_file(tmp_path):
 
 def test_exception_leaves_no_file_and_keeps_the_old_one(tmp_path):
     path = tmp_path / "eps.hdf5"
-    with pytest.raises(RuntimeError):
-        with EpisodeWriter(path) as w:
-            w.write(make_episode("a"))
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError), EpisodeWriter(path) as w:
+        w.write(make_episode("a"))
+        raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
     with EpisodeWriter(path) as w:
         w.write(make_episode("a"))
     before = path.read_bytes()
-    with pytest.raises(RuntimeError):
-        with EpisodeWriter(path, append=True) as w:
-            w.write(make_episode("b"))
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError), EpisodeWriter(path, append=True) as w:
+        w.write(make_episode("b"))
+        raise RuntimeError("boom")
     assert path.read_bytes() == before and sorted(os.listdir(tmp_path)) == ["eps.hdf5"]
 
 
@@ -127,7 +132,7 @@ def test_killed_writer_never_leaves_a_file_under_the_final_name(tmp_path):
             w.write(make_episode("a", n=3))
             os.kill(os.getpid(), signal.SIGKILL)
     """)
-    proc = subprocess.run([sys.executable, "-c", code])
+    proc = subprocess.run([sys.executable, "-c", code], check=False)
     assert proc.returncode == -signal.SIGKILL
     assert not path.exists()
     leftovers = os.listdir(tmp_path)
@@ -139,22 +144,39 @@ def test_killed_writer_never_leaves_a_file_under_the_final_name(tmp_path):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (lambda ep: setattr(ep, "actions", ep.actions[:, :4]),
-         r"episode 'ep_0000': actions has shape \(5, 4\), expected \(5, 5\)"),
-        (lambda ep: setattr(ep, "proprio", ep.proprio.astype(np.float64)),
-         "episode 'ep_0000': proprio has dtype float64, expected float32"),
-        (lambda ep: setattr(ep, "top_rgb", ep.top_rgb[..., :1]),
-         r"episode 'ep_0000': top_rgb has shape \(5, 12, 16, 1\), expected \(n, H, W, 3\)"),
-        (lambda ep: setattr(ep, "top_rgb", ep.top_rgb.astype(np.float32)),
-         "episode 'ep_0000': top_rgb has dtype float32, expected uint8"),
-        (lambda ep: setattr(ep, "actions", ep.actions[:3]),
-         r"episode 'ep_0000': actions has shape \(3, 5\), expected \(5, 5\)"),
-        (lambda ep: setattr(ep, "actions", None), r"episode 'ep_0000': actions is missing, expected \(n, 5\)"),
+        (
+            lambda ep: setattr(ep, "actions", ep.actions[:, :4]),
+            r"episode 'ep_0000': actions has shape \(5, 4\), expected \(5, 5\)",
+        ),
+        (
+            lambda ep: setattr(ep, "proprio", ep.proprio.astype(np.float64)),
+            "episode 'ep_0000': proprio has dtype float64, expected float32",
+        ),
+        (
+            lambda ep: setattr(ep, "top_rgb", ep.top_rgb[..., :1]),
+            r"episode 'ep_0000': top_rgb has shape \(5, 12, 16, 1\), expected \(n, H, W, 3\)",
+        ),
+        (
+            lambda ep: setattr(ep, "top_rgb", ep.top_rgb.astype(np.float32)),
+            "episode 'ep_0000': top_rgb has dtype float32, expected uint8",
+        ),
+        (
+            lambda ep: setattr(ep, "actions", ep.actions[:3]),
+            r"episode 'ep_0000': actions has shape \(3, 5\), expected \(5, 5\)",
+        ),
+        (
+            lambda ep: setattr(ep, "actions", None),
+            r"episode 'ep_0000': actions is missing, expected \(n, 5\)",
+        ),
         (lambda ep: ep.attrs.pop("success"), "episode 'ep_0000': missing attribute\\(s\\) success"),
-        (lambda ep: ep.attrs.update(task="stacking"),
-         "episode 'ep_0000': attribute task is 'stacking'; choices: stack_two_layer, stack_extended, push"),
-        (lambda ep: ep.attrs.update(green_start=(0.0, 0.0)),
-         r"episode 'ep_0000': attribute green_start has shape \(2,\), expected 3 numbers"),
+        (
+            lambda ep: ep.attrs.update(task="stacking"),
+            "episode 'ep_0000': attribute task is 'stacking'; choices: stack_two_layer, stack_extended, push",
+        ),
+        (
+            lambda ep: ep.attrs.update(green_start=(0.0, 0.0)),
+            r"episode 'ep_0000': attribute green_start has shape \(2,\), expected 3 numbers",
+        ),
     ],
 )
 def test_wrong_shapes_dtypes_and_labels_name_episode_and_field(tmp_path, change, message):
@@ -162,9 +184,8 @@ def test_wrong_shapes_dtypes_and_labels_name_episode_and_field(tmp_path, change,
     change(ep)
     with pytest.raises(DataError, match=message):
         validate_episode(ep)
-    with pytest.raises(DataError, match=message):
-        with EpisodeWriter(tmp_path / "x.hdf5") as w:
-            w.write(ep)
+    with pytest.raises(DataError, match=message), EpisodeWriter(tmp_path / "x.hdf5") as w:
+        w.write(ep)
     assert os.listdir(tmp_path) == []
 
 
