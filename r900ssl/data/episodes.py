@@ -326,7 +326,7 @@ class EpisodeWriter:
                 self._file.close()
         self.tmp_path.unlink(missing_ok=True)
 
-    def __enter__(self) -> EpisodeWriter:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -489,7 +489,7 @@ class EpisodeReader:
             handle.close()
         self._handles = {}
 
-    def __enter__(self) -> EpisodeReader:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
