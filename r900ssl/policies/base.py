@@ -1,0 +1,204 @@
+"""The interface every policy head implements, and policy checkpoints.
+
+A policy (Diffusion Policy's ``BaseImagePolicy``, robomimic's ``RolloutPolicy``) maps an observation
+history in env units to a chunk of actions in env units::
+
+    obs = {"top_rgb": (n_obs_steps, H, W, 3) uint8, "proprio": (n_obs_steps, 5) float32}
+    policy.predict_action(obs) -> np.ndarray (n_action_steps, 5)   # [x, y, z, yaw, gripper]
+
+BC-GMM has ``n_obs_steps = n_action_steps = 1``; Diffusion Policy 2 and 8. A runner executes the
+``n_action_steps`` actions, then asks again (re-plans); ``reset()`` is called at each episode start.
+The normaliser (fitted on the training set) is a sub-module, so it is saved in the checkpoint.
+
+Training goes through the one trainer (``r900ssl.engine.trainer``): a policy is a ``TrainModule``
+whose ``training_step(batch, step)`` returns ``{"loss": ..., ...}``.
+
+A policy checkpoint is a plain dict loadable with ``torch.load(weights_only=True)``::
+
+    {"format": "r900ssl.policy/1", "policy": "bc_gmm", "config": {...}, "state_dict": {...}, "meta": {...}}
+
+``config`` holds the constructor arguments (plain values), so ``load_policy`` rebuilds the exact
+architecture, including the encoder (whose weights are in ``state_dict``; the original encoder
+checkpoint file is not needed any more).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from torch import nn
+
+from r900ssl.errors import DataError, R900Error
+from r900ssl.policies.normalize import Normalizer
+from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+
+try:  # the one trainer's module base class (r900ssl/engine/trainer.py)
+    from r900ssl.engine.trainer import TrainModule
+except ImportError:  # pragma: no cover - only while the engine has not landed
+
+    class TrainModule(nn.Module):  # type: ignore[no-redef]
+        def training_step(self, batch, step: int) -> dict[str, torch.Tensor]:
+            raise NotImplementedError
+
+        def param_groups(self, weight_decay: float) -> list[dict]:
+            decay, no_decay = [], []
+            for name, p in self.named_parameters():
+                if p.requires_grad:
+                    (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
+            return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+        def on_step_end(self, step: int, max_steps: int) -> None:
+            pass
+
+
+CHECKPOINT_FORMAT = "r900ssl.policy/1"
+
+
+class Policy(TrainModule):
+    """Base class of policy heads. Subclasses set ``name`` (their registry key) and implement
+    :meth:`predict_action` and ``training_step``.
+
+    ``config`` must be the keyword arguments that rebuild this policy with ``build_policy(name, **config)``.
+    """
+
+    name: ClassVar[str] = ""
+    n_obs_steps: int = 1
+    n_action_steps: int = 1
+
+    def __init__(self, config: dict[str, Any]):
+        super().__init__()
+        self.config = dict(config)
+        self.normalizer = Normalizer({"action": ACTION_DIM, "proprio": PROPRIO_DIM})
+
+    # --- inference -----------------------------------------------------------------------------
+    def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """``obs`` in env units -> ``(n_action_steps, 5)`` float32 actions in env units."""
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Clear any per-episode state (observation queues, RNG streams). Called at episode start."""
+
+    def check_obs(self, obs: dict[str, np.ndarray]) -> None:
+        """Raise a one-line :class:`DataError` if ``obs`` does not have this policy's layout."""
+        for key in ("top_rgb", "proprio"):
+            if key not in obs:
+                raise DataError(f"observation lacks {key!r}; expected keys top_rgb, proprio, found {sorted(obs)}")
+        rgb, prop = np.asarray(obs["top_rgb"]), np.asarray(obs["proprio"])
+        if rgb.ndim != 4 or rgb.shape[0] != self.n_obs_steps or rgb.shape[-1] != 3:
+            raise DataError(
+                f"top_rgb must be ({self.n_obs_steps}, H, W, 3) uint8; found shape {tuple(rgb.shape)}"
+            )
+        if prop.shape != (self.n_obs_steps, PROPRIO_DIM):
+            raise DataError(
+                f"proprio must be ({self.n_obs_steps}, {PROPRIO_DIM}); found shape {tuple(prop.shape)}"
+            )
+
+    # --- normaliser -----------------------------------------------------------------------------
+    def set_normalizer(self, normalizer: Normalizer) -> None:
+        """Install the statistics fitted on the training set (``DemoDataset.get_normalizer()``)."""
+        self.normalizer.load_from(normalizer)
+
+    # --- checkpoints ----------------------------------------------------------------------------
+    def checkpoint(self, meta: dict[str, Any] | None = None) -> dict[str, Any]:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "policy": self.name,
+            "config": _plain(self.config),
+            "state_dict": {k: v.detach().cpu() for k, v in self.state_dict().items()},
+            "meta": _plain(meta or {}),
+        }
+
+    def save(self, path: str | os.PathLike, meta: dict[str, Any] | None = None) -> Path:
+        """Write the policy checkpoint atomically (temp file + ``os.replace``)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".tmp-", dir=path.parent)
+        os.close(fd)
+        try:
+            torch.save(self.checkpoint(meta), tmp)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        return path
+
+    def load_weights(self, state_dict: dict[str, torch.Tensor], source: str = "checkpoint") -> None:
+        """``load_state_dict`` that names the first mismatching parameter in one line."""
+        own = self.state_dict()
+        missing = [k for k in own if k not in state_dict]
+        unexpected = [k for k in state_dict if k not in own]
+        if missing or unexpected:
+            raise R900Error(
+                f"{source} does not fit this {self.name} policy: expected parameter "
+                f"{(missing or ['-'])[0]!r}, found {(unexpected or ['-'])[0]!r} "
+                f"({len(missing)} missing, {len(unexpected)} unexpected)"
+            )
+        for k, v in state_dict.items():
+            if tuple(v.shape) != tuple(own[k].shape):
+                raise R900Error(
+                    f"{source} does not fit this {self.name} policy: parameter {k!r} expected shape "
+                    f"{tuple(own[k].shape)}, found {tuple(v.shape)}"
+                )
+        self.load_state_dict(state_dict)
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Load and validate a policy checkpoint dict (``weights_only=True``: no code runs on load)."""
+    path = Path(path)
+    if not path.is_file():
+        raise R900Error(f"policy checkpoint {str(path)!r} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - any unpickling failure is the user's file
+        raise R900Error(f"cannot read policy checkpoint {str(path)!r}: {str(err).splitlines()[0]}") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        found = ckpt.get("format", f"keys {sorted(ckpt)[:5]}") if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise R900Error(
+            f"{str(path)!r} is not a policy checkpoint: expected format {CHECKPOINT_FORMAT!r}, found {found!r}"
+        )
+    return ckpt
+
+
+def load_policy(path: str | os.PathLike, expect: str | None = None, map_location: str = "cpu") -> Policy:
+    """Rebuild a policy from its checkpoint. ``expect`` (a registry name) guards against loading the
+    wrong head: ``checkpoint 'p.pt' holds a 'diffusion' policy; expected 'bc_gmm'``."""
+    from r900ssl.policies import build_policy
+
+    ckpt = read_checkpoint(path)
+    if expect is not None and ckpt["policy"] != expect:
+        raise R900Error(f"checkpoint {str(path)!r} holds a {ckpt['policy']!r} policy; expected {expect!r}")
+    config = dict(ckpt["config"])
+    policy = build_policy(ckpt["policy"], **_for_rebuild(config))
+    policy.load_weights(ckpt["state_dict"], source=f"checkpoint {str(path)!r}")
+    policy.checkpoint_meta = ckpt.get("meta", {})
+    return policy.to(map_location).eval()
+
+
+def _for_rebuild(config: dict[str, Any]) -> dict[str, Any]:
+    """The encoder weights are inside the policy's state_dict: do not re-read the encoder file."""
+    enc = config.get("encoder")
+    if isinstance(enc, dict) and enc.get("checkpoint"):
+        config = {**config, "encoder": {**enc, "checkpoint": None}}
+    return config
+
+
+def _plain(x: Any) -> Any:
+    """Reduce configs to types ``torch.load(weights_only=True)`` accepts (dict/list/str/num/bool/None)."""
+    if isinstance(x, dict) or hasattr(x, "items"):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, (Path,)):
+        return str(x)
+    if x is None or isinstance(x, (str, int, float, bool)):
+        return x
+    return str(x)

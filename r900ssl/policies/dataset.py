@@ -1,0 +1,294 @@
+"""Demonstration windows for policy training: observation history + action chunk.
+
+Each item is one window of an episode, sampled as Diffusion Policy's ``SequenceSampler`` does: a
+window of ``horizon`` consecutive steps starting at ``s``; its first ``n_obs_steps`` steps are the
+observation history, and all ``horizon`` steps are the action chunk. Windows may start up to
+``pad_before = n_obs_steps - 1`` steps before the episode and end ``pad_after`` steps after it;
+out-of-range steps repeat the first / last step (edge padding). BC-GMM uses ``n_obs_steps = horizon = 1``
+(one item per time step); Diffusion Policy uses 2 and 16 (with ``pad_after = n_action_steps - 1``).
+
+Item layout (tensors, env units; the policy normalises)::
+
+    {"obs": {"top_rgb": (n_obs_steps, H, W, 3) uint8, "proprio": (n_obs_steps, 5) float32},
+     "action": (horizon, 5) float32,
+     "episode": int, "t": int}            # index of the episode and of the current (last obs) step
+
+With ``attach_features`` (cached encoder features, see ``features.py``), ``obs`` carries
+``"feature": (n_obs_steps, D)`` instead of ``top_rgb`` and no image is read.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from r900ssl.errors import ConfigError, DataError
+from r900ssl.policies.normalize import Normalizer
+from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+
+CAMERAS = ("top", "bottom")
+
+
+@dataclass
+class DemoEpisode:
+    """One demonstration: its source file, name, low-dimensional arrays and (optionally) frames."""
+
+    path: str
+    name: str
+    proprio: np.ndarray  # (n, 5) float32
+    actions: np.ndarray  # (n, 5) float32
+    attrs: dict[str, Any] = field(default_factory=dict)
+    frames: np.ndarray | None = None  # (n, H, W, 3) uint8 once loaded
+
+    def __len__(self) -> int:
+        return int(self.actions.shape[0])
+
+    @property
+    def key(self) -> str:
+        return f"{self.path}::{self.name}"
+
+
+def episode_files(episodes: str | os.PathLike | Iterable[str | os.PathLike]) -> list[str]:
+    """Expand a directory (its ``*.hdf5``, recursively) or a list of files/directories to files."""
+    items = [episodes] if isinstance(episodes, (str, os.PathLike)) else list(episodes)
+    files: list[str] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            files += sorted(str(f) for f in p.rglob("*.hdf5"))
+        elif p.is_file():
+            files.append(str(p))
+        else:
+            raise DataError(f"demonstration path {str(p)!r} does not exist; expected an .hdf5 file or a directory")
+    return files
+
+
+def read_demo_episodes(
+    episodes: str | os.PathLike | Iterable[str | os.PathLike] | Sequence[DemoEpisode],
+    only_success: bool = False,
+) -> list[DemoEpisode]:
+    """Read the low-dimensional part of every episode (no images) and validate the sizes."""
+    if isinstance(episodes, (list, tuple)) and episodes and isinstance(episodes[0], DemoEpisode):
+        for demo in episodes:
+            _validate(demo)
+        return list(episodes)
+    from r900ssl.data.episodes import EpisodeReader
+
+    files = episode_files(episodes)
+    if not files:
+        raise DataError(f"no demonstrations found in {_describe(episodes)}; expected at least one .hdf5 episode file")
+    out: list[DemoEpisode] = []
+    for f in files:
+        reader = EpisodeReader(f)
+        for name in reader.names():
+            attrs = reader.attrs(name)
+            if only_success and not bool(attrs.get("success", False)):
+                continue
+            ep = reader.load(name, fields=("proprio", "actions"))
+            demo = DemoEpisode(
+                path=f,
+                name=name,
+                proprio=np.asarray(ep.proprio, dtype=np.float32),
+                actions=np.asarray(ep.actions, dtype=np.float32),
+                attrs=dict(attrs),
+            )
+            _validate(demo)
+            out.append(demo)
+    if not out:
+        what = "successful episodes" if only_success else "episodes"
+        raise DataError(f"the demonstration set {_describe(episodes)} is empty: found 0 {what} in {len(files)} file(s)")
+    return out
+
+
+def _validate(ep: DemoEpisode) -> None:
+    where = f"episode {ep.name!r} in {ep.path!r}"
+    for label, arr, dim in (("actions", ep.actions, ACTION_DIM), ("proprio", ep.proprio, PROPRIO_DIM)):
+        if arr.ndim != 2 or arr.shape[1] != dim:
+            found = arr.shape[1] if arr.ndim == 2 else f"shape {tuple(arr.shape)}"
+            raise DataError(f"{where}: {label} have size {found} per step; expected {dim} [x, y, z, yaw, gripper]")
+    if len(ep.actions) == 0:
+        raise DataError(f"{where} has 0 steps; expected at least 1")
+    if len(ep.proprio) != len(ep.actions):
+        raise DataError(f"{where}: {len(ep.proprio)} proprio steps but {len(ep.actions)} actions; expected equal")
+
+
+def _describe(episodes: Any) -> str:
+    if isinstance(episodes, (str, os.PathLike)):
+        return repr(str(episodes))
+    items = list(episodes) if episodes is not None else []
+    return "[]" if not items else repr([str(i) for i in items][:3])
+
+
+def _resize(frames: np.ndarray, size: int | None) -> np.ndarray:
+    if size is None or (frames.shape[1] == size and frames.shape[2] == size):
+        return frames
+    import cv2
+
+    return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in frames])
+
+
+class DemoDataset(Dataset):
+    """Windows over demonstration episodes (see the module docstring).
+
+    >>> ds = DemoDataset("demos/", n_obs_steps=1, horizon=1, image_size=64)  # doctest: +SKIP
+    >>> train, val = ds.split(val_fraction=0.1, seed=0)                         # doctest: +SKIP
+    >>> policy.set_normalizer(train.get_normalizer())                           # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        episodes: str | os.PathLike | Iterable[str | os.PathLike] | Sequence[DemoEpisode],
+        n_obs_steps: int = 1,
+        horizon: int = 1,
+        camera: str = "top",
+        image_size: int | None = None,
+        pad_after: int | None = None,
+        only_success: bool = False,
+        preload_images: bool = True,
+    ):
+        if camera not in CAMERAS:
+            raise ConfigError(f"unknown camera {camera!r}; choices: {', '.join(CAMERAS)}")
+        if n_obs_steps < 1 or horizon < n_obs_steps:
+            raise ConfigError(
+                f"need 1 <= n_obs_steps <= horizon; found n_obs_steps={n_obs_steps}, horizon={horizon}"
+            )
+        self.n_obs_steps = int(n_obs_steps)
+        self.horizon = int(horizon)
+        self.camera = camera
+        self.image_size = image_size
+        self.pad_before = self.n_obs_steps - 1
+        # Default: every step of an episode is once the "current" observation of some window.
+        self.pad_after = self.horizon - self.n_obs_steps if pad_after is None else int(pad_after)
+        self.only_success = only_success
+        self.preload_images = preload_images
+        self.episodes = read_demo_episodes(episodes, only_success=only_success)
+        self._features: list[torch.Tensor] | None = None
+        self._index = self._build_index()
+
+    # --- indexing -------------------------------------------------------------------------------
+    def _build_index(self) -> np.ndarray:
+        """Rows ``(episode, start)``: window covers steps start .. start + horizon - 1 (clamped)."""
+        rows = []
+        for e, ep in enumerate(self.episodes):
+            n = len(ep)
+            last_start = max(n - self.horizon + self.pad_after, -self.pad_before)
+            for s in range(-self.pad_before, last_start + 1):
+                rows.append((e, s))
+        return np.asarray(rows, dtype=np.int64).reshape(-1, 2)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def window(self, i: int) -> tuple[int, np.ndarray]:
+        """Episode index and the clamped step indices of window ``i`` (length ``horizon``)."""
+        e, s = self._index[i]
+        n = len(self.episodes[e])
+        return int(e), np.clip(np.arange(s, s + self.horizon), 0, n - 1)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        e, steps = self.window(i)
+        ep = self.episodes[e]
+        obs_steps = steps[: self.n_obs_steps]
+        obs: dict[str, torch.Tensor] = {"proprio": torch.from_numpy(ep.proprio[obs_steps])}
+        if self._features is not None:
+            obs["feature"] = self._features[e][torch.from_numpy(obs_steps)]
+        else:
+            obs["top_rgb"] = torch.from_numpy(np.ascontiguousarray(self.frames(e)[obs_steps]))
+        return {
+            "obs": obs,
+            "action": torch.from_numpy(ep.actions[steps]),
+            "episode": e,
+            "t": int(obs_steps[-1]),
+        }
+
+    # --- frames ---------------------------------------------------------------------------------
+    def frames(self, e: int) -> np.ndarray:
+        """All frames of episode ``e`` at ``image_size`` (read once and kept when ``preload_images``)."""
+        ep = self.episodes[e]
+        if ep.frames is not None:
+            return ep.frames
+        from r900ssl.data.episodes import EpisodeReader
+
+        field_name = f"{self.camera}_rgb"
+        loaded = EpisodeReader(ep.path).load(ep.name, fields=(field_name,))
+        frames = getattr(loaded, field_name)
+        if frames is None:
+            raise DataError(f"episode {ep.name!r} in {ep.path!r} has no {field_name!r} frames")
+        frames = np.asarray(frames)
+        if frames.shape[0] != len(ep):
+            raise DataError(
+                f"episode {ep.name!r} in {ep.path!r}: {frames.shape[0]} {self.camera} frames but {len(ep)} "
+                "actions; expected equal"
+            )
+        frames = _resize(frames, self.image_size)
+        if self.preload_images:
+            ep.frames = frames
+        return frames
+
+    def attach_features(self, features: Sequence[torch.Tensor]) -> DemoDataset:
+        """Use cached per-frame features (one ``(n_e, D)`` tensor per episode) instead of frames."""
+        if len(features) != len(self.episodes):
+            raise DataError(f"got features for {len(features)} episodes; expected {len(self.episodes)}")
+        for e, (f, ep) in enumerate(zip(features, self.episodes)):
+            if f.shape[0] != len(ep):
+                raise DataError(f"features of episode {ep.name!r}: {f.shape[0]} rows; expected {len(ep)}")
+        self._features = [torch.as_tensor(f, dtype=torch.float32) for f in features]
+        return self
+
+    @property
+    def feature_dim(self) -> int | None:
+        return None if self._features is None else int(self._features[0].shape[-1])
+
+    # --- statistics and splits -------------------------------------------------------------------
+    def get_normalizer(self, mode: str = "minmax") -> Normalizer:
+        """Action and proprio normaliser fitted on every step of this dataset's episodes."""
+        return Normalizer.fit(
+            {
+                "action": torch.from_numpy(np.concatenate([ep.actions for ep in self.episodes])),
+                "proprio": torch.from_numpy(np.concatenate([ep.proprio for ep in self.episodes])),
+            },
+            mode=mode,
+        )
+
+    def subset(self, episode_indices: Sequence[int]) -> DemoDataset:
+        """A dataset over some of this one's episodes (shares loaded frames; features follow)."""
+        new = object.__new__(DemoDataset)
+        new.__dict__.update(self.__dict__)
+        new.episodes = [self.episodes[i] for i in episode_indices]
+        new._features = None if self._features is None else [self._features[i] for i in episode_indices]
+        new._index = new._build_index()
+        return new
+
+    def split(self, val_fraction: float, seed: int = 0) -> tuple[DemoDataset, DemoDataset | None]:
+        """Split by episode (never one episode's windows on both sides). ``val_fraction=0`` -> (self, None)."""
+        if not 0.0 <= val_fraction < 1.0:
+            raise ConfigError(f"val_fraction must be in [0, 1); found {val_fraction}")
+        n = len(self.episodes)
+        if val_fraction == 0.0:
+            return self, None
+        if n < 2:
+            raise DataError(f"cannot split {n} episode into train and validation; expected at least 2 episodes")
+        n_val = min(n - 1, max(1, round(n * val_fraction)))
+        order = np.random.default_rng(seed).permutation(n)
+        val_idx, train_idx = sorted(order[:n_val].tolist()), sorted(order[n_val:].tolist())
+        return self.subset(train_idx), self.subset(val_idx)
+
+    def all_steps(self) -> dict[str, np.ndarray]:
+        """Every step of every episode, concatenated (for PE over held-out demonstrations)."""
+        return {
+            "proprio": np.concatenate([ep.proprio for ep in self.episodes]),
+            "actions": np.concatenate([ep.actions for ep in self.episodes]),
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"DemoDataset({len(self.episodes)} episodes, {len(self)} windows, n_obs_steps={self.n_obs_steps}, "
+            f"horizon={self.horizon}, camera={self.camera!r}, image_size={self.image_size})"
+        )

@@ -1,0 +1,106 @@
+"""DemoDataset windows, padding, validation, normaliser and split."""
+
+import numpy as np
+import pytest
+import torch
+
+from r900ssl.errors import DataError
+from r900ssl.policies.dataset import DemoDataset, DemoEpisode
+from r900ssl.policies.normalize import FieldNormalizer, Normalizer
+
+
+def _episode(name, n, offset=0.0, action_dim=5, proprio_dim=5, size=8):
+    steps = np.arange(n, dtype=np.float32)[:, None]
+    frames = np.zeros((n, size, size, 3), np.uint8)
+    frames[:, 0, 0, 0] = np.arange(n)  # frame i is marked with the value i
+    return DemoEpisode(
+        path="mem",
+        name=name,
+        proprio=np.repeat(steps + offset, proprio_dim, 1),
+        actions=np.repeat(steps + offset + 0.5, action_dim, 1),
+        frames=frames,
+    )
+
+
+def test_bc_windows_cover_every_step_once():
+    ds = DemoDataset([_episode("a", 4), _episode("b", 3)], n_obs_steps=1, horizon=1)
+    assert len(ds) == 7
+    item = ds[5]  # episode b, step 1
+    assert item["episode"] == 1 and item["t"] == 1
+    assert item["obs"]["top_rgb"].shape == (1, 8, 8, 3) and item["obs"]["top_rgb"].dtype == torch.uint8
+    assert torch.equal(item["action"], torch.full((1, 5), 1.5))
+    assert torch.equal(item["obs"]["proprio"], torch.full((1, 5), 1.0))
+
+
+def test_diffusion_windows_pad_at_both_edges_like_sequence_sampler():
+    ds = DemoDataset([_episode("a", 10)], n_obs_steps=2, horizon=16, pad_after=7)
+    # starts from -pad_before=-1 to n - horizon + pad_after = 1
+    assert len(ds) == 3
+    first = ds[0]
+    # first window: obs steps (-1, 0) -> both clamp to step 0; actions repeat the first action
+    assert first["obs"]["top_rgb"][:, 0, 0, 0].tolist() == [0, 0]
+    assert first["action"][:, 0].tolist()[:3] == [0.5, 0.5, 1.5]
+    last = ds[len(ds) - 1]
+    assert last["action"][-1, 0].item() == 9.5  # edge-padded with the last action
+    assert last["t"] == 2
+
+
+def test_default_pad_after_makes_every_step_a_current_observation():
+    ds = DemoDataset([_episode("a", 6)], n_obs_steps=2, horizon=4)
+    assert sorted(ds[i]["t"] for i in range(len(ds))) == list(range(6))
+
+
+@pytest.mark.parametrize("field,kw", [("actions", {"action_dim": 4}), ("proprio", {"proprio_dim": 7})])
+def test_wrong_action_or_proprio_size_is_one_line(field, kw):
+    with pytest.raises(DataError, match=rf"{field} have size \d per step; expected 5") as err:
+        DemoDataset([_episode("a", 3, **kw)])
+    assert "\n" not in str(err.value)
+
+
+def test_empty_directory_is_one_line(tmp_path):
+    with pytest.raises(DataError, match="no demonstrations found in .*expected at least one .hdf5"):
+        DemoDataset(tmp_path)
+
+
+def test_normalizer_fits_training_range_to_unit_interval():
+    ds = DemoDataset([_episode("a", 5), _episode("b", 5, offset=10.0)])
+    norm = ds.get_normalizer("minmax")
+    a = torch.from_numpy(ds.all_steps()["actions"])
+    y = norm["action"].normalize(a)
+    assert torch.allclose(y.min(0).values, torch.full((5,), -1.0))
+    assert torch.allclose(y.max(0).values, torch.full((5,), 1.0))
+    assert torch.allclose(norm["action"].unnormalize(y), a, atol=1e-5)
+
+
+def test_gaussian_normalizer_and_constant_dimension():
+    data = torch.tensor([[1.0, 3.0], [3.0, 3.0]])
+    g = FieldNormalizer.fit(data, "gaussian")
+    assert torch.allclose(g.normalize(data), torch.tensor([[-1.0, 0.0], [1.0, 0.0]]))
+    m = FieldNormalizer.fit(data, "minmax")  # the constant column is centred, not divided by 0
+    assert torch.isfinite(m.normalize(data)).all()
+
+
+def test_normalizer_state_round_trips():
+    fitted = Normalizer.fit({"action": torch.randn(20, 5), "proprio": torch.randn(20, 5)}, "gaussian")
+    fresh = Normalizer()
+    fresh.load_state_dict(fitted.state_dict())
+    x = torch.randn(3, 5)
+    assert torch.allclose(fresh["proprio"].normalize(x), fitted["proprio"].normalize(x))
+    assert fresh.is_fitted and not Normalizer().is_fitted
+
+
+def test_split_is_by_episode_and_seeded():
+    ds = DemoDataset([_episode(str(i), 3) for i in range(10)])
+    train, val = ds.split(0.2, seed=1)
+    assert len(train.episodes) == 8 and len(val.episodes) == 2
+    assert not {e.name for e in train.episodes} & {e.name for e in val.episodes}
+    again, _ = ds.split(0.2, seed=1)
+    assert [e.name for e in again.episodes] == [e.name for e in train.episodes]
+
+
+def test_attached_features_replace_frames():
+    ds = DemoDataset([_episode("a", 4)], n_obs_steps=2, horizon=2)
+    ds.attach_features([torch.arange(4, dtype=torch.float32)[:, None].repeat(1, 3)])
+    item = ds[0]
+    assert "top_rgb" not in item["obs"] and item["obs"]["feature"].shape == (2, 3)
+    assert ds.feature_dim == 3
