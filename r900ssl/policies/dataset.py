@@ -22,7 +22,6 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,21 +54,6 @@ class DemoEpisode:
         return f"{self.path}::{self.name}"
 
 
-def episode_files(episodes: str | os.PathLike | Iterable[str | os.PathLike]) -> list[str]:
-    """Expand a directory (its ``*.hdf5``, recursively) or a list of files/directories to files."""
-    items = [episodes] if isinstance(episodes, (str, os.PathLike)) else list(episodes)
-    files: list[str] = []
-    for item in items:
-        p = Path(item)
-        if p.is_dir():
-            files += sorted(str(f) for f in p.rglob("*.hdf5"))
-        elif p.is_file():
-            files.append(str(p))
-        else:
-            raise DataError(f"demonstration path {str(p)!r} does not exist; expected an .hdf5 file or a directory")
-    return files
-
-
 def read_demo_episodes(
     episodes: str | os.PathLike | Iterable[str | os.PathLike] | Sequence[DemoEpisode],
     only_success: bool = False,
@@ -79,11 +63,11 @@ def read_demo_episodes(
         for demo in episodes:
             _validate(demo)
         return list(episodes)
-    from r900ssl.data.episodes import EpisodeReader
+    from r900ssl.data.episodes import EpisodeReader, episode_files
 
-    files = episode_files(episodes)
-    if not files:
-        raise DataError(f"no demonstrations found in {_describe(episodes)}; expected at least one .hdf5 episode file")
+    if isinstance(episodes, (list, tuple)) and not episodes:
+        raise DataError("the demonstration set is empty: found 0 episode paths; expected at least one")
+    files = [str(f) for f in episode_files(episodes)]
     out: list[DemoEpisode] = []
     for f in files:
         reader = EpisodeReader(f)
@@ -214,10 +198,8 @@ class DemoDataset(Dataset):
         ep = self.episodes[e]
         if ep.frames is not None:
             return ep.frames
-        from r900ssl.data.episodes import EpisodeReader
-
         field_name = f"{self.camera}_rgb"
-        loaded = EpisodeReader(ep.path).load(ep.name, fields=(field_name,))
+        loaded = self._reader(ep.path).load(ep.name, fields=(field_name,))
         frames = getattr(loaded, field_name)
         if frames is None:
             raise DataError(f"episode {ep.name!r} in {ep.path!r} has no {field_name!r} frames")
@@ -231,6 +213,19 @@ class DemoDataset(Dataset):
         if self.preload_images:
             ep.frames = frames
         return frames
+
+    def _reader(self, path: str):
+        from r900ssl.data.episodes import EpisodeReader
+
+        readers = self.__dict__.setdefault("_readers", {})
+        if path not in readers:
+            readers[path] = EpisodeReader(path)
+        return readers[path]
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop("_readers", None)  # h5py handles do not pickle; each process reopens its own
+        return state
 
     def attach_features(self, features: Sequence[torch.Tensor]) -> DemoDataset:
         """Use cached per-frame features (one ``(n_e, D)`` tensor per episode) instead of frames."""
@@ -260,7 +255,7 @@ class DemoDataset(Dataset):
     def subset(self, episode_indices: Sequence[int]) -> DemoDataset:
         """A dataset over some of this one's episodes (shares loaded frames; features follow)."""
         new = object.__new__(DemoDataset)
-        new.__dict__.update(self.__dict__)
+        new.__dict__.update(self.__getstate__())
         new.episodes = [self.episodes[i] for i in episode_indices]
         new._features = None if self._features is None else [self._features[i] for i in episode_indices]
         new._index = new._build_index()

@@ -58,8 +58,31 @@ def test_wrong_action_or_proprio_size_is_one_line(field, kw):
 
 
 def test_empty_directory_is_one_line(tmp_path):
-    with pytest.raises(DataError, match="no demonstrations found in .*expected at least one .hdf5"):
+    with pytest.raises(DataError, match="holds no \\*.hdf5"):
         DemoDataset(tmp_path)
+    with pytest.raises(DataError, match="demonstration set is empty"):
+        DemoDataset([])
+
+
+def _write(path, episodes):
+    from r900ssl.data.episodes import Episode, EpisodeWriter
+
+    with EpisodeWriter(path) as w:
+        for ep in episodes:
+            attrs = {"success": ep.name != "fail", "task": "stack_two_layer", "subtask": "full", "stage": "demo",
+                     "seed": 0, "green_start": (0.0, 0.0, 0.005), "red_start": (0.03, 0.0, 0.005)}
+            w.write(Episode(name=ep.name, top_rgb=ep.frames, proprio=ep.proprio, actions=ep.actions, attrs=attrs))
+
+
+def test_reads_episode_files_resizes_and_filters_success(tmp_path):
+    _write(tmp_path / "a.hdf5", [_episode("e0", 3, size=16), _episode("fail", 2, size=16)])
+    _write(tmp_path / "b.hdf5", [_episode("e1", 4, size=16)])
+    ds = DemoDataset(tmp_path, image_size=8)
+    assert [e.name for e in ds.episodes] == ["e0", "fail", "e1"] and len(ds) == 9
+    assert ds[0]["obs"]["top_rgb"].shape == (1, 8, 8, 3)
+    only = DemoDataset(tmp_path, only_success=True)
+    assert [e.name for e in only.episodes] == ["e0", "e1"]
+    assert only[0]["obs"]["top_rgb"].shape == (1, 16, 16, 3)
 
 
 def test_normalizer_fits_training_range_to_unit_interval():
