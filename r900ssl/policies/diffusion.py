@@ -1,0 +1,327 @@
+"""Diffusion Policy, CNN hybrid (Chi et al., RSS 2023), as used for "DP" in the R900 paper's Tab. VII.
+
+The policy denoises a whole action sequence ``A_t`` of ``horizon`` steps, conditioned on the features
+of the last ``n_obs_steps`` observations (Eq. 4 of Chi et al.)::
+
+    A^{k-1} = alpha_k (A^k - gamma_k eps_theta(O_t, A^k, k)) + sigma_k N(0, I)
+
+and is trained with the DDPM noise-prediction loss (Eq. 5) ``MSE(eps, eps_theta(O_t, A^0 + eps_k, k))``.
+Of the predicted ``horizon`` steps, ``n_action_steps`` starting at the current observation step are
+executed before the policy re-plans (receding horizon, Sec. III-C).
+
+Pieces: :class:`r900ssl.policies.obs_encoder.DiffusionObsEncoder` (ResNet18 + GroupNorm + spatial
+softmax, trained end-to-end) -> global condition; :class:`r900ssl.policies.unet1d.ConditionalUnet1D`
+(FiLM) -> noise prediction; ``diffusers`` ``DDPMScheduler`` for training and DDPM / DDIM sampling; a
+power-law EMA of the weights (:func:`ema_decay`) that is used at inference.
+
+>>> policy = build_policy("diffusion", encoder={"name": "resnet_tiny"}, image_size=32,
+...                       down_dims=[16, 32], step_embed_dim=16)  # doctest: +SKIP
+>>> policy.predict_action({"top_rgb": frames_2x32x32x3, "proprio": proprio_2x5}).shape  # doctest: +SKIP
+(8, 5)
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from r900ssl.errors import ConfigError, DataError
+from r900ssl.policies import POLICIES
+from r900ssl.policies.base import Policy
+from r900ssl.policies.obs_encoder import DiffusionObsEncoder, crop_size
+from r900ssl.policies.unet1d import ConditionalUnet1D
+from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+
+SAMPLERS = ("ddpm", "ddim")
+
+
+def ema_decay(
+    step: int,
+    inv_gamma: float = 1.0,
+    power: float = 0.75,
+    min_value: float = 0.0,
+    max_value: float = 0.9999,
+    update_after_step: int = 0,
+) -> float:
+    """Decay of Diffusion Policy's ``EMAModel`` at its ``step``-th update (0-based).
+
+    ``decay = clip(1 - (1 + n / inv_gamma) ** -power, min_value, max_value)`` with
+    ``n = step - update_after_step - 1``; ``decay = 0`` (copy the weights) while ``n <= 0``. With
+    ``power = 3/4`` the EMA's effective averaging window grows with training (Karras et al. 2023's
+    power-function EMA; ``power = 2/3`` suits very long runs).
+    """
+    n = max(0, step - update_after_step - 1)
+    if n <= 0:
+        return 0.0
+    value = 1.0 - (1.0 + n / inv_gamma) ** -power
+    return max(min_value, min(value, max_value))
+
+
+@torch.no_grad()
+def ema_update(shadow: nn.Module, model: nn.Module, decay: float) -> None:
+    """``shadow <- decay * shadow + (1 - decay) * model`` for trainable parameters; buffers and frozen
+    parameters are copied (Diffusion Policy's ``EMAModel.step``)."""
+    for (name, s), p in zip(shadow.named_parameters(), model.parameters()):
+        if s.shape != p.shape:
+            raise ConfigError(f"EMA parameter {name!r}: shape {tuple(s.shape)} != model {tuple(p.shape)}")
+        if p.requires_grad:
+            s.mul_(decay).add_(p.detach(), alpha=1.0 - decay)
+        else:
+            s.copy_(p.detach())
+    for s, b in zip(shadow.buffers(), model.buffers()):
+        s.copy_(b)
+
+
+def build_schedulers(num_train_timesteps: int, beta_schedule: str, sampler: str, **kw: Any):
+    """The training ``DDPMScheduler`` and the sampling scheduler (DDPM or DDIM) with the same betas.
+
+    The original hybrid config: 100 steps, ``squaredcos_cap_v2``, ``fixed_small`` variance,
+    ``clip_sample=True`` (actions are normalised to [-1, 1]), epsilon prediction.
+    """
+    from diffusers import DDIMScheduler, DDPMScheduler
+
+    if sampler not in SAMPLERS:
+        raise ConfigError(f"unknown sampler {sampler!r}; choices: {', '.join(SAMPLERS)}")
+    common = {
+        "num_train_timesteps": int(num_train_timesteps),
+        "beta_start": float(kw.get("beta_start", 1e-4)),
+        "beta_end": float(kw.get("beta_end", 0.02)),
+        "beta_schedule": beta_schedule,
+        "clip_sample": bool(kw.get("clip_sample", True)),
+        "prediction_type": "epsilon",
+    }
+    train = DDPMScheduler(variance_type="fixed_small", **common)
+    if sampler == "ddpm":
+        sample = DDPMScheduler(variance_type="fixed_small", **common)
+    else:
+        sample = DDIMScheduler(set_alpha_to_one=True, steps_offset=0, **common)
+    return train, sample
+
+
+def _vision_encoder(spec: dict[str, Any] | str, input_size: int) -> nn.Module:
+    """Build the image backbone named by the policy config (``{"name": ..., "checkpoint": ...}``).
+
+    ``input_size`` is the side of the (cropped) frames it will see; ViTs are built for it.
+    """
+    from r900ssl.encoders import build_encoder
+
+    spec = {"name": spec} if isinstance(spec, str) else dict(spec)
+    name, checkpoint = spec.pop("name", "resnet18"), spec.pop("checkpoint", None)
+    spec.pop("freeze", None)  # Diffusion Policy trains its vision net end-to-end
+    spec.setdefault("image_size", input_size)
+    return build_encoder(name, pretrained=checkpoint, **spec)
+
+
+@POLICIES.register("diffusion")
+class DiffusionPolicy(Policy):
+    """Diffusion Policy with the CNN-hybrid observation encoder (see the module docstring).
+
+    Every constructor argument is a key of ``configs/policy/diffusion.yaml`` (commented there).
+    """
+
+    name = "diffusion"
+
+    def __init__(
+        self,
+        encoder: dict[str, Any] | str = "resnet18",
+        image_size: int = 128,
+        horizon: int = 16,
+        n_obs_steps: int = 2,
+        n_action_steps: int = 8,
+        num_train_timesteps: int = 100,
+        beta_schedule: str = "squaredcos_cap_v2",
+        sampler: str = "ddpm",
+        num_inference_steps: int | None = None,
+        down_dims: tuple[int, ...] | list[int] = (512, 1024, 2048),
+        kernel_size: int = 5,
+        n_groups: int = 8,
+        step_embed_dim: int = 128,
+        crop_ratio: float = 76 / 84,
+        pool: str = "spatial_softmax",
+        num_kp: int = 32,
+        feature_dim: int = 64,
+        group_norm: bool = True,
+        use_ema: bool = True,
+        ema_power: float = 0.75,
+        ema_inv_gamma: float = 1.0,
+        ema_max_value: float = 0.9999,
+        ema_min_value: float = 0.0,
+        ema_update_after_step: int = 0,
+        sample_seed: int | None = None,
+        **unused: Any,
+    ):
+        config = {k: v for k, v in locals().items() if k not in ("self", "unused", "__class__")}
+        config.update(unused)
+        super().__init__(config)
+        if not 1 <= n_obs_steps <= horizon:
+            raise ConfigError(f"need 1 <= n_obs_steps <= horizon; found n_obs_steps={n_obs_steps}, horizon={horizon}")
+        if not 1 <= n_action_steps <= horizon - n_obs_steps + 1:
+            raise ConfigError(
+                f"n_action_steps={n_action_steps} does not fit: the executed steps start at the current "
+                f"observation (step {n_obs_steps - 1}) of the {horizon}-step horizon; expected 1..{horizon - n_obs_steps + 1}"
+            )
+        num_inference_steps = int(num_inference_steps or num_train_timesteps)
+        if not 1 <= num_inference_steps <= num_train_timesteps:
+            raise ConfigError(f"num_inference_steps must be in 1..{num_train_timesteps}, got {num_inference_steps}")
+        if sampler == "ddpm" and num_inference_steps != num_train_timesteps:
+            # DDPM's ancestral sampler skips no steps; fewer steps is what DDIM is for.
+            raise ConfigError(
+                f"sampler 'ddpm' runs all {num_train_timesteps} steps, got num_inference_steps={num_inference_steps}; "
+                "use sampler=ddim for fewer steps"
+            )
+        # Unknown keys fail: a typo must not silently fall back to a default.
+        if unused:
+            raise ConfigError(f"unknown diffusion policy option(s) {sorted(unused)}")
+        self.n_obs_steps = int(n_obs_steps)
+        self.n_action_steps = int(n_action_steps)
+        self.horizon = int(horizon)
+        self.num_inference_steps = num_inference_steps
+        self.sample_seed = sample_seed
+
+        self.obs_encoder = DiffusionObsEncoder(
+            _vision_encoder(encoder, crop_size(image_size, crop_ratio)), image_size=image_size, crop_ratio=crop_ratio, pool=pool,
+            num_kp=num_kp, feature_dim=feature_dim, group_norm=group_norm, proprio_dim=PROPRIO_DIM,
+        )
+        self.unet = ConditionalUnet1D(
+            ACTION_DIM, global_cond_dim=self.n_obs_steps * self.obs_encoder.out_dim,
+            step_embed_dim=step_embed_dim, down_dims=down_dims, kernel_size=kernel_size, n_groups=n_groups,
+        )
+        if self.horizon % self.unet.horizon_multiple:
+            raise ConfigError(
+                f"horizon {self.horizon} must be a multiple of {self.unet.horizon_multiple} "
+                f"for down_dims={list(down_dims)} (the UNet halves the sequence per level)"
+            )
+        self.train_scheduler, self.sample_scheduler = build_schedulers(num_train_timesteps, beta_schedule, sampler)
+        self.use_ema = bool(use_ema)
+        self.ema_kwargs = {"inv_gamma": ema_inv_gamma, "power": ema_power, "min_value": ema_min_value,
+                               "max_value": ema_max_value, "update_after_step": ema_update_after_step}
+        if self.use_ema:
+            # A frozen copy of the trained nets; a sub-module so it is saved in the checkpoint.
+            self.ema = nn.ModuleDict({"obs_encoder": copy.deepcopy(self.obs_encoder), "unet": copy.deepcopy(self.unet)})
+            self.ema.requires_grad_(False)
+            self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
+        self._generator: torch.Generator | None = None
+        self.reset()
+
+    # --- the nets --------------------------------------------------------------------------------
+    def trained_modules(self) -> nn.ModuleDict:
+        return nn.ModuleDict({"obs_encoder": self.obs_encoder, "unet": self.unet})
+
+    def inference_modules(self) -> tuple[DiffusionObsEncoder, ConditionalUnet1D]:
+        """The EMA nets when EMA is on (as DP evaluates), else the trained ones."""
+        if self.use_ema:
+            return self.ema["obs_encoder"], self.ema["unet"]
+        return self.obs_encoder, self.unet
+
+    def param_groups(self, weight_decay: float) -> list[dict]:
+        """AdamW groups over the trained nets only (not the EMA copy, not the normaliser)."""
+        decay, no_decay = [], []
+        for name, p in self.trained_modules().named_parameters():
+            if p.requires_grad:
+                (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
+        return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+    def on_step_end(self, step: int, max_steps: int) -> None:
+        if self.use_ema:
+            decay = ema_decay(int(self.ema_updates), **self.ema_kwargs)
+            ema_update(self.ema, self.trained_modules(), decay)
+            self.ema_updates += 1
+
+    def train(self, mode: bool = True) -> DiffusionPolicy:
+        super().train(mode)
+        if self.use_ema:
+            self.ema.eval()  # the EMA copy never trains (no random crop when it is used)
+        return self
+
+    # --- conditioning ----------------------------------------------------------------------------
+    def global_condition(self, encoder: DiffusionObsEncoder, images: Tensor, proprio: Tensor) -> Tensor:
+        """``images (B, To, H, W, 3) uint8``, ``proprio (B, To, 5)`` env units -> ``(B, To * (D + 5))``."""
+        b, to = proprio.shape[:2]
+        if to != self.n_obs_steps or images.shape[1] != to:
+            raise DataError(
+                f"expected {self.n_obs_steps} observation steps, found images {tuple(images.shape)}, "
+                f"proprio {tuple(proprio.shape)}"
+            )
+        nprop = self.normalizer["proprio"].normalize(proprio.float())
+        feats = encoder(images.flatten(0, 1), nprop.flatten(0, 1))
+        return feats.reshape(b, -1)
+
+    # --- training --------------------------------------------------------------------------------
+    def diffusion_loss(self, global_cond: Tensor, naction: Tensor) -> Tensor:
+        """Eq. 5 of Chi et al.: ``MSE(eps, eps_theta(A^0 + noise at step k, k, O))`` with ``k`` uniform."""
+        noise = torch.randn_like(naction)
+        steps = torch.randint(
+            0, self.train_scheduler.config.num_train_timesteps, (naction.shape[0],), device=naction.device
+        )
+        noisy = self.train_scheduler.add_noise(naction, noise, steps)
+        return F.mse_loss(self.unet(noisy, steps, global_cond), noise)
+
+    def training_step(self, batch: dict[str, Any], step: int) -> dict[str, Tensor]:
+        device = next(self.unet.parameters()).device
+        obs = batch["obs"]
+        images, proprio = obs["top_rgb"].to(device), obs["proprio"].to(device)
+        action = batch["action"].to(device)
+        if action.shape[1:] != (self.horizon, ACTION_DIM):
+            raise DataError(f"expected action windows (B, {self.horizon}, {ACTION_DIM}), found {tuple(action.shape)}")
+        cond = self.global_condition(self.obs_encoder, images, proprio)
+        loss = self.diffusion_loss(cond, self.normalizer["action"].normalize(action.float()))
+        return {"loss": loss}
+
+    # --- inference -------------------------------------------------------------------------------
+    def sample_normalized(
+        self, unet: ConditionalUnet1D, global_cond: Tensor, generator: torch.Generator | None = None,
+        noise: Tensor | None = None,
+    ) -> Tensor:
+        """Run the reverse process from Gaussian noise -> normalised action sequences ``(B, horizon, 5)``.
+
+        Differentiable w.r.t. ``global_cond`` (used by saliency); wrap in ``no_grad`` otherwise.
+        """
+        scheduler = self.sample_scheduler
+        scheduler.set_timesteps(self.num_inference_steps, device=global_cond.device)
+        shape = (global_cond.shape[0], self.horizon, ACTION_DIM)
+        if noise is None:
+            noise = torch.randn(shape, generator=generator, device=global_cond.device)
+        trajectory = noise.to(global_cond.dtype)
+        kwargs = {"eta": 0.0} if self.config["sampler"] == "ddim" else {}
+        for t in scheduler.timesteps:
+            eps = unet(trajectory, t, global_cond)
+            trajectory = scheduler.step(eps, t, trajectory, generator=generator, **kwargs).prev_sample
+        return trajectory
+
+    @torch.no_grad()
+    def sample_actions(
+        self, images: Tensor, proprio: Tensor, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """Batched: ``(B, To, H, W, 3) uint8``, ``(B, To, 5)`` -> full predicted ``(B, horizon, 5)`` in env units."""
+        encoder, unet = self.inference_modules()
+        cond = self.global_condition(encoder, images, proprio)
+        return self.normalizer["action"].unnormalize(self.sample_normalized(unet, cond, generator))
+
+    def executed_slice(self) -> slice:
+        """The executed steps of a predicted sequence: from the current observation step on."""
+        start = self.n_obs_steps - 1
+        return slice(start, start + self.n_action_steps)
+
+    def reset(self) -> None:
+        """Re-seed the sampling noise (when ``sample_seed`` is set) so each episode is reproducible."""
+        if self.sample_seed is not None:
+            self._generator = torch.Generator().manual_seed(int(self.sample_seed))
+
+    def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        self.check_obs(obs)
+        device = next(self.parameters()).device
+        images = torch.as_tensor(np.asarray(obs["top_rgb"]), device=device)[None]
+        proprio = torch.as_tensor(np.asarray(obs["proprio"], dtype=np.float32), device=device)[None]
+        was_training = self.training
+        self.eval()
+        try:
+            generator = self._generator if device.type == "cpu" else None
+            actions = self.sample_actions(images, proprio, generator)[0, self.executed_slice()]
+        finally:
+            self.train(was_training)
+        return actions.cpu().numpy().astype(np.float32)
