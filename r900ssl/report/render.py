@@ -1,0 +1,172 @@
+"""Write a study's ``report.md`` and a self-contained ``report.html`` (figures embedded as base64 PNG).
+
+Each table prints, for every row, the value measured here and, on the line below, the paper's value,
+so the two can be read side by side. A value the study did not produce says "not run".
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from r900ssl.report.tables import Compute, Table
+
+
+@dataclass
+class Figure:
+    title: str
+    path: Path  # a PNG file
+    caption: str = ""
+
+
+@dataclass
+class Report:
+    title: str
+    summary: list[str]  # one line each: what ran, at which scale, on which machine
+    tables: list[Table]
+    compute: list[Compute] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
+    sections: list[tuple[str, str]] = field(default_factory=list)  # (heading, markdown body)
+
+
+def _md_escape(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def table_markdown(table: Table) -> str:
+    lines = [f"### Table {table.number}: {table.title}", ""]
+    lines.append("| | " + " | ".join(_md_escape(c) for c in table.columns) + " |")
+    lines.append("|---|" + "---|" * len(table.columns))
+    for label, cells in table.rows:
+        lines.append(
+            f"| **{_md_escape(label)}** (here) | " + " | ".join(_md_escape(c.measured) for c in cells) + " |"
+        )
+        lines.append(
+            f"| {_md_escape(label)} (paper) | " + " | ".join(_md_escape(c.paper or "-") for c in cells) + " |"
+        )
+    if table.notes:
+        lines.append("")
+        lines.extend(f"- {n}" for n in table.notes)
+    return "\n".join(lines) + "\n"
+
+
+def compute_markdown(compute: list[Compute]) -> str:
+    if not compute:
+        return "No step has run yet.\n"
+    lines = ["| Step | Device-hours | Cost |", "|---|---|---|"]
+    for c in compute:
+        unit = "GPU-h" if c.device_kind == "gpu" else "CPU-core-h"
+        lines.append(f"| {c.step} | {c.hours:.4f} {unit} | {c.text().split(' (')[0]} |")
+    total = sum(c.usd for c in compute)
+    lines.append(f"| **total** | | **${total:,.2f}** |")
+    return "\n".join(lines) + "\n"
+
+
+def render_markdown(report: Report, figure_links: dict[str, str]) -> str:
+    """``figure_links`` maps each figure's title to the relative path the Markdown links to."""
+    out = [f"# {report.title}", ""]
+    out.extend(f"- {line}" for line in report.summary)
+    out.append("")
+    out.append(
+        "Success rates: measured rate, 95 % Wilson interval, (successes/trials). Each row shows the value "
+        "measured here and, below it, the paper's value. 'not run' = this study did not produce it."
+    )
+    out.append("")
+    for table in report.tables:
+        out.append(table_markdown(table))
+    out.append("## Measured compute\n")
+    out.append(compute_markdown(report.compute))
+    for heading, body in report.sections:
+        out.append(f"## {heading}\n\n{body}\n")
+    if report.figures:
+        out.append("## Figures\n")
+        for fig in report.figures:
+            out.append(f"### {fig.title}\n\n![{fig.title}]({figure_links[fig.title]})\n")
+            if fig.caption:
+                out.append(f"{fig.caption}\n")
+    return "\n".join(out)
+
+
+_CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:.5em 0 1em}td,th{border:1px solid #ccc;padding:3px 8px;font-size:13px}
+tr.paper td{color:#777;background:#fafafa}th{background:#f0f0f0}img{max-width:100%;border:1px solid #ddd}
+.notrun{color:#b00}"""
+
+
+def _cell_html(text: str) -> str:
+    esc = html.escape(text)
+    return f'<td class="notrun">{esc}</td>' if text == "not run" else f"<td>{esc}</td>"
+
+
+def table_html(table: Table) -> str:
+    h = [f"<h3>Table {table.number}: {html.escape(table.title)}</h3>", "<table>"]
+    h.append("<tr><th></th>" + "".join(f"<th>{html.escape(c)}</th>" for c in table.columns) + "</tr>")
+    for label, cells in table.rows:
+        h.append(
+            f"<tr><td><b>{html.escape(label)}</b> (here)</td>"
+            + "".join(_cell_html(c.measured) for c in cells)
+            + "</tr>"
+        )
+        h.append(
+            f'<tr class="paper"><td>{html.escape(label)} (paper)</td>'
+            + "".join(f"<td>{html.escape(c.paper or '-')}</td>" for c in cells)
+            + "</tr>"
+        )
+    h.append("</table>")
+    if table.notes:
+        h.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in table.notes) + "</ul>")
+    return "\n".join(h)
+
+
+def render_html(report: Report) -> str:
+    """One self-contained page: every figure is inlined as a base64 PNG."""
+    h = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{html.escape(report.title)}</title>"]
+    h.append(f"<style>{_CSS}</style></head><body><h1>{html.escape(report.title)}</h1><ul>")
+    h.extend(f"<li>{html.escape(line)}</li>" for line in report.summary)
+    h.append(
+        "</ul><p>Success rates: measured rate, 95 % Wilson interval, (successes/trials). Grey rows: the paper.</p>"
+    )
+    h.extend(table_html(t) for t in report.tables)
+    h.append("<h2>Measured compute</h2><table><tr><th>Step</th><th>Device-hours</th><th>Cost</th></tr>")
+    for c in report.compute:
+        unit = "GPU-h" if c.device_kind == "gpu" else "CPU-core-h"
+        h.append(
+            f"<tr><td>{html.escape(c.step)}</td><td>{c.hours:.4f} {unit}</td><td>{html.escape(c.text().split(' (')[0])}</td></tr>"
+        )
+    h.append("</table>")
+    for heading, body in report.sections:
+        h.append(f"<h2>{html.escape(heading)}</h2><pre>{html.escape(body)}</pre>")
+    if report.figures:
+        h.append("<h2>Figures</h2>")
+    for fig in report.figures:
+        data = base64.b64encode(Path(fig.path).read_bytes()).decode()
+        h.append(
+            f"<h3>{html.escape(fig.title)}</h3><img alt='{html.escape(fig.title)}' src='data:image/png;base64,{data}'>"
+        )
+        if fig.caption:
+            h.append(f"<p>{html.escape(fig.caption)}</p>")
+    h.append("</body></html>")
+    return "\n".join(h)
+
+
+def write_report(report: Report, out_dir: str | Path) -> tuple[Path, Path]:
+    """Copy the figures to ``out_dir/figures/`` and write ``report.md`` and ``report.html`` atomically."""
+    out_dir = Path(out_dir)
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    links = {}
+    for i, fig in enumerate(report.figures):
+        name = f"{i:02d}_{Path(fig.path).name}"
+        if Path(fig.path).resolve() != (fig_dir / name).resolve():
+            shutil.copyfile(fig.path, fig_dir / name)
+        links[fig.title] = f"figures/{name}"
+    md, page = out_dir / "report.md", out_dir / "report.html"
+    for path, text in ((md, render_markdown(report, links)), (page, render_html(report))):
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return md, page

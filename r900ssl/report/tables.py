@@ -1,0 +1,312 @@
+"""The paper's tables as measured here: which measured result fills which cell, beside the paper's number.
+
+A :class:`PolicyResult` is what one evaluated policy produced (PE, success counts, measured compute).
+The table builders (:func:`table_iv`, :func:`table_v`, :func:`table_vii`, and :func:`table_i`,
+:func:`table_ii`, :func:`table_vi` for Paradigm I) pick, for every row and column the paper prints,
+the result that measures it, or leave the cell empty, which renders as "not run". Every cell
+carries the paper's own number from :mod:`r900ssl.report.paper_numbers`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from r900ssl.report.paper_numbers import paper_number
+from r900ssl.report.stats import wilson_interval
+
+NOT_RUN = "not run"
+SUCCESS_ROWS = ("s_grasping", "s_one", "s_two")
+ROW_LABELS = {
+    "pe": "PE ↓",
+    "s_grasping": "S_grasping ↑",
+    "s_one": "S_one ↑",
+    "s_two": "S_two ↑",
+    "params_m": "Params (M)",
+    "pretrain_usd": "Pre-training ($)",
+    "policy_usd": "Policy training ($)",
+}
+ARCH_LABELS = {
+    "vit_small": "ViT-S",
+    "vit_base": "ViT-B",
+    "resnet18": "ResNet18",
+    "resnet50": "ResNet50",
+    "vit_tiny": "ViT-tiny",
+    "resnet_tiny": "ResNet-tiny",
+}
+OBJECTIVE_LABELS = {"mae": "MAE", "moco": "MoCo", "dino": "DINO"}
+
+
+@dataclass
+class Compute:
+    """Measured compute of one step: wall-clock x devices, priced at the study's $/device-hour."""
+
+    step: str
+    hours: float  # device-hours = wall-clock hours x devices
+    device_kind: str  # "cpu" (cores) or "gpu"
+    usd: float
+
+    def text(self) -> str:
+        unit = "GPU-h" if self.device_kind == "gpu" else "CPU-core-h"
+        return f"{_usd(self.usd)} ({self.hours:.3g} {unit})"
+
+
+@dataclass
+class PolicyResult:
+    """One evaluated policy: encoder (and what paper cell it stands for), head, PE, success counts."""
+
+    name: str
+    policy: str  # bc_gmm | diffusion
+    encoder: str  # architecture actually trained here, e.g. vit_tiny
+    stands_for: str  # the paper architecture whose cell this fills, e.g. vit_small
+    objective: str | None = None  # mae | moco | dino; None for end-to-end policies
+    data: str = "random"  # random | imagenet | scratch
+    end_to_end: bool = False
+    task: str = "stack_extended"
+    pe: float | None = None
+    success: dict[str, tuple[int, int]] = field(default_factory=dict)  # metric -> (successes, trials)
+    params_m: float | None = None
+    pretrain: Compute | None = None
+    policy_compute: Compute | None = None
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PolicyResult:
+        d = dict(d)
+        d["success"] = {k: (int(v[0]), int(v[1])) for k, v in (d.get("success") or {}).items()}
+        for key in ("pretrain", "policy_compute"):
+            if d.get(key) is not None:
+                d[key] = Compute(**d[key])
+        return cls(**d)
+
+
+@dataclass
+class Cell:
+    measured: str  # rendered measured value or NOT_RUN
+    paper: str  # the paper's number as printed, or "" where the paper has none
+    note: str = ""  # e.g. "vit_tiny for ViT-S"
+
+
+@dataclass
+class Table:
+    number: str  # roman numeral of the paper's table
+    title: str
+    columns: list[str]  # column headers
+    rows: list[tuple[str, list[Cell]]]  # (row label, one cell per column)
+    notes: list[str] = field(default_factory=list)
+
+    def measured_count(self) -> int:
+        return sum(c.measured != NOT_RUN for _, cells in self.rows for c in cells)
+
+
+def _usd(x: float) -> str:
+    return f"${x:,.2f}" if x >= 0.01 or x == 0 else f"${x:.2g}"
+
+
+def format_rate(successes: int, trials: int) -> str:
+    """``0.25 [0.11, 0.47] (5/20)``: rate, 95 % Wilson interval, counts."""
+    lo, hi = wilson_interval(successes, trials)
+    return f"{successes / trials:.2f} [{lo:.2f}, {hi:.2f}] ({successes}/{trials})"
+
+
+def _measured(result: PolicyResult | None, row: str) -> str:
+    if result is None:
+        return NOT_RUN
+    if row == "pe":
+        return NOT_RUN if result.pe is None else f"{result.pe:.3f}"
+    if row in SUCCESS_ROWS:
+        if row not in result.success:
+            return "n/a for task" if result.success else NOT_RUN
+        return format_rate(*result.success[row])
+    if row == "params_m":
+        return NOT_RUN if result.params_m is None else f"{result.params_m:.2g}"
+    if row == "pretrain_usd":
+        if result.end_to_end or result.objective is None:
+            return "$0 (none)"
+        return result.pretrain.text() if result.pretrain else NOT_RUN
+    if row == "policy_usd":
+        return result.policy_compute.text() if result.policy_compute else NOT_RUN
+    raise KeyError(row)
+
+
+def _cell(table: str, row: str, column: str, result: PolicyResult | None, metric: str | None = None) -> Cell:
+    """The cell at the paper's ``(row, column)``; ``metric`` (default ``row``) is what is measured."""
+    paper = paper_number(table, row, column)
+    note = ""
+    if result is not None and result.encoder != result.stands_for:
+        note = f"{result.encoder} for {ARCH_LABELS.get(result.stands_for, result.stands_for)}"
+    return Cell(_measured(result, metric or row), paper.text if paper else "", note)
+
+
+def _pick(results: list[PolicyResult], **want: Any) -> PolicyResult | None:
+    for r in results:
+        if all(getattr(r, k) == v for k, v in want.items()):
+            return r
+    return None
+
+
+def _stand_in_notes(cells_results: list[PolicyResult | None]) -> list[str]:
+    seen = sorted({(r.encoder, r.stands_for) for r in cells_results if r and r.encoder != r.stands_for})
+    return [
+        f"Measured with `{enc}` in place of {ARCH_LABELS.get(sf, sf)} (smaller than the paper's model)."
+        for enc, sf in seen
+    ]
+
+
+def _task_notes(picked: list[PolicyResult | None]) -> list[str]:
+    tasks = sorted({r.task for r in picked if r})
+    notes = []
+    if "stack_two_layer" in tasks:
+        notes.append(
+            "Measured on two-layer stacking (grasp green, stack on red): S_grasping = green grasped, "
+            "S_two = green stacked; S_one (red placed at the centre) does not exist in that task."
+        )
+    return notes
+
+
+def table_iv(results: list[PolicyResult]) -> Table:
+    """Table IV: MAE / MoCo / DINO on ViT-S, random-exploration frames vs ImageNet, BC-GMM head."""
+    keys = [(o, d) for o in ("mae", "moco", "dino") for d in ("random", "imagenet")]
+    picked = [
+        _pick(results, objective=o, data=d, stands_for="vit_small", policy="bc_gmm", end_to_end=False)
+        for o, d in keys
+    ]
+    columns = [f"{OBJECTIVE_LABELS[o]} ViT-S ({'Random' if d == 'random' else 'ImageNet'})" for o, d in keys]
+    rows = [
+        (ROW_LABELS[row], [_cell("IV", row, f"{o}/{d}", r) for (o, d), r in zip(keys, picked, strict=True)])
+        for row in ("pe", *SUCCESS_ROWS)
+    ]
+    notes = _stand_in_notes(picked) + _task_notes(picked)
+    if any(r is None for (o, d), r in zip(keys, picked, strict=True) if d == "imagenet"):
+        notes.append(
+            "ImageNet columns need local weight files (`imagenet_weights.<objective>=/path`); nothing is "
+            "downloaded, so without them they say 'not run'."
+        )
+    return Table("IV", "Impact of pre-training objectives (ViT-S, BC-GMM)", columns, rows, notes)
+
+
+def table_v(results: list[PolicyResult]) -> Table:
+    """Table V: MoCo on random-exploration frames with ResNet18 / ResNet50 / ViT-S / ViT-B."""
+    archs = ("resnet18", "resnet50", "vit_small", "vit_base")
+    picked = [
+        _pick(results, objective="moco", data="random", stands_for=a, policy="bc_gmm", end_to_end=False)
+        for a in archs
+    ]
+    columns = [f"MoCo {ARCH_LABELS[a]}" for a in archs]
+    rows = [
+        (ROW_LABELS[row], [_cell("V", row, a, r) for a, r in zip(archs, picked, strict=True)])
+        for row in ("params_m", "pe", *SUCCESS_ROWS)
+    ]
+    return Table(
+        "V",
+        "Impact of model size on MoCo (BC-GMM)",
+        columns,
+        rows,
+        _stand_in_notes(picked) + _task_notes(picked),
+    )
+
+
+def table_vii(results: list[PolicyResult]) -> Table:
+    """Table VII: MoCo ViT-S + BC-GMM vs end-to-end BC (ResNet18 from scratch) vs Diffusion Policy."""
+    picks = {
+        "moco_vit_small": _pick(
+            results,
+            objective="moco",
+            data="random",
+            stands_for="vit_small",
+            policy="bc_gmm",
+            end_to_end=False,
+        ),
+        "bc": _pick(results, policy="bc_gmm", end_to_end=True),
+        "dp": _pick(results, policy="diffusion"),
+    }
+    labels = {"moco_vit_small": "MoCo ViT-S", "bc": "BC (end-to-end ResNet18)", "dp": "Diffusion Policy"}
+    cols = ("pe", *SUCCESS_ROWS, "pretrain_usd", "policy_usd")
+    # The paper prints models as rows here; we keep that orientation.
+    rows = [(labels[k], [_cell("VII", k, c, r, metric=c) for c in cols]) for k, r in picks.items()]
+    notes = _stand_in_notes(list(picks.values())) + _task_notes(list(picks.values()))
+    notes.append(
+        "Cost columns are measured: each step's wall-clock x devices, priced at the study's $/device-hour "
+        "(paper: A100-hours at $3)."
+    )
+    return Table(
+        "VII", "Cost-effectiveness of random-exploration frames", [ROW_LABELS[c] for c in cols], rows, notes
+    )
+
+
+# ---- Paradigm I (random-action collection) -------------------------------------------------------
+TABLE_I_ROWS = {
+    "pi4": "π4 (random)",
+    "pi5": "π5 (autonomous)",
+    "pi6_4": "π6^{4} (composed)",
+    "human": "Human",
+}
+TABLE_I_COLS = {
+    "time_h": "Time (h)",
+    "hardware_usd": "Hardware ($)",
+    "inference_usd": "Inference ($)",
+    "labor_usd": "Human labour ($)",
+    "total_usd": "Total ($)",
+}
+TABLE_II_ROWS = ("S1", "S2", "S3_12", "S3_12E", "S3_1", "S4", "S5", "S6_45", "S6_45E", "S6_4")
+TABLE_VI_COLS = ("pi3_12", "pi3_12E", "pi3_1", "pi6_45", "pi6_45E", "pi6_4")
+
+
+def _num(x: Any, fmt: str) -> str:
+    return NOT_RUN if x is None else format(x, fmt)
+
+
+def table_i(collection: dict[str, Any] | None) -> Table:
+    """Table I: time and cost per 100 successful episodes. ``collection["table_i"][row][col]``."""
+    measured = (collection or {}).get("table_i", {})
+    rows = []
+    for key, label in TABLE_I_ROWS.items():
+        cells = []
+        for col in TABLE_I_COLS:
+            p = paper_number("I", key, col)
+            cells.append(Cell(_num(measured.get(key, {}).get(col), ".2f"), p.text if p else ""))
+        rows.append((label, cells))
+    notes = ["Human row: the paper's measurement; the simulator has no human demonstrator."]
+    return Table(
+        "I", "Cost of 100 successful episodes (Paradigm I)", list(TABLE_I_COLS.values()), rows, notes
+    )
+
+
+def table_ii(collection: dict[str, Any] | None) -> Table:
+    """Table II: successful / total episodes per stage. ``collection["table_ii"][stage] = [succ, total]``."""
+    measured = (collection or {}).get("table_ii", {})
+    rows = []
+    for stage in TABLE_II_ROWS:
+        m = measured.get(stage)
+        ps, pt = paper_number("II", stage, "success"), paper_number("II", stage, "total")
+        cells = [
+            Cell(NOT_RUN if m is None else f"{m[0]} / {m[1]}", f"{ps.text} / {pt.text}"),
+            Cell(NOT_RUN if m is None else format_rate(int(m[0]), int(m[1])), f"{ps.value / pt.value:.3f}"),
+        ]
+        rows.append((stage, cells))
+    return Table(
+        "II", "Episodes per collection stage (Paradigm I)", ["Success / Total", "Success rate"], rows
+    )
+
+
+def table_vi(collection: dict[str, Any] | None) -> Table:
+    """Table VI: L1_avg and success rate per composed policy. ``collection["table_vi"][policy]``."""
+    measured = (collection or {}).get("table_vi", {})
+    rows = []
+    for row, label in (("l1_avg", "L1_avg"), ("success_rate", "Success rate")):
+        cells = []
+        for col in TABLE_VI_COLS:
+            m = measured.get(col, {})
+            p = paper_number("VI", row, col)
+            if row == "l1_avg":
+                text = _num(m.get("l1_avg"), ".4f")
+            else:
+                text = NOT_RUN if m.get("success") is None else format_rate(*m["success"])
+            cells.append(Cell(text, p.text if p else ""))
+        rows.append((label, cells))
+    return Table("VI", "L1_avg of training sets vs success (Paradigm I)", list(TABLE_VI_COLS), rows)
+
+
+def study_tables(results: list[PolicyResult], collection: dict[str, Any] | None = None) -> list[Table]:
+    """Every table the report promises, in the paper's order of importance for this toolkit."""
+    return [table_iv(results), table_v(results), table_vii(results), table_i(collection), table_ii(collection),
+            table_vi(collection)]  # fmt: skip
