@@ -80,8 +80,15 @@ class Policy(TrainModule):
         """``obs`` in env units -> ``(n_action_steps, 5)`` float32 actions in env units."""
         raise NotImplementedError
 
-    def reset(self) -> None:
-        """Clear any per-episode state (observation queues, RNG streams). Called at episode start."""
+    def predict_action_batch(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Optional batched form: ``obs`` tensors with a leading batch dim (``top_rgb`` (B, n_obs, H, W, 3)
+        uint8 or cached ``feature`` (B, n_obs, D), ``proprio`` (B, n_obs, 5)) -> (B, n_action_steps, 5).
+        PE evaluation uses it when a head provides it, else it calls :meth:`predict_action` per sample."""
+        raise NotImplementedError
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear any per-episode state (observation queues); ``seed`` reseeds action sampling so a
+        rollout is reproducible. Called at each episode start."""
 
     def check_obs(self, obs: dict[str, np.ndarray]) -> None:
         """Raise a one-line :class:`DataError` if ``obs`` does not have this policy's layout."""

@@ -1,0 +1,182 @@
+"""BC-GMM: behaviour cloning with a Gaussian-mixture action head on a (frozen) image encoder.
+
+R900 Sec. IV-B/IV-C: "behavior cloning with Gaussian mixtures ... five kernels, a learning rate of 1e-4,
+L2 weight decay of 1e-4 and 50,000 iterations", following robomimic's BC-GMM (Mandlekar et al. 2021):
+
+- input: the encoder's feature of the current top frame, concatenated with the normalised 5-D proprio;
+- an MLP (ReLU) to ``num_modes`` mixture logits, means and raw scales over the normalised 5-D action;
+  scales are ``softplus(raw) + min_std`` (min_std 1e-4), means are not squashed by tanh (robomimic's
+  BC-GMM default ``use_tanh=False``);
+- loss: mean negative log-likelihood of the demonstrated action (:mod:`r900ssl.policies.gmm`);
+- evaluation (``low_noise_eval``, robomimic's default): every component's std is set to 1e-4, then
+  ``eval_sampling="sample"`` (default, robomimic) draws a component from the mixture weights and takes
+  its mean plus 1e-4 noise; ``eval_sampling="mode"`` returns the mean of the most probable component
+  (deterministic). ``low_noise_eval=false`` samples from the fitted mixture as trained.
+
+``n_obs_steps = n_action_steps = 1``: one observation in, one absolute target action out (10 Hz).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from r900ssl.errors import ConfigError, DataError
+from r900ssl.policies import POLICIES
+from r900ssl.policies.base import Policy
+from r900ssl.policies.frozen import PolicyEncoder
+from r900ssl.policies.gmm import MIN_STD, gmm_mode, gmm_nll, gmm_sample, gmm_scales
+from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+
+EVAL_SAMPLING = ("sample", "mode")
+
+
+class GMMHead(nn.Module):
+    """MLP from an input vector to a ``num_modes``-component diagonal Gaussian mixture over ``action_dim``."""
+
+    def __init__(self, in_dim: int, hidden_dims: list[int], num_modes: int, action_dim: int = ACTION_DIM):
+        super().__init__()
+        layers: list[nn.Module] = []
+        last = in_dim
+        for h in hidden_dims:
+            layers += [nn.Linear(last, h), nn.ReLU()]
+            last = h
+        self.trunk = nn.Sequential(*layers)
+        self.num_modes, self.action_dim = num_modes, action_dim
+        self.mean = nn.Linear(last, num_modes * action_dim)
+        self.scale = nn.Linear(last, num_modes * action_dim)
+        self.logits = nn.Linear(last, num_modes)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """-> means (B, K, D), raw scales (B, K, D), logits (B, K)."""
+        h = self.trunk(x)
+        shape = (x.shape[0], self.num_modes, self.action_dim)
+        return self.mean(h).view(shape), self.scale(h).view(shape), self.logits(h)
+
+
+@POLICIES.register("bc_gmm")
+class BCGMMPolicy(Policy):
+    """BC-GMM on an encoder (see the module docstring). Build with ``build_policy("bc_gmm", encoder={...})``."""
+
+    name = "bc_gmm"
+    n_obs_steps = 1
+    n_action_steps = 1
+
+    def __init__(
+        self,
+        encoder: dict[str, Any],
+        num_modes: int = 5,
+        hidden_dims: list[int] | tuple[int, ...] = (1024, 1024),
+        min_std: float = MIN_STD,
+        low_noise_eval: bool = True,
+        eval_sampling: str = "sample",
+        feature_dim: int | None = None,
+        normalizer_mode: str = "minmax",
+        use_proprio: bool = True,
+    ):
+        if eval_sampling not in EVAL_SAMPLING:
+            raise ConfigError(f"unknown eval_sampling {eval_sampling!r}; choices: {', '.join(EVAL_SAMPLING)}")
+        if int(num_modes) < 1:
+            raise ConfigError(f"num_modes must be >= 1; found {num_modes}")
+        self_encoder = PolicyEncoder(encoder)
+        if feature_dim is not None and int(feature_dim) != self_encoder.feature_dim:
+            raise ConfigError(
+                f"encoder {self_encoder.spec['name']!r} gives {self_encoder.feature_dim}-d features; "
+                f"the head expects feature_dim={feature_dim}"
+            )
+        config = {
+            "encoder": self_encoder.spec,
+            "num_modes": int(num_modes),
+            "hidden_dims": [int(h) for h in hidden_dims],
+            "min_std": float(min_std),
+            "low_noise_eval": bool(low_noise_eval),
+            "eval_sampling": eval_sampling,
+            "feature_dim": self_encoder.feature_dim,
+            "normalizer_mode": normalizer_mode,
+            "use_proprio": bool(use_proprio),
+        }
+        super().__init__(config)
+        self.encoder = self_encoder
+        self.feature_dim = self_encoder.feature_dim
+        self.image_size = self_encoder.image_size
+        self.min_std = float(min_std)
+        self.low_noise_eval = bool(low_noise_eval)
+        self.eval_sampling = eval_sampling
+        self.use_proprio = bool(use_proprio)
+        in_dim = self.feature_dim + (PROPRIO_DIM if use_proprio else 0)
+        self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"])
+        self._generator = torch.Generator().manual_seed(0)
+
+    # --- forward --------------------------------------------------------------------------------
+    def features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, feature_dim) for the current step: cached ``feature`` or encoded ``top_rgb`` frames."""
+        if "feature" in obs:
+            feat = obs["feature"][:, -1].to(self.head.mean.weight.device, torch.float32)
+            if feat.shape[-1] != self.feature_dim:
+                raise DataError(
+                    f"cached features have size {feat.shape[-1]}; the head expects feature_dim={self.feature_dim} "
+                    f"(encoder {self.encoder.spec['name']!r})"
+                )
+            return feat
+        if "top_rgb" not in obs:
+            raise DataError(f"observation lacks 'top_rgb' (or cached 'feature'); found keys {sorted(obs)}")
+        return self.encoder.encode_uint8(obs["top_rgb"][:, -1])
+
+    def mixture(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Mixture parameters in normalised action units: means, stds (B, K, 5), logits (B, K)."""
+        x = self.features(obs)
+        if self.use_proprio:
+            prop = torch.as_tensor(obs["proprio"])[:, -1].to(x.device, torch.float32)
+            x = torch.cat([x, self.normalizer["proprio"].normalize(prop)], dim=-1)
+        means, raw, logits = self.head(x)
+        return means, gmm_scales(raw, self.min_std), logits
+
+    def training_step(self, batch: dict[str, Any], step: int) -> dict[str, torch.Tensor]:
+        """NLL of the demonstrated action; also logs PE (env units) of the low-noise mode."""
+        action = batch["action"][:, 0].to(self.head.mean.weight.device, torch.float32)
+        if action.shape[-1] != ACTION_DIM:
+            raise DataError(f"actions have size {action.shape[-1]}; expected {ACTION_DIM}")
+        means, stds, logits = self.mixture(batch["obs"])
+        nll = gmm_nll(means, stds, logits, self.normalizer["action"].normalize(action)).mean()
+        with torch.no_grad():
+            pred = self.normalizer["action"].unnormalize(gmm_mode(means, logits))
+            pe = (pred - action).abs().mean()
+        return {"loss": nll, "nll": nll.detach(), "pe": pe}
+
+    def param_groups(self, weight_decay: float) -> list[dict]:
+        """L2 weight decay on every trainable parameter, as robomimic's Adam(weight_decay=l2)."""
+        return [{"params": [p for p in self.parameters() if p.requires_grad], "weight_decay": weight_decay}]
+
+    # --- inference ------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Restart the sampling stream (``seed`` makes a rollout's sampled actions reproducible)."""
+        if seed is not None:
+            self._generator.manual_seed(int(seed))
+
+    @torch.no_grad()
+    def predict_action_batch(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Batched :meth:`predict_action`: ``(B, 1, 5)`` actions in env units."""
+        means, stds, logits = self.mixture(obs)
+        if self.eval_sampling == "mode":
+            action = gmm_mode(means, logits)
+        else:
+            if self.low_noise_eval:
+                stds = torch.full_like(stds, self.min_std)
+            action = gmm_sample(means.cpu(), stds.cpu(), logits.cpu(), generator=self._generator)
+        return self.normalizer["action"].unnormalize(action.to(means.device)).unsqueeze(1)
+
+    def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        self.check_obs(obs)
+        batch = {
+            "top_rgb": torch.as_tensor(np.ascontiguousarray(obs["top_rgb"]))[None],
+            "proprio": torch.as_tensor(np.asarray(obs["proprio"], np.float32))[None],
+        }
+        was_training = self.training
+        self.eval()
+        try:
+            return self.predict_action_batch(batch)[0].cpu().numpy().astype(np.float32)
+        finally:
+            self.train(was_training)

@@ -1,0 +1,117 @@
+"""BC-GMM: the mixture likelihood against torch.distributions, the head, checkpoints, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.distributions as D
+
+from r900ssl.errors import ConfigError, DataError, R900Error
+from r900ssl.policies import build_policy
+from r900ssl.policies.base import load_policy
+from r900ssl.policies.gmm import gmm_log_prob, gmm_mode, gmm_nll, gmm_sample, gmm_scales
+from r900ssl.policies.normalize import Normalizer
+
+ENC = {"name": "resnet_tiny", "checkpoint": None, "freeze": True}
+
+
+def _mixture(b=4, k=5, d=5, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (torch.randn(b, k, d, generator=g), torch.randn(b, k, d, generator=g), torch.randn(b, k, generator=g),
+            torch.randn(b, d, generator=g))
+
+
+def test_log_prob_matches_mixture_same_family():
+    means, raw, logits, x = _mixture()
+    scales = gmm_scales(raw)
+    ref = D.MixtureSameFamily(D.Categorical(logits=logits), D.Independent(D.Normal(means, scales), 1))
+    assert torch.allclose(gmm_log_prob(means, scales, logits, x), ref.log_prob(x), atol=1e-5)
+
+
+def test_log_prob_matches_the_formula_written_out():
+    means, raw, logits, x = _mixture(b=1, k=2, d=2)
+    s = torch.nn.functional.softplus(raw) + 1e-4
+    w = torch.softmax(logits, -1)[0]
+    dens = 0.0
+    for k in range(2):
+        comp = 1.0
+        for d in range(2):
+            z = (x[0, d] - means[0, k, d]) / s[0, k, d]
+            comp *= math.exp(-0.5 * z.item() ** 2) / (s[0, k, d].item() * math.sqrt(2 * math.pi))
+        dens += w[k].item() * comp
+    assert gmm_nll(means, s, logits, x).item() == pytest.approx(-math.log(dens), rel=1e-5)
+
+
+def test_scales_have_min_std_and_nll_can_go_negative():
+    assert gmm_scales(torch.tensor([-1e3])).item() == pytest.approx(1e-4)
+    means = torch.zeros(1, 1, 5)
+    tight = gmm_nll(means, torch.full((1, 1, 5), 1e-3), torch.zeros(1, 1), torch.zeros(1, 5))
+    assert tight.item() < 0  # a sharp density at the target: negative NLL is expected
+
+
+def test_mode_and_low_noise_sample():
+    means = torch.tensor([[[0.0] * 5, [1.0] * 5]])
+    logits = torch.tensor([[0.0, 5.0]])
+    assert torch.equal(gmm_mode(means, logits), torch.ones(1, 5))
+    g = torch.Generator().manual_seed(0)
+    draws = torch.stack([gmm_sample(means, torch.full_like(means, 1e-4), logits, g) for _ in range(400)])
+    near_one = (draws - 1).abs().max(-1).values < 1e-3
+    assert 0.95 < near_one.float().mean() < 1.0  # softmax([0,5]) = 0.993 / 0.007
+
+
+def _policy(**kw):
+    kw.setdefault("hidden_dims", [32])
+    return build_policy("bc_gmm", encoder=dict(ENC), **kw)
+
+
+def test_head_shapes_and_training_step_logs_nll_and_pe():
+    policy = _policy()
+    assert policy.n_obs_steps == 1 and policy.n_action_steps == 1
+    batch = {"obs": {"top_rgb": torch.zeros(3, 1, 32, 32, 3, dtype=torch.uint8), "proprio": torch.zeros(3, 1, 5)},
+             "action": torch.zeros(3, 1, 5)}
+    out = policy.training_step(batch, 0)
+    assert set(out) == {"loss", "nll", "pe"} and out["loss"].requires_grad
+    out["loss"].backward()
+    assert all(p.grad is None for p in policy.encoder.parameters())  # frozen: nothing flows into it
+    act = policy.predict_action({"top_rgb": np.zeros((1, 32, 32, 3), np.uint8), "proprio": np.zeros((1, 5), np.float32)})
+    assert act.shape == (1, 5) and act.dtype == np.float32
+
+
+def test_checkpoint_round_trip_keeps_normalizer_and_outputs(tmp_path):
+    policy = _policy(eval_sampling="mode")
+    policy.set_normalizer(Normalizer.fit({"action": torch.rand(50, 5) * 0.1, "proprio": torch.rand(50, 5)}))
+    path = policy.save(tmp_path / "p.pt", meta={"steps": 3})
+    loaded = load_policy(path, expect="bc_gmm")
+    obs = {"top_rgb": np.random.default_rng(0).integers(0, 255, (1, 64, 64, 3), dtype=np.uint8),
+           "proprio": np.ones((1, 5), np.float32)}
+    np.testing.assert_allclose(loaded.predict_action(obs), policy.predict_action(obs), atol=1e-6)
+    assert loaded.normalizer.is_fitted and loaded.checkpoint_meta == {"steps": 3}
+    assert torch.load(path, weights_only=True)["config"]["num_modes"] == 5
+
+
+def test_checkpoint_of_another_architecture_is_one_line(tmp_path):
+    path = _policy(hidden_dims=[32]).save(tmp_path / "p.pt")
+    other = _policy(hidden_dims=[16])
+    with pytest.raises(R900Error, match=r"parameter 'head.trunk.0.weight' expected shape \(16, 133\), found \(32, 133\)"):
+        other.load_weights(torch.load(path, weights_only=True)["state_dict"], source="p.pt")
+    with pytest.raises(R900Error, match="holds a 'bc_gmm' policy; expected 'diffusion'"):
+        load_policy(path, expect="diffusion")
+    torch.save({"model": {}}, tmp_path / "enc.pt")
+    with pytest.raises(R900Error, match="is not a policy checkpoint: expected format 'r900ssl.policy/1'"):
+        load_policy(tmp_path / "enc.pt")
+
+
+def test_feature_size_mismatch_is_one_line():
+    with pytest.raises(ConfigError, match="encoder 'resnet_tiny' gives 128-d features; the head expects feature_dim=384"):
+        _policy(feature_dim=384)
+    policy = _policy()
+    batch = {"obs": {"feature": torch.zeros(2, 1, 384), "proprio": torch.zeros(2, 1, 5)}, "action": torch.zeros(2, 1, 5)}
+    with pytest.raises(DataError, match="cached features have size 384; the head expects feature_dim=128"):
+        policy.training_step(batch, 0)
+
+
+def test_bad_observation_is_one_line():
+    policy = _policy()
+    with pytest.raises(DataError, match=r"proprio must be \(1, 5\); found shape \(1, 4\)"):
+        policy.predict_action({"top_rgb": np.zeros((1, 8, 8, 3), np.uint8), "proprio": np.zeros((1, 4), np.float32)})
