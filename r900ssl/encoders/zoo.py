@@ -1,0 +1,130 @@
+"""The encoder registry ``ENCODERS`` and ``build_encoder``.
+
+Which ViT-S? timm's ``vit_small_patch16_224`` has 6 attention heads (DeiT-S, also DINO's ViT-S/16);
+MoCo v3's ViT-S (Chen et al. 2021, Table 1 footnote) has 12 heads of 32 dims. The weights have the same
+shapes, only the attention split differs, so a checkpoint loads into either silently. Our ``vit_small``
+defaults to **MoCo v3's 12 heads** (the paper's best encoder is MoCo v3 ViT-S); pass ``num_heads=6`` for
+timm/DeiT/DINO ViT-S weights. Every experiment config states its ``num_heads`` explicitly.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any
+
+import timm
+from torch import nn
+
+from r900ssl.encoders.encoder import Encoder
+from r900ssl.errors import ConfigError
+from r900ssl.registry import Registry
+
+ENCODERS = Registry("encoder")
+
+
+def _group_norm(channels: int, **kwargs: Any) -> nn.GroupNorm:
+    # Diffusion Policy's ResNet swaps BatchNorm for GroupNorm with 16 channels a group.
+    return nn.GroupNorm(max(1, channels // 16), channels, **kwargs)
+
+
+def _timm_backbone(timm_name: str, timm_kwargs: dict[str, Any], extra: dict[str, Any]) -> nn.Module:
+    return timm.create_model(timm_name, pretrained=False, num_classes=0, **timm_kwargs, **extra)
+
+
+def _vit(
+    name: str,
+    timm_name: str,
+    *,
+    default_size: int,
+    fixed: dict[str, Any],
+    image_size: int | None = None,
+    num_heads: int | None = None,
+    drop_path_rate: float = 0.0,
+) -> Encoder:
+    size = int(image_size or default_size)
+    timm_kwargs = dict(fixed, img_size=size, drop_path_rate=float(drop_path_rate))
+    if num_heads is not None:
+        timm_kwargs["num_heads"] = int(num_heads)
+    backbone = _timm_backbone(timm_name, timm_kwargs, {})
+    if size % backbone.patch_embed.patch_size[0]:
+        raise ConfigError(
+            f"image_size {size} is not a multiple of the patch size {backbone.patch_embed.patch_size[0]}"
+        )
+    build = {"image_size": size, "drop_path_rate": float(drop_path_rate)}
+    build["num_heads"] = int(backbone.blocks[0].attn.num_heads)
+    return Encoder(
+        backbone, name=name, image_size=size, timm_name=timm_name, timm_kwargs=timm_kwargs, build_kwargs=build
+    )
+
+
+def _resnet(
+    name: str,
+    timm_name: str,
+    *,
+    default_size: int,
+    fixed: dict[str, Any],
+    image_size: int | None = None,
+    norm: str = "batch",
+    drop_path_rate: float = 0.0,
+) -> Encoder:
+    norms: dict[str, Callable[[int], nn.Module]] = {"batch": nn.BatchNorm2d, "group": _group_norm}
+    if norm not in norms:
+        raise ConfigError(f"unknown norm {norm!r} for encoder {name!r}; choices: batch, group")
+    size = int(image_size or default_size)
+    timm_kwargs = dict(fixed, drop_path_rate=float(drop_path_rate))
+    extra = {"norm_layer": norms[norm]} if norm != "batch" else {}
+    backbone = _timm_backbone(timm_name, timm_kwargs, extra)
+    build = {"image_size": size, "norm": norm, "drop_path_rate": float(drop_path_rate)}
+    return Encoder(
+        backbone, name=name, image_size=size, timm_name=timm_name, timm_kwargs=timm_kwargs, build_kwargs=build
+    )
+
+
+def _register(name: str, factory: Callable[..., Encoder], timm_name: str, default_size: int, **fixed: Any):
+    ENCODERS.register(name)(
+        functools.partial(factory, name, timm_name, default_size=default_size, fixed=fixed)
+    )
+
+
+# ViT-S/16, MoCo v3 flavour by default (12 heads); see the module docstring.
+_register("vit_small", _vit, "vit_small_patch16_224", 224, num_heads=12)
+# ViT-B/16: 12 heads in timm, MAE, MoCo v3 and DINO alike.
+_register("vit_base", _vit, "vit_base_patch16_224", 224)
+_register("resnet50", _resnet, "resnet50", 224)
+_register("resnet18", _resnet, "resnet18", 224)
+# CPU smoke variants: a 4-block 192-d ViT with 8-px patches and a narrow one-block-a-stage ResNet, 64 px.
+_register("vit_tiny", _vit, "vit_tiny_patch16_224", 64, patch_size=8, depth=4)
+_register("resnet_tiny", _resnet, "resnet18", 64, layers=(1, 1, 1, 1), channels=(16, 32, 64, 128))
+
+
+def build_encoder(name: str, pretrained: str | None = None, **kwargs: Any) -> Encoder:
+    """Build the encoder ``name`` (random init) and, if ``pretrained`` is a local path, load its weights.
+
+    Args:
+        name: one of ``ENCODERS.names()``.
+        pretrained: a local checkpoint in timm, MAE, MoCo v3, DINO, r900ssl-export or r900ssl-run format;
+            nothing is ever downloaded.
+        **kwargs: ``image_size``, ``drop_path_rate``; ViTs also ``num_heads``; ResNets ``norm``
+            (``batch`` | ``group``).
+
+    >>> build_encoder("vit_tiny").feature_dim
+    192
+    """
+    factory = ENCODERS.get(name)
+    try:
+        encoder = factory(**kwargs)
+    except TypeError as err:
+        raise ConfigError(f"bad arguments {sorted(kwargs)} for encoder {name!r}: {err}") from None
+    if pretrained:
+        from r900ssl.encoders.checkpoint import load_backbone_weights
+
+        load_backbone_weights(encoder, pretrained)
+    return encoder
+
+
+def count_parameters(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+__all__ = ["ENCODERS", "build_encoder", "count_parameters"]
