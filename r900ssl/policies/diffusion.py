@@ -159,7 +159,9 @@ class DiffusionPolicy(Policy):
         config.update(unused)
         super().__init__(config)
         if not 1 <= n_obs_steps <= horizon:
-            raise ConfigError(f"need 1 <= n_obs_steps <= horizon; found n_obs_steps={n_obs_steps}, horizon={horizon}")
+            raise ConfigError(
+                f"need 1 <= n_obs_steps <= horizon; found n_obs_steps={n_obs_steps}, horizon={horizon}"
+            )
         if not 1 <= n_action_steps <= horizon - n_obs_steps + 1:
             raise ConfigError(
                 f"n_action_steps={n_action_steps} does not fit: the executed steps start at the current "
@@ -167,7 +169,9 @@ class DiffusionPolicy(Policy):
             )
         num_inference_steps = int(num_inference_steps or num_train_timesteps)
         if not 1 <= num_inference_steps <= num_train_timesteps:
-            raise ConfigError(f"num_inference_steps must be in 1..{num_train_timesteps}, got {num_inference_steps}")
+            raise ConfigError(
+                f"num_inference_steps must be in 1..{num_train_timesteps}, got {num_inference_steps}"
+            )
         if sampler == "ddpm" and num_inference_steps != num_train_timesteps:
             # DDPM's ancestral sampler skips no steps; fewer steps is what DDIM is for.
             raise ConfigError(
@@ -184,25 +188,44 @@ class DiffusionPolicy(Policy):
         self.sample_seed = sample_seed
 
         self.obs_encoder = DiffusionObsEncoder(
-            _vision_encoder(encoder, crop_size(image_size, crop_ratio)), image_size=image_size, crop_ratio=crop_ratio, pool=pool,
-            num_kp=num_kp, feature_dim=feature_dim, group_norm=group_norm, proprio_dim=PROPRIO_DIM,
+            _vision_encoder(encoder, crop_size(image_size, crop_ratio)),
+            image_size=image_size,
+            crop_ratio=crop_ratio,
+            pool=pool,
+            num_kp=num_kp,
+            feature_dim=feature_dim,
+            group_norm=group_norm,
+            proprio_dim=PROPRIO_DIM,
         )
         self.unet = ConditionalUnet1D(
-            ACTION_DIM, global_cond_dim=self.n_obs_steps * self.obs_encoder.out_dim,
-            step_embed_dim=step_embed_dim, down_dims=down_dims, kernel_size=kernel_size, n_groups=n_groups,
+            ACTION_DIM,
+            global_cond_dim=self.n_obs_steps * self.obs_encoder.out_dim,
+            step_embed_dim=step_embed_dim,
+            down_dims=down_dims,
+            kernel_size=kernel_size,
+            n_groups=n_groups,
         )
         if self.horizon % self.unet.horizon_multiple:
             raise ConfigError(
                 f"horizon {self.horizon} must be a multiple of {self.unet.horizon_multiple} "
                 f"for down_dims={list(down_dims)} (the UNet halves the sequence per level)"
             )
-        self.train_scheduler, self.sample_scheduler = build_schedulers(num_train_timesteps, beta_schedule, sampler)
+        self.train_scheduler, self.sample_scheduler = build_schedulers(
+            num_train_timesteps, beta_schedule, sampler
+        )
         self.use_ema = bool(use_ema)
-        self.ema_kwargs = {"inv_gamma": ema_inv_gamma, "power": ema_power, "min_value": ema_min_value,
-                               "max_value": ema_max_value, "update_after_step": ema_update_after_step}
+        self.ema_kwargs = {
+            "inv_gamma": ema_inv_gamma,
+            "power": ema_power,
+            "min_value": ema_min_value,
+            "max_value": ema_max_value,
+            "update_after_step": ema_update_after_step,
+        }
         if self.use_ema:
             # A frozen copy of the trained nets; a sub-module so it is saved in the checkpoint.
-            self.ema = nn.ModuleDict({"obs_encoder": copy.deepcopy(self.obs_encoder), "unet": copy.deepcopy(self.unet)})
+            self.ema = nn.ModuleDict(
+                {"obs_encoder": copy.deepcopy(self.obs_encoder), "unet": copy.deepcopy(self.unet)}
+            )
             self.ema.requires_grad_(False)
             self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self._generator: torch.Generator | None = None
@@ -267,14 +290,19 @@ class DiffusionPolicy(Policy):
         images, proprio = obs["top_rgb"].to(device), obs["proprio"].to(device)
         action = batch["action"].to(device)
         if action.shape[1:] != (self.horizon, ACTION_DIM):
-            raise DataError(f"expected action windows (B, {self.horizon}, {ACTION_DIM}), found {tuple(action.shape)}")
+            raise DataError(
+                f"expected action windows (B, {self.horizon}, {ACTION_DIM}), found {tuple(action.shape)}"
+            )
         cond = self.global_condition(self.obs_encoder, images, proprio)
         loss = self.diffusion_loss(cond, self.normalizer["action"].normalize(action.float()))
         return {"loss": loss}
 
     # --- inference -------------------------------------------------------------------------------
     def sample_normalized(
-        self, unet: ConditionalUnet1D, global_cond: Tensor, generator: torch.Generator | None = None,
+        self,
+        unet: ConditionalUnet1D,
+        global_cond: Tensor,
+        generator: torch.Generator | None = None,
         noise: Tensor | None = None,
     ) -> Tensor:
         """Run the reverse process from Gaussian noise -> normalised action sequences ``(B, horizon, 5)``.

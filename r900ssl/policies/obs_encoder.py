@@ -40,7 +40,9 @@ def replace_batchnorm_with_groupnorm(module: nn.Module) -> nn.Module:
     for name, child in list(module.named_children()):
         if isinstance(child, _BatchNorm):
             if child.weight is not None and child.weight.dim() != 1:
-                raise ConfigError(f"cannot replace {type(child).__name__} {name!r}: expected a 1-D affine weight")
+                raise ConfigError(
+                    f"cannot replace {type(child).__name__} {name!r}: expected a 1-D affine weight"
+                )
             norm = nn.GroupNorm(group_norm_groups(child.num_features), child.num_features, eps=child.eps)
             act = getattr(child, "act", None)
             drop = getattr(child, "drop", None)
@@ -137,10 +139,20 @@ class DiffusionObsEncoder(nn.Module):
         self.backbone = encoder.backbone
         if group_norm:
             replace_batchnorm_with_groupnorm(self.backbone)
-        self.register_buffer("mean", torch.as_tensor(getattr(encoder, "mean", (0.485, 0.456, 0.406)),
-                                                     dtype=torch.float32).reshape(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.as_tensor(getattr(encoder, "std", (0.229, 0.224, 0.225)),
-                                                    dtype=torch.float32).reshape(1, 3, 1, 1), persistent=False)
+        self.register_buffer(
+            "mean",
+            torch.as_tensor(getattr(encoder, "mean", (0.485, 0.456, 0.406)), dtype=torch.float32).reshape(
+                1, 3, 1, 1
+            ),
+            persistent=False,
+        )
+        self.register_buffer(
+            "std",
+            torch.as_tensor(getattr(encoder, "std", (0.229, 0.224, 0.225)), dtype=torch.float32).reshape(
+                1, 3, 1, 1
+            ),
+            persistent=False,
+        )
         crop = crop_size(image_size, crop_ratio)
         self.crop = CropRandomizer(crop) if crop < image_size else nn.Identity()
         self.image_size = image_size

@@ -118,8 +118,11 @@ class ConditionalUnet1D(nn.Module):
             last = i == len(levels) - 1
             self.down.append(
                 nn.ModuleList(
-                    [block(cin, cout), block(cout, cout),
-                     nn.Identity() if last else nn.Conv1d(cout, cout, 3, stride=2, padding=1)]
+                    [
+                        block(cin, cout),
+                        block(cout, cout),
+                        nn.Identity() if last else nn.Conv1d(cout, cout, 3, stride=2, padding=1),
+                    ]
                 )
             )
         self.mid = nn.ModuleList([block(down_dims[-1], down_dims[-1]), block(down_dims[-1], down_dims[-1])])
@@ -128,11 +131,16 @@ class ConditionalUnet1D(nn.Module):
             # Input: the deeper level's output concatenated with this level's skip connection.
             self.up.append(
                 nn.ModuleList(
-                    [block(2 * cout, cin), block(cin, cin), nn.ConvTranspose1d(cin, cin, 4, stride=2, padding=1)]
+                    [
+                        block(2 * cout, cin),
+                        block(cin, cin),
+                        nn.ConvTranspose1d(cin, cin, 4, stride=2, padding=1),
+                    ]
                 )
             )
         self.final = nn.Sequential(
-            Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups), nn.Conv1d(down_dims[0], action_dim, 1)
+            Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups),
+            nn.Conv1d(down_dims[0], action_dim, 1),
         )
 
     @property
