@@ -1,0 +1,257 @@
+"""Frame sources for sharding: videos (OpenCV), image folders and episode files.
+
+Every source yields ``(frame_index, bgr_uint8_HWC, timestamp_s)`` for the frames it is asked for,
+streaming (one frame in memory at a time). Discovery is deterministic: inputs and the files under
+a directory are sorted, so the same input always gives the same sources in the same order.
+
+A source whose header cannot be read is reported at discovery; a video that decodes fewer frames
+than its header announces is *truncated* and raises :class:`CorruptInput` when read to its end.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import h5py
+import numpy as np
+
+from r900ssl.data.episodes import CAMERAS, EpisodeReader
+from r900ssl.errors import DataError, unknown_choice
+from r900ssl.sim.spec import CONTROL_HZ
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
+EPISODE_SUFFIXES = (".hdf5", ".h5")
+_EPISODE_CHUNK = 64  # frames read from HDF5 per slice: amortises per-read overhead, bounded memory
+
+
+class CorruptInput(DataError):
+    """A video, image or episode that cannot be decoded (or decodes fewer frames than announced)."""
+
+
+@dataclass(frozen=True)
+class Source:
+    """One stream of frames. ``label`` is the path as stored in the samples' JSON: relative to the
+    parent of the input argument it was found under, so moving the data does not change shards."""
+
+    kind: str  # "video" | "images" | "episode"
+    path: str
+    label: str
+    frames: int  # frames announced by the header / files on disk (before stride)
+    episode: str | None = None
+    camera: str | None = None
+    fps: float | None = None
+    bytes: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """An input (or one image) left out, and why."""
+
+    input: str
+    reason: str
+
+    def to_dict(self) -> dict[str, str]:
+        return {"input": self.input, "reason": self.reason}
+
+
+def open_video(path: str, threads: int | None = None) -> cv2.VideoCapture:
+    params = [] if threads is None else [cv2.CAP_PROP_N_THREADS, int(threads)]
+    return cv2.VideoCapture(path, cv2.CAP_FFMPEG, params)
+
+
+def _video_source(path: Path, label: str) -> Source | Skipped:
+    cap = open_video(str(path))
+    try:
+        if not cap.isOpened():
+            return Skipped(label, "corrupt: OpenCV cannot open the video")
+        frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        fps = float(cap.get(cv2.CAP_PROP_FPS))
+    finally:
+        cap.release()
+    if frames <= 0:
+        return Skipped(label, "corrupt: the video header announces no frames")
+    fps = fps if math.isfinite(fps) and fps > 0 else None
+    return Source("video", str(path), label, frames, fps=fps, bytes=path.stat().st_size)
+
+
+def _image_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+
+
+def _episode_sources(path: Path, label: str, camera: str) -> list[Source | Skipped]:
+    try:
+        reader = EpisodeReader(path)
+    except DataError as err:
+        return [Skipped(label, f"corrupt: {err}")]
+    out: list[Source | Skipped] = []
+    with reader:
+        for name in reader.names():
+            if reader[name].camera(camera) is None:
+                out.append(Skipped(f"{label}:{name}", f"no {camera}_rgb stored (camera={camera})"))
+                continue
+            out.append(
+                Source(
+                    "episode",
+                    str(path),
+                    label,
+                    reader.num_frames(name),
+                    episode=name,
+                    camera=camera,
+                    fps=float(CONTROL_HZ),
+                    bytes=path.stat().st_size,
+                )
+            )
+    return out
+
+
+def discover(
+    inputs: str | os.PathLike | Sequence[str | os.PathLike], camera: str = "top"
+) -> tuple[list[Source], list[Skipped]]:
+    """Find the sources under ``inputs`` (files or directories, searched recursively), sorted.
+
+    Raises DataError for a missing path, an unsupported file type, or when nothing is found.
+    """
+    if camera not in CAMERAS:
+        raise unknown_choice("camera", camera, CAMERAS)
+    items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
+    if not items:
+        raise DataError("input is empty, expected videos, image folders or episode files")
+    sources: list[Source] = []
+    skipped: list[Skipped] = []
+
+    def add(found: Source | Skipped | list) -> None:
+        for item in found if isinstance(found, list) else [found]:
+            (sources if isinstance(item, Source) else skipped).append(item)
+
+    for item in sorted({str(Path(i)) for i in items}):
+        root = Path(item)
+        if not root.exists():
+            raise DataError(f"input {item!r} does not exist")
+        base = root.parent
+
+        def label_of(p: Path, base: Path = base) -> str:
+            return p.relative_to(base).as_posix()
+
+        if root.is_file():
+            suffix = root.suffix.lower()
+            if suffix in VIDEO_SUFFIXES:
+                add(_video_source(root, label_of(root)))
+            elif suffix in EPISODE_SUFFIXES:
+                add(_episode_sources(root, label_of(root), camera))
+            elif suffix in IMAGE_SUFFIXES:
+                raise DataError(f"input {item!r} is a single image; pass the folder that holds the images")
+            else:
+                kinds = ", ".join(VIDEO_SUFFIXES + EPISODE_SUFFIXES)
+                raise DataError(
+                    f"input {item!r} has an unsupported type {suffix!r}; expected one of {kinds} or a folder"
+                )
+            continue
+        found_any = False
+        for dirpath, dirnames, filenames in os.walk(root):
+            dirnames.sort()
+            folder = Path(dirpath)
+            files = sorted(filenames)
+            if any(Path(f).suffix.lower() in IMAGE_SUFFIXES for f in files):
+                images = _image_files(folder)
+                add(Source("images", str(folder), label_of(folder), len(images)))
+                found_any = True
+            for f in files:
+                p = folder / f
+                suffix = p.suffix.lower()
+                if suffix in VIDEO_SUFFIXES:
+                    add(_video_source(p, label_of(p)))
+                    found_any = True
+                elif suffix in EPISODE_SUFFIXES:
+                    add(_episode_sources(p, label_of(p), camera))
+                    found_any = True
+        if not found_any:
+            raise DataError(f"input {item!r} holds no videos, image folders or episode files")
+    return sources, skipped
+
+
+def resize_short_side(img: np.ndarray, short: int | None) -> np.ndarray:
+    """Resize so that the shorter side is ``short`` px (aspect kept); ``None`` keeps the size."""
+    if short is None:
+        return img
+    h, w = img.shape[:2]
+    if min(h, w) == short:
+        return img
+    scale = short / min(h, w)
+    size = (short, max(1, round(h * scale))) if w <= h else (max(1, round(w * scale)), short)
+    # INTER_AREA averages whole source pixels when shrinking (no aliasing); linear when enlarging.
+    interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+    return cv2.resize(img, size, interpolation=interp)
+
+
+def iter_frames(
+    source: Source, wanted: Sequence[int], skipped: list[Skipped] | None = None, threads: int | None = None
+) -> Iterator[tuple[int, np.ndarray, float | None]]:
+    """Yield ``(frame_index, bgr, timestamp)`` for the sorted frame indices ``wanted``.
+
+    A video is always decoded to its end (frames not wanted are only grabbed, not converted) so
+    that truncation is detected the same way whichever frames a caller wants; it raises
+    :class:`CorruptInput` if it ends early. An unreadable image is skipped and appended to
+    ``skipped``.
+    """
+    wanted_set = set(wanted)
+    if source.kind == "video":
+        yield from _iter_video(source, wanted_set, threads)
+    elif source.kind == "images":
+        files = _image_files(Path(source.path))
+        if len(files) != source.frames:
+            raise CorruptInput(
+                f"image folder {source.label!r} changed while sharding ({len(files)} != {source.frames} images)"
+            )
+        for i in sorted(wanted_set):
+            img = cv2.imread(str(files[i]), cv2.IMREAD_COLOR)
+            if img is None:
+                if skipped is not None:
+                    skipped.append(
+                        Skipped(f"{source.label}/{files[i].name}", "corrupt: cannot decode the image")
+                    )
+                continue
+            yield i, img, None
+    elif source.kind == "episode":
+        with h5py.File(source.path, "r") as f:
+            ds = f["data"][source.episode]["obs"][f"{source.camera}_rgb"]
+            order = sorted(wanted_set)
+            for start in range(0, len(order), _EPISODE_CHUNK):
+                chunk = order[start : start + _EPISODE_CHUNK]
+                block = ds[chunk[0] : chunk[-1] + 1]
+                for i in chunk:
+                    rgb = block[i - chunk[0]]
+                    yield i, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), i / CONTROL_HZ
+    else:  # pragma: no cover - kinds are created by discover()
+        raise AssertionError(source.kind)
+
+
+def _iter_video(
+    source: Source, wanted: set[int], threads: int | None
+) -> Iterator[tuple[int, np.ndarray, float | None]]:
+    cap = open_video(source.path, threads)
+    if not cap.isOpened():
+        raise CorruptInput(f"video {source.label!r} cannot be opened")
+    try:
+        for i in range(source.frames):
+            if i in wanted:
+                ok, frame = cap.read()
+            else:
+                ok, frame = cap.grab(), None
+            if not ok:
+                raise CorruptInput(
+                    f"video {source.label!r} is truncated: decoded {i} of {source.frames} frames"
+                )
+            if frame is not None:
+                yield i, frame, (i / source.fps if source.fps else None)
+    finally:
+        cap.release()
