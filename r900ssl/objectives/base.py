@@ -1,0 +1,128 @@
+"""The base class every objective shares: batch checking, the encoder to export, EMA helpers.
+
+An objective is a :class:`r900ssl.engine.trainer.TrainModule` built around an
+:class:`r900ssl.encoders.Encoder`; the trainer calls ``training_step(batch, step)`` with
+``batch = {"views": [tensor, ...]}`` (float, normalised, on the device) and the hooks
+``on_after_backward`` / ``on_step_end``. ``views`` names the augmentation recipe of
+``r900ssl.data.views.build_views`` the objective needs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import nn
+
+from r900ssl.errors import ConfigError, DataError
+
+try:
+    from r900ssl.engine.trainer import TrainModule
+except ImportError:  # the trainer lands later; the hooks below keep its method names
+
+    class TrainModule(nn.Module):  # type: ignore[no-redef]
+        def training_step(self, batch: dict, step: int) -> dict[str, torch.Tensor]:
+            raise NotImplementedError
+
+        def param_groups(self, weight_decay: float) -> list[dict]:
+            decay, no_decay = [], []
+            for name, p in self.named_parameters():
+                if p.requires_grad:
+                    (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
+            return [
+                {"params": decay, "weight_decay": weight_decay},
+                {"params": no_decay, "weight_decay": 0.0},
+            ]
+
+        def on_after_backward(self, step: int) -> None:
+            pass
+
+        def on_step_end(self, step: int, max_steps: int) -> None:
+            pass
+
+
+def unwrap(module: nn.Module) -> nn.Module:
+    """The module inside a DistributedDataParallel / DataParallel / compiled wrapper (or itself)."""
+    while True:
+        if isinstance(module, (nn.parallel.DistributedDataParallel, nn.DataParallel)):
+            module = module.module
+        elif hasattr(module, "_orig_mod"):  # torch.compile's OptimizedModule
+            module = module._orig_mod
+        else:
+            return module
+
+
+def frozen_copy(module: nn.Module) -> nn.Module:
+    """A deep copy whose parameters get no gradient: MoCo's momentum encoder, DINO's teacher.
+
+    It stays in the same train/eval mode as its source: MoCo v3 and DINO run the key encoder / teacher
+    in training mode, so BatchNorm uses batch statistics as in the references.
+    """
+    import copy
+
+    twin = copy.deepcopy(unwrap(module))
+    for p in twin.parameters():
+        p.requires_grad_(False)
+    return twin
+
+
+def paired_parameters(online: Sequence[nn.Module], target: Sequence[nn.Module]):
+    """Parameter lists of ``online`` and ``target`` modules in matching order, for :func:`ema_update`.
+
+    Reads through DDP / compile wrappers, so the EMA always sees the trained weights.
+    """
+    src = [p for m in online for p in unwrap(m).parameters()]
+    dst = [p for m in target for p in unwrap(m).parameters()]
+    if len(src) != len(dst) or any(a.shape != b.shape for a, b in zip(src, dst)):
+        raise RuntimeError("online and momentum networks do not have matching parameters")
+    return dst, src
+
+
+class Objective(TrainModule):
+    """Common part of MAE, MoCo v3 and DINO. Subclasses set ``name``, ``views``, ``num_views``."""
+
+    name: str = ""
+    views: str = ""
+    #: number of views the batch must hold; ``None`` for "at least ``min_views``".
+    num_views: int | None = 1
+    min_views: int = 1
+
+    def __init__(self, encoder: nn.Module):
+        super().__init__()
+        if not hasattr(encoder, "feature_dim") or not hasattr(encoder, "backbone"):
+            raise ConfigError(
+                f"objective {self.name!r} needs an r900ssl.encoders.Encoder, got {type(encoder).__name__}"
+            )
+        self.encoder = encoder
+
+    @property
+    def is_vit(self) -> bool:
+        return bool(getattr(self.encoder, "is_vit", getattr(self.encoder, "patch_size", None)))
+
+    def export_encoder(self) -> nn.Module:
+        """The encoder whose weights the paper releases and R900 evaluates (MoCo: base; DINO: teacher)."""
+        return self.encoder
+
+    def check_views(self, batch: dict[str, Any]) -> list[torch.Tensor]:
+        """The batch's views, checked for count and shape; one-line DataError otherwise."""
+        views = batch.get("views") if isinstance(batch, dict) else None
+        if not isinstance(views, (list, tuple)) or not views:
+            raise DataError(
+                f"objective {self.name!r} expects batch={{'views': [tensors]}}, got "
+                f"{type(batch).__name__} with keys {sorted(batch) if isinstance(batch, dict) else '-'}"
+            )
+        if self.num_views is not None and len(views) != self.num_views:
+            raise DataError(
+                f"objective {self.name!r} expects {self.num_views} view(s) (views={self.views!r}), got {len(views)}"
+            )
+        if len(views) < self.min_views:
+            raise DataError(f"objective {self.name!r} expects >= {self.min_views} views, got {len(views)}")
+        for i, v in enumerate(views):
+            if not torch.is_tensor(v) or v.ndim != 4 or v.shape[1] != 3 or not v.is_floating_point():
+                desc = tuple(v.shape) if torch.is_tensor(v) else type(v).__name__
+                raise DataError(f"view {i} must be a float (B, 3, H, W) tensor, got {desc}")
+        return list(views)
+
+    def extra_repr(self) -> str:
+        return f"views={self.views!r}"

@@ -1,0 +1,115 @@
+"""Heads the objectives put on top of an encoder: MoCo v3's BN-MLPs, DINO's head, MAE's fixed position embedding.
+
+>>> import torch
+>>> head = DINOHead(in_dim=32, out_dim=64, hidden_dim=48, bottleneck_dim=16)
+>>> head(torch.randn(3, 32)).shape
+torch.Size([3, 64])
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn.utils.parametrizations import weight_norm
+
+from r900ssl.errors import ConfigError
+
+
+def moco_mlp(
+    num_layers: int, in_dim: int, hidden_dim: int, out_dim: int, last_bn: bool = True
+) -> nn.Sequential:
+    """MoCo v3's projector / predictor MLP (MoCo v3 Sec. 4, ``_build_mlp``).
+
+    ``Linear(bias=False)`` layers; every hidden layer is followed by BatchNorm and ReLU; the output
+    layer by a BatchNorm without affine parameters when ``last_bn`` (SimCLR's design, which MoCo v3
+    follows). MoCo v3 uses 3 layers for the ViT projector, 2 for the ResNet projector and the predictor,
+    and drops the predictor's last BN for ResNets.
+    """
+    if num_layers < 1:
+        raise ConfigError(f"an MLP needs >= 1 layer, got {num_layers}")
+    layers: list[nn.Module] = []
+    for i in range(num_layers):
+        d_in = in_dim if i == 0 else hidden_dim
+        d_out = out_dim if i == num_layers - 1 else hidden_dim
+        layers.append(nn.Linear(d_in, d_out, bias=False))
+        if i < num_layers - 1:
+            layers += [nn.BatchNorm1d(d_out), nn.ReLU(inplace=True)]
+        elif last_bn:
+            layers.append(nn.BatchNorm1d(d_out, affine=False))
+    return nn.Sequential(*layers)
+
+
+class DINOHead(nn.Module):
+    """DINO's projection head (DINO Sec. 3.1 and App. "Projection head").
+
+    A 3-layer MLP (hidden 2048, GELU, no BN by default) to a 256-d bottleneck, L2 normalisation, then a
+    weight-normalised linear layer without bias to ``out_dim`` (65536) logits. With ``norm_last_layer``
+    the weight-norm magnitude ``g`` is fixed at 1 (DINO's default, more stable).
+    """
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int = 65536,
+        hidden_dim: int = 2048,
+        bottleneck_dim: int = 256,
+        num_layers: int = 3,
+        use_bn: bool = False,
+        norm_last_layer: bool = True,
+    ):
+        super().__init__()
+        if num_layers < 1:
+            raise ConfigError(f"DINO head needs >= 1 layer, got {num_layers}")
+        if num_layers == 1:
+            self.mlp: nn.Module = nn.Linear(in_dim, bottleneck_dim)
+        else:
+            layers: list[nn.Module] = [nn.Linear(in_dim, hidden_dim)]
+            for _ in range(num_layers - 2):
+                layers += [nn.BatchNorm1d(hidden_dim)] if use_bn else []
+                layers += [nn.GELU(), nn.Linear(hidden_dim, hidden_dim)]
+            layers += [nn.BatchNorm1d(hidden_dim)] if use_bn else []
+            layers += [nn.GELU(), nn.Linear(hidden_dim, bottleneck_dim)]
+            self.mlp = nn.Sequential(*layers)
+        self.apply(self._init_weights)
+        self.last_layer = weight_norm(nn.Linear(bottleneck_dim, out_dim, bias=False))
+        magnitude = self.last_layer.parametrizations.weight.original0
+        with torch.no_grad():
+            magnitude.fill_(1.0)
+        magnitude.requires_grad_(not norm_last_layer)
+
+    @staticmethod
+    def _init_weights(m: nn.Module) -> None:
+        if isinstance(m, nn.Linear):
+            nn.init.trunc_normal_(m.weight, std=0.02)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.mlp(x)
+        # eps as DINO: fp16 features of the bottleneck may be tiny.
+        x = nn.functional.normalize(x, dim=-1, p=2, eps=1.0e-6 if x.dtype == torch.float16 else 1.0e-12)
+        return self.last_layer(x)
+
+
+def sincos_pos_embed_2d(dim: int, grid: tuple[int, int], num_prefix: int = 0) -> torch.Tensor:
+    """Fixed 2-D sin-cos position embedding ``(1, num_prefix + gh*gw, dim)``, MAE's ``get_2d_sincos_pos_embed``.
+
+    Half of the channels encode the row, half the column, each as ``[sin(pos * w), cos(pos * w)]`` with
+    ``w = 1 / 10000^(i / (dim/4))``; prefix tokens (the class token) get zeros. MAE uses it in encoder and
+    decoder, MoCo v3 in its ViTs (both frozen).
+    """
+    if dim % 4:
+        raise ConfigError(f"sin-cos position embedding needs a dimension divisible by 4, got {dim}")
+    gh, gw = grid
+    omega = 1.0 / 10000 ** (np.arange(dim // 4, dtype=np.float64) / (dim / 4.0))
+    rows, cols = np.meshgrid(np.arange(gh, dtype=np.float64), np.arange(gw, dtype=np.float64), indexing="ij")
+
+    def encode(pos: np.ndarray) -> np.ndarray:
+        out = np.einsum("m,d->md", pos.reshape(-1), omega)
+        return np.concatenate([np.sin(out), np.cos(out)], axis=1)
+
+    # MAE's meshgrid puts the column (w) coordinate first.
+    emb = np.concatenate([encode(cols), encode(rows)], axis=1)
+    emb = np.concatenate([np.zeros((num_prefix, dim)), emb], axis=0)
+    return torch.from_numpy(emb).float().unsqueeze(0)

@@ -1,0 +1,148 @@
+"""MoCo v3: contrastive learning with a momentum encoder (Chen, Xie & He, "An Empirical Study of Training
+Self-Supervised Vision Transformers", ICCV 2021).
+
+R900 Sec. III-B, Eq. (3), and the objective whose ViT-S encoder R900 found best (Tab. IV). Two augmented
+views of a frame go through the base encoder + projector + predictor (queries) and through the momentum
+encoder + momentum projector (keys, no gradient); the symmetric InfoNCE
+``ctr(q1, k2) + ctr(q2, k1)`` uses the keys of the whole global batch as negatives and the ``2 tau``
+scaling. Defaults from MoCo v3 (Sec. 4 and its CONFIG.md):
+
+==================  ======================  ==========================
+setting             ViT                     ResNet
+==================  ======================  ==========================
+projector           3 layers, 4096 -> 256   2 layers, 4096 -> 256
+predictor           2 layers, 4096 -> 256   2 layers, no last BN
+temperature         0.2                     1.0
+momentum m0         0.99, cosine to 1       0.99, cosine to 1
+patch embedding     random, frozen          -
+==================  ======================  ==========================
+
+MoCo v3's optimisers (ViT: AdamW lr 1.5e-4 x batch/256, wd 0.1, 40 warm-up epochs; ResNet: LARS lr 0.6,
+wd 1e-6) belong to the trainer configuration.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from r900ssl.engine import dist
+from r900ssl.errors import ConfigError
+from r900ssl.objectives import OBJECTIVES
+from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
+from r900ssl.objectives.heads import moco_mlp, sincos_pos_embed_2d
+from r900ssl.objectives.losses import cosine_momentum, ema_update, infonce_loss
+
+_VIT_DEFAULTS = {"temperature": 0.2, "projector_layers": 3, "predictor_last_bn": True}
+_RESNET_DEFAULTS = {"temperature": 1.0, "projector_layers": 2, "predictor_last_bn": False}
+
+
+def freeze_patch_embedding(backbone: nn.Module) -> None:
+    """MoCo v3's stability trick (Sec. 4.2): a random, fixed patch projection.
+
+    Re-initialises the patch projection as MoCo v3's ViT does (uniform, +-sqrt(6 / (3 p^2 + D)),
+    xavier as a linear layer) and stops its gradient.
+    """
+    proj = backbone.patch_embed.proj
+    fan = proj.weight.shape[1] * proj.weight.shape[2] * proj.weight.shape[3] + proj.weight.shape[0]
+    bound = math.sqrt(6.0 / float(fan))
+    with torch.no_grad():
+        nn.init.uniform_(proj.weight, -bound, bound)
+        if proj.bias is not None:
+            nn.init.zeros_(proj.bias)
+    for p in proj.parameters():
+        p.requires_grad_(False)
+
+
+def fix_sincos_pos_embed(backbone: nn.Module) -> None:
+    """Replace a ViT's learnt position embedding by the frozen 2-D sin-cos one (MoCo v3 and MAE ViTs)."""
+    if backbone.pos_embed is None:
+        return
+    n_prefix = 0 if backbone.no_embed_class else backbone.num_prefix_tokens
+    grid = tuple(int(g) for g in backbone.patch_embed.grid_size)
+    with torch.no_grad():
+        backbone.pos_embed.copy_(sincos_pos_embed_2d(backbone.embed_dim, grid, n_prefix))
+    backbone.pos_embed.requires_grad_(False)
+
+
+@OBJECTIVES.register("moco_v3")
+class MoCoV3(Objective):
+    """MoCo v3 on a ViT or ResNet encoder; ``None`` options take the encoder family's paper default.
+
+    Under DDP each rank's keys are gathered (no gradient) so the negatives are the global batch.
+    With ``sync_batchnorm`` (MoCo v3 uses SyncBN in its MLPs) the BatchNorms are converted when a CUDA
+    process group is initialised at construction time; build the objective after ``init_process_group``.
+    """
+
+    name = "moco_v3"
+    views = "moco_v3"
+    num_views = 2
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        *,
+        temperature: float | None = None,
+        momentum: float = 0.99,
+        hidden_dim: int = 4096,
+        out_dim: int = 256,
+        projector_layers: int | None = None,
+        predictor_layers: int = 2,
+        predictor_last_bn: bool | None = None,
+        freeze_patch_embed: bool = True,
+        fixed_pos_embed: bool = True,
+        sync_batchnorm: bool = True,
+    ):
+        super().__init__(encoder)
+        defaults = _VIT_DEFAULTS if self.is_vit else _RESNET_DEFAULTS
+        self.temperature = float(defaults["temperature"] if temperature is None else temperature)
+        if not self.temperature > 0:
+            raise ConfigError(f"temperature must be > 0, got {temperature}")
+        if not 0.0 <= momentum <= 1.0:
+            raise ConfigError(f"momentum must be in [0, 1], got {momentum}")
+        self.base_momentum = float(momentum)
+        # the current m of the cosine schedule; a buffer so that a resumed run logs the same value
+        self.register_buffer("momentum", torch.tensor(float(momentum)))
+        n_proj = int(defaults["projector_layers"] if projector_layers is None else projector_layers)
+        last_bn = bool(defaults["predictor_last_bn"] if predictor_last_bn is None else predictor_last_bn)
+        if self.is_vit:
+            if freeze_patch_embed:
+                freeze_patch_embedding(encoder.backbone)
+            if fixed_pos_embed:
+                fix_sincos_pos_embed(encoder.backbone)
+        self.projector = moco_mlp(n_proj, encoder.feature_dim, hidden_dim, out_dim)
+        self.predictor = moco_mlp(predictor_layers, out_dim, hidden_dim, out_dim, last_bn=last_bn)
+        if sync_batchnorm and dist.world_size() > 1 and torch.cuda.is_available():
+            self.encoder = nn.SyncBatchNorm.convert_sync_batchnorm(self.encoder)
+            self.projector = nn.SyncBatchNorm.convert_sync_batchnorm(self.projector)
+            self.predictor = nn.SyncBatchNorm.convert_sync_batchnorm(self.predictor)
+        self.momentum_encoder = frozen_copy(self.encoder)
+        self.momentum_projector = frozen_copy(self.projector)
+
+    def queries(self, images: torch.Tensor) -> torch.Tensor:
+        return self.predictor(self.projector(self.encoder(images)))
+
+    @torch.no_grad()
+    def keys(self, images: torch.Tensor) -> torch.Tensor:
+        return self.momentum_projector(self.momentum_encoder(images))
+
+    def training_step(self, batch: dict, step: int) -> dict[str, torch.Tensor]:
+        x1, x2 = self.check_views(batch)
+        # Two separate passes, as MoCo v3: each view's BatchNorm statistics are its own.
+        q1, q2 = self.queries(x1), self.queries(x2)
+        k1, k2 = self.keys(x1), self.keys(x2)
+        loss = infonce_loss(q1, k2, self.temperature) + infonce_loss(q2, k1, self.temperature)
+        return {"loss": loss, "momentum": self.momentum.clone()}
+
+    @torch.no_grad()
+    def on_step_end(self, step: int, max_steps: int) -> None:
+        # MoCo v3 updates the momentum encoder at the start of iteration i with m(i); doing it at the end
+        # of iteration ``step`` for the next one uses m(step + 1) on the same weights.
+        m = cosine_momentum(step + 1, max_steps, self.base_momentum)
+        self.momentum.fill_(m)
+        target, source = paired_parameters(
+            [self.encoder, self.projector], [self.momentum_encoder, self.momentum_projector]
+        )
+        ema_update(target, source, m)
