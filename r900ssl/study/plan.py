@@ -1,0 +1,192 @@
+"""Turn a study config (``configs/study.yaml`` + ``configs/study/<name>.yaml``) into a step graph.
+
+The steps, in order (each one's fingerprint covers only the config it reads, so changing, say,
+``eval.rollouts`` reruns the evaluations and the report, nothing else)::
+
+    frames                    simulate planar-pushing video into frame shards, or shard / adopt user data
+    pretrain_<encoder>        pre-train each encoder the study names on the frames   (data: random)
+    import_<encoder>          load a local ImageNet checkpoint as an encoder          (data: imagenet)
+    demos                     scripted-expert demonstrations (training + held-out)
+    policy_<policy>           train each policy head (on a frozen encoder, or end to end)
+    eval_<policy>             PE on held-out demonstrations + success over N simulator rollouts
+    saliency_<policy>         FullGrad saliency grid of the policy's encoder
+    collect                   Paradigm I random-action bootstrapping (optional)
+    report                    report.md + report.html in the run folder
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import Any
+
+from r900ssl.errors import ConfigError, unknown_choice
+from r900ssl.study import steps
+from r900ssl.study.graph import Step, StepGraph
+
+OBJECTIVES = ("mae", "moco", "dino")
+DATA = ("random", "imagenet")
+POLICY_HEADS = ("bc_gmm", "diffusion")
+TASKS = ("stack_extended", "stack_two_layer")
+END_TO_END = "end_to_end"
+
+
+@dataclass
+class Runtime:
+    """Settings that change how a step runs but not what it produces (left out of fingerprints)."""
+
+    python: str | None = None
+    echo: bool = True
+    device_kind: str = "cpu"
+    devices: int = 1
+
+
+@dataclass
+class StudyPlan:
+    graph: StepGraph
+    not_run: list[str] = field(default_factory=list)  # cells skipped on purpose, with the reason
+
+
+def _plain(cfg: Any) -> Any:
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    if isinstance(cfg, (DictConfig, ListConfig)):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg
+
+
+def _device_kind(device: str) -> str:
+    if device == "auto":
+        import torch
+
+        return "gpu" if torch.cuda.is_available() else "cpu"
+    if device not in ("cpu", "cuda"):
+        raise unknown_choice("device", device, ("auto", "cpu", "cuda"))
+    return "gpu" if device == "cuda" else "cpu"
+
+
+def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
+    """The study's step graph from its (Hydra) config."""
+    c = _plain(cfg)
+    if c.get("task") not in TASKS:
+        raise unknown_choice("task", c.get("task"), TASKS)
+    kind = _device_kind(c["device"])
+    device = "cuda" if kind == "gpu" else "cpu"
+    rt = Runtime(python=c.get("python"), echo=echo, device_kind=kind, devices=int(c["devices"]))
+    common = {"task": c["task"], "image_size": int(c["image_size"]), "seed": int(c["seed"])}
+    graph = StepGraph(c["run_dir"], stream=stream)
+    plan = StudyPlan(graph)
+
+    def add(name, fn, deps=(), config=None, outputs=(), heavy=False):
+        graph.add(
+            Step(
+                name,
+                functools.partial(fn, rt=rt),
+                deps=tuple(deps),
+                config=config or {},
+                outputs=tuple(outputs),
+                devices=rt.devices if heavy else 1,
+                device_kind=kind if heavy else "cpu",
+            )
+        )
+
+    encoders = c.get("encoders") or {}
+    policies = c.get("policies") or {}
+    need_frames = any((e or {}).get("data", "random") == "random" for e in encoders.values())
+    if need_frames:
+        add("frames", steps.frames, config={"frames": c["frames"], "seed": c["seed"], "workers": c["workers"]},
+            outputs=("shards/index.json",))  # fmt: skip
+
+    usable_encoders: dict[str, dict] = {}
+    for name, e in encoders.items():
+        e = dict(e or {})
+        for key in ("objective", "arch"):
+            if not e.get(key):
+                raise ConfigError(f"encoder {name!r} needs '{key}' (e.g. objective: moco, arch: vit_small)")
+        if e["objective"] not in OBJECTIVES:
+            raise unknown_choice(f"objective of encoder {name!r}:", e["objective"], OBJECTIVES)
+        e.setdefault("data", "random")
+        e.setdefault("stands_for", e["arch"])
+        if e["data"] not in DATA:
+            raise unknown_choice(f"data of encoder {name!r}:", e["data"], DATA)
+        if e["data"] == "imagenet":
+            weights = e.get("weights") or (c.get("imagenet_weights") or {}).get(e["objective"])
+            if not weights:
+                plan.not_run.append(
+                    f"{name}: ImageNet weights not given (set imagenet_weights.{e['objective']}=/path/to/checkpoint)"
+                )
+                continue
+            add(f"import_{name}", steps.import_encoder,
+                config={"encoder": name, "objective": e["objective"], "arch": e["arch"], "weights": str(weights),
+                        "image_size": e.get("image_size")},
+                outputs=("encoder.pt",))  # fmt: skip
+        else:
+            add(f"pretrain_{name}", steps.pretrain, deps=("frames",),
+                config={"encoder": name, **e, "device": device, "pretrain": c["pretrain"], "seed": c["seed"]},
+                outputs=("encoder.pt",), heavy=True)  # fmt: skip
+        usable_encoders[name] = e
+
+    if policies:
+        add("demos", steps.demos, config={**common, "demos": c["demos"], "workers": c["workers"]},
+            outputs=("train", "heldout"))  # fmt: skip
+
+    report_inputs: dict[str, dict] = {}
+    for name, p in policies.items():
+        p = dict(p or {})
+        head = p.get("policy")
+        if head not in POLICY_HEADS:
+            raise unknown_choice(f"policy head of {name!r}:", head, POLICY_HEADS)
+        enc_name = p.get("encoder", END_TO_END)
+        deps = ["demos"]
+        if enc_name == END_TO_END:
+            enc = {"arch": p.get("arch", "resnet18"), "objective": None, "data": "scratch",
+                   "stands_for": p.get("stands_for", p.get("arch", "resnet18"))}  # fmt: skip
+        elif enc_name in usable_encoders:
+            enc = usable_encoders[enc_name]
+            deps.append(f"{'import' if enc['data'] == 'imagenet' else 'pretrain'}_{enc_name}")
+        elif enc_name in encoders:  # an ImageNet encoder without weights: the policy cannot run either
+            plan.not_run.append(f"{name}: needs encoder {enc_name!r}, which is not run")
+            continue
+        else:
+            raise unknown_choice(f"encoder of policy {name!r}:", enc_name, [*encoders, END_TO_END])
+        pcfg = {**common, "policy": head, "encoder": enc_name, "arch": enc["arch"], "steps": p.get("steps"),
+                "overrides": p.get("overrides", []), "global_overrides": c["policy_train"]["overrides"],
+                "device": device}  # fmt: skip
+        add(f"policy_{name}", steps.train_policy, deps=deps, config=pcfg, outputs=("policy.pt",), heavy=True)
+        add(f"eval_{name}", steps.evaluate, deps=(f"policy_{name}", "demos"),
+            config={**common, "eval": c["eval"], "workers": c["workers"], "policy": head},
+            outputs=("eval.json",))  # fmt: skip
+        report_inputs[name] = {
+            "policy": head,
+            "encoder": enc["arch"],
+            "stands_for": enc["stands_for"],
+            "objective": enc["objective"],
+            "data": enc["data"],
+            "end_to_end": enc_name == END_TO_END,
+            "task": c["task"],
+            "encoder_step": deps[1] if len(deps) > 1 else None,
+            "policy_step": f"policy_{name}",
+            "eval_step": f"eval_{name}",
+            "saliency_step": None,
+        }
+        if c["saliency"]["enabled"] and enc_name != END_TO_END:
+            add(f"saliency_{name}", steps.saliency, deps=(f"policy_{name}", "demos"),
+                config={**common, "saliency": c["saliency"]}, outputs=("saliency.png",))  # fmt: skip
+            report_inputs[name]["saliency_step"] = f"saliency_{name}"
+
+    if c["collect"]["enabled"]:
+        add("collect", steps.collect, config={**common, "collect": c["collect"], "workers": c["workers"]},
+            outputs=("collection.json",))  # fmt: skip
+
+    report_cfg = {
+        "name": c["name"],
+        "title": c["report"]["title"] or f"R900 study: {c['name']}",
+        "policies": report_inputs,
+        "not_run": plan.not_run,
+        "prices": {"gpu_usd_per_h": c["cost"]["gpu_usd_per_h"], "cpu_core_usd_per_h": c["cpu_core_usd_per_h"]},
+        "scale": {"frames": c["frames"], "demos": c["demos"], "rollouts": c["eval"]["rollouts"],
+                  "image_size": c["image_size"], "task": c["task"]},
+    }  # fmt: skip
+    add("report", steps.report, deps=[n for n in graph.steps], config=report_cfg,
+        outputs=("report.md", "report.html"))  # fmt: skip
+    return plan

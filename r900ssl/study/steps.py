@@ -1,0 +1,358 @@
+"""The study's steps. Each is ``fn(ctx: StepContext, rt: Runtime) -> dict`` writing under ``ctx.out``.
+
+Steps call the other parts of the toolkit through their entry points (``python -m r900ssl.<name>``,
+see :mod:`r900ssl.study.entry`) or, where a small Python API exists (encoder import, report), directly.
+The dict a step returns is kept in its ``done.json``; paths in it are relative to the step folder, so a
+run folder can be moved.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import socket
+from pathlib import Path
+from typing import Any
+
+from r900ssl.errors import DataError
+from r900ssl.study.entry import run_module
+from r900ssl.study.graph import DONE_FILE, StepContext
+
+SHARD_SUFFIXES = (".tar",)
+
+
+def _log(ctx: StepContext, module: str) -> Path:
+    return ctx.out / "logs" / f"{module.rsplit('.', 1)[-1]}.log"
+
+
+def _run(ctx: StepContext, rt, module: str, overrides: list[str]) -> None:
+    # Hydra's own output of the child goes inside the step folder, never into ./outputs.
+    overrides = [*overrides, f"hydra.run.dir={ctx.out / 'hydra' / module.rsplit('.', 1)[-1]}"]
+    run_module(module, overrides, _log(ctx, module), python=rt.python, echo=rt.echo, step=ctx.name)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def _q(value: Any) -> str:
+    """A value as a Hydra override right-hand side (paths with odd characters quoted)."""
+    text = str(value)
+    return f"'{text}'" if any(ch in text for ch in " ,=[]{}()'\"") else text
+
+
+# ---- frames ---------------------------------------------------------------------------------------
+def shard_list(shard_dir: Path) -> list[Path]:
+    shards = sorted(p for p in shard_dir.glob("frames-*.tar"))
+    if not shards:
+        raise DataError(f"no frames-*.tar shards in {shard_dir}")
+    return shards
+
+
+def _count_frames(shard_dir: Path) -> int | None:
+    try:
+        index = json.loads((shard_dir / "index.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+    for key in ("num_frames", "total_frames", "frames"):
+        if isinstance(index.get(key), int):
+            return index[key]
+    shards = index.get("shards")
+    if isinstance(shards, list) and shards and isinstance(shards[0], dict):
+        return sum(int(s.get("frames", s.get("num_frames", 0))) for s in shards)
+    return None
+
+
+def frames(ctx: StepContext, rt) -> dict:
+    """Random-exploration frames as shards: simulated planar pushing, or the user's own data."""
+    f = ctx.config["frames"]
+    shard_dir = ctx.out / "shards"
+    source = f.get("source")
+    if source is None:
+        _run(ctx, rt, "r900ssl.sim.generate", [
+            "task=push", f"episodes={f['episodes']}", f"max_steps={f['max_steps']}",
+            f"image_size={f['image_size']}", f"output={_q(shard_dir)}", f"workers={ctx.config['workers']}",
+            f"seed={ctx.config['seed']}", f"shard_size={f['shard_size']}",
+        ])  # fmt: skip
+        origin = "simulated planar pushing"
+    else:
+        src = Path(source).expanduser().resolve()
+        if not src.exists():
+            raise DataError(
+                f"frames.source {str(src)!r} does not exist; expected a folder of videos, images, "
+                "episode files or frame shards"
+            )
+        if src.is_dir() and (src / "index.json").exists() and list(src.glob("frames-*.tar")):
+            # Already sharded: use the user's shards where they are (no copy of a possibly huge set).
+            shard_dir.mkdir(parents=True, exist_ok=True)
+            (shard_dir / "index.json").write_text((src / "index.json").read_text())
+            _write_json(ctx.out / "frames.json", {"shard_dir": str(src), "origin": f"user shards {src}"})
+            return {"shard_dir": str(src), "num_frames": _count_frames(src), "origin": f"user shards {src}"}
+        _run(ctx, rt, "r900ssl.shard", [
+            f"input={_q(src)}", f"output={_q(shard_dir)}", f"stride={f['stride']}", f"resize={f['resize']}",
+            f"camera={f['camera']}", f"shard_size={f['shard_size']}", f"workers={ctx.config['workers']}",
+        ])  # fmt: skip
+        origin = f"user data {src}"
+    shard_list(shard_dir)
+    _write_json(ctx.out / "frames.json", {"shard_dir": "shards", "origin": origin})
+    return {"shard_dir": "shards", "num_frames": _count_frames(shard_dir), "origin": origin}
+
+
+def resolve_shard_dir(ctx: StepContext) -> Path:
+    rec = ctx.result("frames")
+    path = Path(rec["shard_dir"])
+    return path if path.is_absolute() else ctx.input("frames") / path
+
+
+# ---- encoders -------------------------------------------------------------------------------------
+def pretrain(ctx: StepContext, rt) -> dict:
+    """Pre-train one encoder with ``python -m r900ssl.pretrain`` on the study's frames, export it."""
+    e = ctx.config
+    shards = resolve_shard_dir(ctx)
+    overrides = [
+        f"+experiment={e['experiment']}", f"trainer={e['pretrain']['trainer']}", f"encoder={e['arch']}",
+        f"data.shards={_q(shards)}", f"run_dir={_q(ctx.out / 'train')}", f"export={_q(ctx.out / 'encoder.pt')}",
+        f"seed={e['seed']}", f"device={e['device']}",
+    ]  # fmt: skip
+    if e.get("steps"):
+        overrides.append(f"trainer.max_steps={e['steps']}")
+    overrides += [*e["pretrain"].get("overrides", []), *e.get("overrides", [])]
+    _run(ctx, rt, "r900ssl.pretrain", overrides)
+    return _encoder_result(ctx, metrics="train/metrics.csv")
+
+
+def _encoder_result(ctx: StepContext, metrics: str | None) -> dict:
+    meta_file = ctx.out / "encoder.pt.json"
+    meta = json.loads(meta_file.read_text()) if meta_file.exists() else {}
+    out = {"encoder": "encoder.pt", "num_params": meta.get("num_params"), "arch": meta.get("encoder")}
+    if metrics and (ctx.out / metrics).exists():
+        out["metrics_csv"] = metrics
+    return out
+
+
+def import_encoder(ctx: StepContext, rt) -> dict:
+    """Load a local ImageNet checkpoint (timm / MAE / MoCo v3 / DINO format) and export it as an encoder."""
+    from r900ssl.encoders import build_encoder, save_encoder
+
+    c = ctx.config
+    weights = Path(c["weights"]).expanduser()
+    if not weights.exists():
+        raise DataError(f"imagenet_weights.{c['objective']} {str(weights)!r} does not exist")
+    kwargs = {"image_size": c["image_size"]} if c.get("image_size") else {}
+    enc = build_encoder(c["arch"], pretrained=str(weights), **kwargs)
+    save_encoder(ctx.out / "encoder.pt", enc, meta={"objective": c["objective"], "data": "imagenet",
+                                                    "steps": None, "config_hash": None, "source": str(weights)})  # fmt: skip
+    return _encoder_result(ctx, metrics=None)
+
+
+# ---- demonstrations -------------------------------------------------------------------------------
+def demos(ctx: StepContext, rt) -> dict:
+    """Scripted-expert demonstrations: a training set and a held-out set (other seeds) for PE."""
+    c, d = ctx.config, ctx.config["demos"]
+    for split, n, seed in (
+        ("train", d["episodes"], c["seed"]),
+        ("heldout", d["heldout"], c["seed"] + 1_000_000),
+    ):
+        overrides = [
+            f"task={c['task']}", f"episodes={n}", f"image_size={c['image_size']}", f"output={_q(ctx.out / split)}",
+            f"workers={c['workers']}", f"seed={seed}", "actor=expert",
+        ]  # fmt: skip
+        if d.get("max_steps"):
+            overrides.append(f"max_steps={d['max_steps']}")
+        _run(ctx, rt, "r900ssl.sim.generate", overrides)
+    return {
+        "train": "train",
+        "heldout": "heldout",
+        "episodes": d["episodes"],
+        "heldout_episodes": d["heldout"],
+    }
+
+
+# ---- policies ---------------------------------------------------------------------------------------
+def train_policy(ctx: StepContext, rt) -> dict:
+    c = ctx.config
+    demo_dir = ctx.input("demos") / "train"
+    overrides = [f"policy={c['policy']}", f"demos={_q(demo_dir)}", f"run_dir={_q(ctx.out / 'train')}",
+                 f"output={_q(ctx.out / 'policy.pt')}", f"seed={c['seed']}", f"device={c['device']}",
+                 f"image_size={c['image_size']}"]  # fmt: skip
+    enc_steps = [d for d in ctx.inputs if d.startswith(("pretrain_", "import_"))]
+    if enc_steps:
+        overrides.append(f"encoder.path={_q(ctx.input(enc_steps[0]) / 'encoder.pt')}")
+    else:
+        overrides.append(f"encoder.name={c['arch']}")
+    if c.get("steps"):
+        overrides.append(f"trainer.max_steps={c['steps']}")
+    overrides += [*c.get("global_overrides", []), *c.get("overrides", [])]
+    _run(ctx, rt, "r900ssl.train_policy", overrides)
+    out = {"policy": "policy.pt"}
+    if (ctx.out / "train" / "metrics.csv").exists():
+        out["metrics_csv"] = "train/metrics.csv"
+    return out
+
+
+def evaluate(ctx: StepContext, rt) -> dict:
+    c = ctx.config
+    policy_step = next(d for d in ctx.inputs if d.startswith("policy_"))
+    overrides = [
+        f"policy_path={_q(ctx.input(policy_step) / 'policy.pt')}", f"demos={_q(ctx.input('demos') / 'heldout')}",
+        f"task={c['task']}", f"rollouts={c['eval']['rollouts']}", f"workers={c['workers']}",
+        f"seed={c['seed'] + 2_000_000}", f"image_size={c['image_size']}", f"output={_q(ctx.out)}",
+        *c["eval"].get("overrides", []),
+    ]  # fmt: skip
+    _run(ctx, rt, "r900ssl.evaluate", overrides)
+    raw = json.loads((ctx.out / "eval.json").read_text())
+    return summarise_eval(raw)
+
+
+def summarise_eval(raw: dict) -> dict:
+    """PE and success counts from ``r900ssl.evaluate``'s ``eval.json``, in the report's vocabulary."""
+    pe = raw.get("pe")
+    if isinstance(pe, dict):
+        pe = pe.get("pe")
+    success = {}
+    for metric, value in (raw.get("success") or {}).items():
+        if isinstance(value, dict):
+            success[metric] = [int(value["successes"]), int(value["trials"])]
+        else:
+            success[metric] = [int(value[0]), int(value[1])]
+    return {"pe": pe, "success": success, "rollouts": raw.get("rollouts", [])}
+
+
+def saliency(ctx: StepContext, rt) -> dict:
+    c = ctx.config
+    policy_step = next(d for d in ctx.inputs if d.startswith("policy_"))
+    _run(ctx, rt, "r900ssl.saliency", [
+        f"policy_path={_q(ctx.input(policy_step) / 'policy.pt')}", f"demos={_q(ctx.input('demos') / 'heldout')}",
+        f"frames={c['saliency']['frames']}", f"output={_q(ctx.out / 'saliency.png')}",
+        *c["saliency"].get("overrides", []),
+    ])  # fmt: skip
+    out = {"grid": "saliency.png"}
+    share = ctx.out / "saliency.json"
+    if share.exists():
+        out.update(json.loads(share.read_text()))
+    return out
+
+
+def collect(ctx: StepContext, rt) -> dict:
+    c = ctx.config
+    _run(
+        ctx, rt, "r900ssl.collect", [f"output={_q(ctx.out)}", f"seed={c['seed']}", *c["collect"]["overrides"]]
+    )
+    return {"collection": "collection.json"}
+
+
+# ---- report ---------------------------------------------------------------------------------------
+def _record(ctx: StepContext, step: str) -> dict:
+    return json.loads((ctx.input(step) / DONE_FILE).read_text())
+
+
+def _compute(ctx: StepContext, step: str, prices: dict) -> Any:
+    from r900ssl.collect.cost import gpu_cost
+    from r900ssl.report.tables import Compute
+
+    rec = _record(ctx, step)
+    hours = float(rec["elapsed_s"]) * int(rec.get("devices", 1)) / 3600.0
+    kind = rec.get("device_kind", "cpu")
+    rate = prices["gpu_usd_per_h"] if kind == "gpu" else prices["cpu_core_usd_per_h"]
+    return Compute(step, hours, kind, gpu_cost(hours, rate))
+
+
+def _machine() -> str:
+    cpus = os.cpu_count()
+    try:
+        import torch
+
+        gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    except Exception:  # noqa: BLE001 - the report must not fail on a driver probe
+        gpu = "no GPU"
+    return f"{socket.gethostname()} ({platform.machine()}, {cpus} CPU cores, {gpu})"
+
+
+def report(ctx: StepContext, rt) -> dict:
+    """Gather every result and write report.md / report.html with the paper's numbers beside ours."""
+    from r900ssl.report.figures import success_map, training_curves
+    from r900ssl.report.render import Figure, Report, write_report
+    from r900ssl.report.tables import PolicyResult, study_tables
+
+    c = ctx.config
+    prices = c["prices"]
+    results: list[PolicyResult] = []
+    figures: list[Figure] = []
+    fig_dir = ctx.out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    curves_pre, curves_pol = {}, {}
+    for name, p in c["policies"].items():
+        ev = ctx.result(p["eval_step"])
+        enc_rec = ctx.result(p["encoder_step"]) if p["encoder_step"] else {}
+        num_params = enc_rec.get("num_params")
+        results.append(
+            PolicyResult(
+                name=name, policy=p["policy"], encoder=p["encoder"], stands_for=p["stands_for"],
+                objective=p["objective"], data=p["data"], end_to_end=p["end_to_end"], task=p["task"],
+                pe=ev.get("pe"), success={k: tuple(v) for k, v in ev.get("success", {}).items()},
+                params_m=None if num_params is None else num_params / 1e6,
+                pretrain=_compute(ctx, p["encoder_step"], prices) if p["encoder_step"] else None,
+                policy_compute=_compute(ctx, p["policy_step"], prices),
+            )
+        )  # fmt: skip
+        if p["encoder_step"] and enc_rec.get("metrics_csv"):
+            curves_pre[p["encoder_step"].split("_", 1)[1]] = (
+                ctx.input(p["encoder_step"]) / enc_rec["metrics_csv"]
+            )
+        pol_rec = ctx.result(p["policy_step"])
+        if pol_rec.get("metrics_csv"):
+            curves_pol[name] = ctx.input(p["policy_step"]) / pol_rec["metrics_csv"]
+        rollouts = ev.get("rollouts") or []
+        metrics = [m for m in ("s_grasping", "s_one", "s_two") if m in ev.get("success", {})]
+        if rollouts and metrics:
+            png = success_map(
+                rollouts,
+                fig_dir / f"success_map_{name}.png",
+                f"Success over start positions: {name}",
+                metrics,
+            )
+            if png:
+                figures.append(
+                    Figure(
+                        f"Success map: {name}",
+                        png,
+                        "Each dot: one rollout's cube start, coloured by the last stage reached.",
+                    )
+                )
+        if p["saliency_step"]:
+            sal = ctx.result(p["saliency_step"])
+            caption = "FullGrad saliency of the frozen encoder on held-out frames."
+            if sal.get("task_area_share") is not None:
+                caption += f" Share of saliency on the task area: {sal['task_area_share']:.2f}."
+            figures.append(Figure(f"Saliency: {name}", ctx.input(p["saliency_step"]) / sal["grid"], caption))
+    for label, curves, title in (
+        ("pretrain", curves_pre, "Pre-training loss"),
+        ("policy", curves_pol, "Policy training loss"),
+    ):
+        png = training_curves(curves, fig_dir / f"curves_{label}.png", title)
+        if png:
+            figures.insert(0, Figure(title, png))
+
+    collection = None
+    if "collect" in ctx.inputs:
+        collection = json.loads((ctx.input("collect") / "collection.json").read_text())
+
+    compute = [_compute(ctx, step, prices) for step in ctx.inputs]
+    wall = sum(_record(ctx, s)["elapsed_s"] for s in ctx.inputs)
+    scale = c["scale"]
+    summary = [
+        (
+            f"Study `{c['name']}` on task `{scale['task']}`, {scale['image_size']} px cameras, "
+            f"{scale['demos']['episodes']} demonstrations ({scale['demos']['heldout']} held out for PE), "
+            f"{scale['rollouts']} rollouts per policy."
+        ),
+        f"Machine: {_machine()}. Steps' measured wall-clock: {wall / 60:.1f} min.",
+    ]
+    summary += [f"Not run: {reason}" for reason in c["not_run"]]
+    rep = Report(c["title"], summary, study_tables(results, collection), compute=compute, figures=figures)
+    write_report(rep, ctx.out)
+    return {"report_md": "report.md", "report_html": "report.html",
+            "tables": {t.number: t.measured_count() for t in rep.tables}}  # fmt: skip

@@ -1,0 +1,86 @@
+import pytest
+from hydra import compose, initialize_config_dir
+
+from r900ssl.cli import CONFIG_DIR
+from r900ssl.errors import ConfigError
+from r900ssl.study.__main__ import run_study, study_names
+from r900ssl.study.plan import build_plan
+
+
+def _cfg(study: str, *overrides: str):
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+        return compose(config_name="study", overrides=[f"+study={study}", "device=cpu", *overrides])
+
+
+def test_every_study_composes_and_names_the_steps_its_tables_need(tmp_path):
+    assert {"quickstart", "micro", "paper_table4", "paper_table5", "paper_table7"} <= set(study_names())
+    steps = {
+        s: list(build_plan(_cfg(s, f"run_dir={tmp_path / s}"), echo=False).graph.order())
+        for s in study_names()
+    }
+    assert steps["quickstart"][0] == "frames" and steps["quickstart"][-1] == "report"
+    assert {"pretrain_mae_vit_small", "pretrain_moco_vit_small", "pretrain_dino_vit_small"} <= set(
+        steps["paper_table4"]
+    )
+    assert {f"eval_moco_{a}_bc_gmm" for a in ("resnet18", "resnet50", "vit_small", "vit_base")} <= set(
+        steps["paper_table5"]
+    )
+    assert {"eval_bc_end_to_end", "eval_diffusion_policy", "eval_moco_vit_small_bc_gmm"} <= set(
+        steps["paper_table7"]
+    )
+    assert "saliency_bc_end_to_end" not in steps["paper_table7"]  # end-to-end encoders get no saliency step
+
+
+def test_imagenet_columns_run_only_with_local_weights(tmp_path):
+    plan = build_plan(_cfg("paper_table4", f"run_dir={tmp_path}"), echo=False)
+    assert not any(s.startswith("import_") for s in plan.graph.steps)
+    assert (
+        "moco_vit_small_imagenet: ImageNet weights not given (set imagenet_weights.moco=/path/to/checkpoint)"
+        in plan.not_run
+    )
+    weights = tmp_path / "mocov3.pth"
+    plan = build_plan(
+        _cfg("paper_table4", f"run_dir={tmp_path}", f"imagenet_weights.moco={weights}"), echo=False
+    )
+    assert "import_moco_vit_small_imagenet" in plan.graph.steps
+    assert "import_moco_vit_small_imagenet" in plan.graph.steps["policy_moco_vit_small_imagenet_bc_gmm"].deps
+    assert not any(r.startswith("moco_vit_small_imagenet") for r in plan.not_run)
+
+
+def test_changing_rollouts_reruns_only_evaluation_and_report(tmp_path):
+    a = build_plan(_cfg("quickstart", f"run_dir={tmp_path}"), echo=False).graph.fingerprints()
+    b = build_plan(
+        _cfg("quickstart", f"run_dir={tmp_path}", "eval.rollouts=7"), echo=False
+    ).graph.fingerprints()
+    changed = {k for k in a if a[k] != b[k]}
+    assert changed == {"eval_moco_vit_tiny_bc_gmm", "report"}
+    c = build_plan(_cfg("quickstart", f"run_dir={tmp_path}", "encoders.moco_vit_tiny.steps=301"), echo=False)
+    changed = {k for k, v in c.graph.fingerprints().items() if a[k] != v}
+    assert changed == {"pretrain_moco_vit_tiny", "policy_moco_vit_tiny_bc_gmm", "eval_moco_vit_tiny_bc_gmm",
+                       "saliency_moco_vit_tiny_bc_gmm", "report"}  # fmt: skip
+
+
+def test_bad_study_configs_fail_with_one_line(tmp_path):
+    with pytest.raises(ConfigError, match=r"unknown policy head of 'p': 'gmm'; choices: bc_gmm, diffusion"):
+        build_plan(_cfg("micro", f"run_dir={tmp_path}", "+policies.p.policy=gmm"), echo=False)
+    with pytest.raises(
+        ConfigError, match=r"unknown encoder of policy 'p': 'nope'; choices: end_to_end, moco_vit_tiny"
+    ):
+        build_plan(
+            _cfg("micro", f"run_dir={tmp_path}", "+policies.p.policy=bc_gmm", "+policies.p.encoder=nope"),
+            echo=False,
+        )
+    with pytest.raises(ConfigError, match=r"unknown task 'stack'; choices: stack_extended, stack_two_layer"):
+        build_plan(_cfg("micro", f"run_dir={tmp_path}", "task=stack"), echo=False)
+    with (
+        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: micro, paper_table4"),
+        initialize_config_dir(config_dir=CONFIG_DIR, version_base=None),
+    ):
+        run_study(compose(config_name="study"))
+
+
+def test_dry_run_lists_steps_without_running_them(tmp_path, capsys):
+    run_study(_cfg("micro", f"run_dir={tmp_path}", "dry_run=true"))
+    out = capsys.readouterr().out
+    assert "pretrain_moco_vit_tiny" in out and "todo" in out
+    assert not (tmp_path / "steps").exists()
