@@ -28,7 +28,7 @@ frames:  # Paradigm II random-exploration frames (paper Sec. III-B)
   stride: 1  # keep every stride-th frame when sharding user videos
   resize: 256  # short side (px) of frames in the shards, when sharding user data
   camera: top  # camera taken from episode files
-  shard_size: 10000  # frames per shard
+  frames_per_shard: 10000  # frames per shard
 
 encoders: {}  # name -> {objective, arch, stands_for, experiment, steps, overrides}; see configs/study/*.yaml
 imagenet_weights:  # local ImageNet checkpoints for Tab. IV's ImageNet columns (nothing is downloaded)

@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
-from r900ssl.errors import ConfigError, unknown_choice
+from r900ssl.errors import ConfigError, DataError, unknown_choice
 from r900ssl.study import steps
 from r900ssl.study.graph import Step, StepGraph
 
@@ -65,6 +66,23 @@ def _device_kind(device: str) -> str:
     return "gpu" if device == "cuda" else "cpu"
 
 
+def source_signature(source: str) -> dict[str, Any]:
+    """Count, total size and newest mtime of the files under ``source``: cheap, and changes with the data."""
+    root = Path(source).expanduser()
+    if not root.exists():
+        raise DataError(
+            f"frames.source {str(root)!r} does not exist; expected a folder of videos, images, "
+            "episode files or frame shards"
+        )
+    files = [root] if root.is_file() else [p for p in root.rglob("*") if p.is_file()]
+    stats = [p.stat() for p in files]
+    return {
+        "files": len(stats),
+        "bytes": sum(s.st_size for s in stats),
+        "newest_mtime_ns": max((s.st_mtime_ns for s in stats), default=0),
+    }
+
+
 def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
     """The study's step graph from its (Hydra) config."""
     c = _plain(cfg)
@@ -94,8 +112,10 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
     policies = c.get("policies") or {}
     need_frames = any((e or {}).get("data", "random") == "random" for e in encoders.values())
     if need_frames:
-        add("frames", steps.frames, config={"frames": c["frames"], "seed": c["seed"], "workers": c["workers"]},
-            outputs=("shards/index.json",))  # fmt: skip
+        fcfg = {"frames": c["frames"], "seed": c["seed"], "workers": c["workers"]}
+        if c["frames"].get("source"):  # new or changed user files must redo the frames (and what follows)
+            fcfg["source_signature"] = source_signature(c["frames"]["source"])
+        add("frames", steps.frames, config=fcfg, outputs=("frames.json",))
 
     usable_encoders: dict[str, dict] = {}
     for name, e in encoders.items():

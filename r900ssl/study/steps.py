@@ -12,6 +12,7 @@ import json
 import os
 import platform
 import socket
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +76,7 @@ def frames(ctx: StepContext, rt) -> dict:
         _run(ctx, rt, "r900ssl.sim.generate", [
             "task=push", f"episodes={f['episodes']}", f"max_steps={f['max_steps']}",
             f"image_size={f['image_size']}", f"output={_q(shard_dir)}", f"workers={ctx.config['workers']}",
-            f"seed={ctx.config['seed']}", f"shard_size={f['shard_size']}",
+            f"seed={ctx.config['seed']}", f"frames_per_shard={f['frames_per_shard']}",
         ])  # fmt: skip
         origin = "simulated planar pushing"
     else:
@@ -93,7 +94,8 @@ def frames(ctx: StepContext, rt) -> dict:
             return {"shard_dir": str(src), "num_frames": _count_frames(src), "origin": f"user shards {src}"}
         _run(ctx, rt, "r900ssl.shard", [
             f"input={_q(src)}", f"output={_q(shard_dir)}", f"stride={f['stride']}", f"resize={f['resize']}",
-            f"camera={f['camera']}", f"shard_size={f['shard_size']}", f"workers={ctx.config['workers']}",
+            f"camera={f['camera']}", f"frames_per_shard={f['frames_per_shard']}", f"workers={ctx.config['workers']}",
+            f"progress={str(sys.stderr.isatty()).lower()}",
         ])  # fmt: skip
         origin = f"user data {src}"
     shard_list(shard_dir)
