@@ -96,6 +96,10 @@ class Objective(TrainModule):
             )
         self.encoder = encoder
 
+    def forward(self, batch: dict[str, Any], step: int = 0) -> dict[str, torch.Tensor]:
+        """``training_step``, so that a DistributedDataParallel wrapper's forward reaches it."""
+        return self.training_step(batch, step)
+
     @property
     def is_vit(self) -> bool:
         return bool(getattr(self.encoder, "is_vit", getattr(self.encoder, "patch_size", None)))
