@@ -26,3 +26,18 @@ DEFAULT_IMAGE_SIZE = 128  # px, both cameras (the real cell: top 1280x720, botto
 
 # Paper Sec. III-A: by chance 5 % of random subtask-i and 2 % of random subtask-ii executions succeed.
 PAPER_RANDOM_SUCCESS = {"grasp": 0.05, "stack": 0.02}
+
+# --- Simulator constants (r900ssl.sim). The values above are the paper's; these are the simulated cell's. ---
+CENTRE = (0.0, 0.0)  # m: where the extended task places the red cube (Sec. III-B)
+CUBE_REST_Z = CUBE_SIZE / 2  # m: height of a cube's centre resting on the plate
+WALL_MARGIN = 0.025  # m: cube centres start at least this far from the walls (fingers must fit beside them)
+TRAVEL_Z = WORKSPACE_HEIGHT  # m: the "lift to z = 1" travel height of the random actions (Sec. IV-B)
+LIFT_MIN = 0.005  # m: a cube counts as lifted once its centre is this far above its resting height
+PLACE_TOLERANCE = (
+    STACK_TOLERANCE  # m (x, y): red cube "at the centre" (paper gives no figure; stack's reused)
+)
+SETTLE_STEPS = 2  # control steps a stage condition must hold before its flag latches (no transient counts)
+# Action / proprio bounds [x, y, z, yaw, gripper]; z is the height of a held cube's centre (fingertip centre).
+ACTION_LOW = (-WORKSPACE_HALF, -WORKSPACE_HALF, 0.0, -1.5707963267948966, 0.0)
+ACTION_HIGH = (WORKSPACE_HALF, WORKSPACE_HALF, 0.06, 1.5707963267948966, 1.0)
+GRASP_Z = CUBE_REST_Z + 0.0005  # m: the random actions' "z = 0": fingertips 0.5 mm above the plate
