@@ -7,6 +7,9 @@ many GPUs.
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 import torch
 import torch.distributed as dist
 
@@ -25,6 +28,50 @@ def rank() -> int:
 
 def is_main() -> bool:
     return rank() == 0
+
+
+def local_rank() -> int:
+    return int(os.environ.get("LOCAL_RANK", "0"))
+
+
+def launched_distributed() -> bool:
+    """True when a launcher (torchrun, SLURM via submitit) started several processes for this run."""
+    return int(os.environ.get("WORLD_SIZE", "1")) > 1
+
+
+def init_distributed(device: torch.device | str | None = None) -> bool:
+    """Join the process group torchrun describes in the environment (``env://``); idempotent.
+
+    NCCL on CUDA, gloo on CPU. Returns whether the run is distributed.
+    """
+    if is_dist():
+        return True
+    if not launched_distributed():
+        return False
+    device = torch.device(device) if device is not None else None
+    use_cuda = device.type == "cuda" if device is not None else torch.cuda.is_available()
+    if use_cuda:
+        torch.cuda.set_device(local_rank())
+    dist.init_process_group(backend="nccl" if use_cuda else "gloo", init_method="env://")
+    return True
+
+
+def all_gather_object(obj: Any) -> list[Any]:
+    """``[obj of rank 0, obj of rank 1, ...]``; ``[obj]`` on one process."""
+    if world_size() == 1:
+        return [obj]
+    out: list[Any] = [None] * world_size()
+    dist.all_gather_object(out, obj)
+    return out
+
+
+def broadcast_object(obj: Any, src: int = 0) -> Any:
+    """Rank ``src``'s ``obj`` on every rank (itself on one process)."""
+    if world_size() == 1:
+        return obj
+    box = [obj]
+    dist.broadcast_object_list(box, src=src)
+    return box[0]
 
 
 def barrier() -> None:

@@ -1,0 +1,619 @@
+"""The one training loop of r900ssl: every SSL objective and every policy head trains through ``Trainer``.
+
+A model is a :class:`TrainModule` that turns a batch into a dict of scalars (``"loss"`` required) and may
+hook into the step (``on_after_backward``: e.g. DINO zeroes its last layer's gradients in the first
+epoch; ``on_step_end``: MoCo v3's momentum encoder, DINO's teacher, EMA weights). The trainer owns
+everything else: device and DDP, optimiser (AdamW/Adam/SGD/LARS), per-iteration warm-up + cosine learning
+rate and (DINO) cosine weight decay, bf16 autocast, ``torch.compile``, gradient clipping, NaN/inf
+detection, atomic checkpoints of the whole run state with automatic resume, SLURM preemption, logging.
+
+>>> import torch
+>>> from torch import nn
+>>> class Regress(TrainModule):
+...     def __init__(self):
+...         super().__init__()
+...         self.w = nn.Linear(3, 1)
+...     def training_step(self, batch, step):
+...         return {"loss": ((self.w(batch["x"]) - batch["y"]) ** 2).mean()}
+>>> data = [{"x": torch.randn(8, 3), "y": torch.randn(8, 1)} for _ in range(4)]
+>>> import tempfile
+>>> cfg = TrainerConfig(max_steps=6, lr=0.01, log_every=2, ckpt_every=3, progress=False)
+>>> Trainer(Regress(), cfg, tempfile.mkdtemp(), data).fit()["step"]
+6
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import inspect
+import os
+import random
+import signal
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from r900ssl.engine import dist
+from r900ssl.engine.logging import RunLogger
+from r900ssl.engine.optim import OPTIMIZERS, build_optimizer
+from r900ssl.engine.schedules import SCHEDULES, cosine_value, lr_at
+from r900ssl.errors import ConfigError, DataError, R900Error
+
+CHECKPOINT_FORMAT = "r900ssl-run/1"
+#: Exit status after a preemption signal was handled (checkpoint saved): EX_TEMPFAIL, "try again".
+PREEMPTED_EXIT_CODE = 75
+PREEMPT_SIGNALS = ("SIGTERM", "SIGUSR1")
+PRECISIONS = ("fp32", "bf16")
+DEVICES = ("auto", "cpu", "cuda")
+
+
+class TrainingDiverged(R900Error):
+    """The loss became NaN or infinite; the last good checkpoint is left in place."""
+
+
+class TrainingPreempted(Exception):
+    """A preemption signal arrived; the run state was saved and the process should exit to be requeued."""
+
+    exit_code = PREEMPTED_EXIT_CODE
+
+    def __init__(self, message: str, step: int, checkpoint: Path):
+        super().__init__(message)
+        self.step = step
+        self.checkpoint = checkpoint
+
+
+class TrainModule(nn.Module):
+    """Base class of everything the :class:`Trainer` trains (objectives, policy heads)."""
+
+    def training_step(self, batch: Any, step: int) -> dict[str, torch.Tensor]:
+        """Return a dict of scalar tensors; ``"loss"`` is minimised, the others are logged (means)."""
+        raise NotImplementedError
+
+    def param_groups(self, weight_decay: float) -> list[dict]:
+        """Optimiser groups. Default: weight decay on weights, none on biases, norms and other 1-D params."""
+        decay, no_decay = [], []
+        for name, p in self.named_parameters():
+            if not p.requires_grad:
+                continue
+            (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
+        return [
+            {"params": decay, "weight_decay": weight_decay},
+            {"params": no_decay, "weight_decay": 0.0, "lars_exclude": True},
+        ]
+
+    def on_after_backward(self, step: int) -> None:
+        """Called after ``loss.backward()``, before clipping and the optimiser step."""
+
+    def on_step_end(self, step: int, max_steps: int) -> None:
+        """Called after the optimiser step (momentum encoders, EMA, teacher updates)."""
+
+
+@dataclass
+class TrainerConfig:
+    """Optimisation and run settings (the ``trainer`` config group has the same keys and comments)."""
+
+    max_steps: int = 1000  # optimisation steps in total (iterations, not epochs)
+    batch_size: int = 64  # samples per process and step (the data side batches; logged for reference)
+    optimizer: str = "adamw"  # adamw | adam | lars | sgd
+    lr: float = 1e-4  # peak learning rate after warm-up
+    betas: tuple[float, float] = (0.9, 0.999)  # Adam(W) betas
+    momentum: float = 0.9  # SGD / LARS momentum
+    weight_decay: float = 0.0  # weight decay of the decayed group (biases/norms get none)
+    weight_decay_end: float | None = None  # cosine weight-decay target (DINO 0.4); None = constant
+    warmup_steps: int = 0  # linear learning-rate warm-up steps
+    schedule: str = "cosine"  # cosine | constant, after warm-up
+    min_lr: float = 0.0  # learning rate at the end of the cosine
+    grad_clip: float | None = None  # max global gradient norm; None = no clipping
+    precision: str = "fp32"  # fp32 | bf16 (autocast; bf16 is the GPU choice)
+    compile: bool = False  # torch.compile the training step
+    ckpt_every: int = 1000  # write run_dir/checkpoints/last.pt every N steps (and at the end)
+    log_every: int = 50  # average and log metrics every N steps
+    seed: int = 0  # global seed (rank r uses seed + r)
+    device: str = "auto"  # auto | cpu | cuda
+    num_workers: int = 4  # data-loader worker processes (used by the entry points that build loaders)
+    resume: bool = True  # continue from run_dir/checkpoints/last.pt when it exists
+    find_unused_parameters: bool = False  # DDP: set when some trainable parameters get no gradient
+    sync_batchnorm: bool = True  # DDP on CUDA: SyncBatchNorm (MoCo v3 ResNets use it)
+    progress: bool = True  # tqdm progress bar on the main rank
+    extra: dict[str, Any] = field(default_factory=dict)  # free-form settings recorded with the run
+
+    def __post_init__(self):
+        _choice("optimizer", self.optimizer, OPTIMIZERS)
+        _choice("schedule", self.schedule, SCHEDULES)
+        _choice("precision", self.precision, PRECISIONS)
+        _choice("device", self.device, DEVICES)
+        self.betas = (float(self.betas[0]), float(self.betas[1]))
+        for key in ("max_steps", "ckpt_every", "log_every"):
+            if int(getattr(self, key)) < 1:
+                raise ConfigError(f"trainer.{key} must be >= 1, got {getattr(self, key)}")
+        if self.warmup_steps < 0:
+            raise ConfigError(f"trainer.warmup_steps must be >= 0, got {self.warmup_steps}")
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> TrainerConfig:
+        """Build from a (Hydra) mapping; unknown keys fail with the list of valid ones."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ConfigError(
+                f"unknown trainer option(s) {', '.join(unknown)}; choices: {', '.join(sorted(names))}"
+            )
+        return cls(**dict(values))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["betas"] = list(self.betas)
+        return d
+
+
+def _choice(kind: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"unknown {kind} {value!r}; choices: {', '.join(choices)}")
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(
+                "trainer.device is 'cuda' but no CUDA device is available; use device=cpu or auto"
+            )
+        return torch.device("cuda", dist.local_rank())
+    return torch.device("cpu")
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def rng_state() -> dict[str, Any]:
+    """Every global RNG's state, in types ``torch.load(weights_only=True)`` accepts."""
+    _kind, keys, pos, has_gauss, cached = np.random.get_state()
+    return {
+        "python": random.getstate(),
+        "numpy": {
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached": float(cached),
+        },
+        "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+    }
+
+
+def set_rng_state(state: Mapping[str, Any]) -> None:
+    py = state["python"]
+    random.setstate((py[0], tuple(py[1]), py[2]))
+    npy = state["numpy"]
+    np.random.set_state(
+        ("MT19937", npy["keys"].numpy().astype(np.uint32), npy["pos"], npy["has_gauss"], npy["cached"])
+    )
+    torch.set_rng_state(state["torch"])
+    if state.get("cuda") and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def unwrap(module: nn.Module) -> nn.Module:
+    """The module inside DDP / torch.compile wrappers."""
+    while True:
+        if isinstance(module, nn.parallel.DistributedDataParallel):
+            module = module.module
+        elif hasattr(module, "_orig_mod"):
+            module = module._orig_mod
+        elif isinstance(module, _StepCaller):
+            module = module.module
+        else:
+            return module
+
+
+class _StepCaller(nn.Module):
+    """Routes ``forward`` to ``training_step`` so DDP's hooks run whatever the module's own forward is."""
+
+    def __init__(self, module: TrainModule):
+        super().__init__()
+        self.module = module
+
+    def forward(self, batch: Any, step: int) -> dict[str, torch.Tensor]:
+        return self.module.training_step(batch, step)
+
+
+def to_device(batch: Any, device: torch.device) -> Any:
+    if torch.is_tensor(batch):
+        return batch.to(device, non_blocking=True)
+    if isinstance(batch, Mapping):
+        return {k: to_device(v, device) for k, v in batch.items()}
+    if isinstance(batch, (list, tuple)):
+        return type(batch)(to_device(v, device) for v in batch)
+    return batch
+
+
+def batch_size_of(batch: Any) -> int:
+    """Leading dimension of the first tensor in the batch (a multi-view batch counts samples, not views)."""
+    if torch.is_tensor(batch):
+        return int(batch.shape[0]) if batch.ndim else 1
+    values = (
+        batch.values() if isinstance(batch, Mapping) else batch if isinstance(batch, (list, tuple)) else ()
+    )
+    for v in values:
+        n = batch_size_of(v)
+        if n:
+            return n
+    return 0
+
+
+class DataStream:
+    """Endless batches from an iterable or a factory, counting how many were consumed (``position``).
+
+    * ``data`` callable with one parameter: called as ``data(position)`` at the start and whenever the
+      iterator it returned is exhausted, so a loader can resume at (or reseed from) ``position``.
+    * ``data`` callable without parameters: ``data()``; on resume the first ``position`` batches are
+      skipped (modulo its length when it has one).
+    * ``data`` iterable (list, DataLoader): ``iter(data)`` per pass; on resume it is fast-forwarded the same way.
+    """
+
+    def __init__(self, data: Iterable[Any] | Callable[..., Iterator[Any]], position: int = 0):
+        self.data = data
+        self.position = position
+        self._takes_position = callable(data) and not isinstance(data, Iterable) and _takes_one_arg(data)
+        self._it = self._open(skip=position)
+
+    def _open(self, skip: int) -> Iterator[Any]:
+        if self._takes_position:
+            return iter(self.data(self.position))
+        it = iter(self.data() if callable(self.data) and not isinstance(self.data, Iterable) else self.data)
+        if skip:
+            if hasattr(self.data, "__len__"):
+                skip %= max(1, len(self.data))
+            for _ in range(skip):
+                next(it, None)
+        return it
+
+    def __iter__(self) -> DataStream:
+        return self
+
+    def __next__(self) -> Any:
+        try:
+            batch = next(self._it)
+        except StopIteration:
+            self._it = self._open(skip=0)
+            try:
+                batch = next(self._it)
+            except StopIteration:
+                raise DataError(
+                    "the data source yields no batches (empty dataset or too few shards?)"
+                ) from None
+        self.position += 1
+        return batch
+
+
+def _takes_one_arg(fn: Callable[..., Any]) -> bool:
+    try:
+        params = [
+            p
+            for p in inspect.signature(fn).parameters.values()
+            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty
+        ]
+    except (TypeError, ValueError):
+        return False
+    return len(params) >= 1
+
+
+class Trainer:
+    """Train ``module`` on ``data`` for ``cfg.max_steps`` steps, checkpointing into ``run_dir``.
+
+    Args:
+        module: a :class:`TrainModule`.
+        cfg: :class:`TrainerConfig`.
+        run_dir: directory for ``checkpoints/last.pt``, ``metrics.csv``, ``metrics.jsonl``.
+        data: batches (see :class:`DataStream`), on the CPU; the trainer moves them to the device.
+        batch_transform: applied to every batch on the device before ``training_step`` (GPU augmentation).
+        logger: a :class:`RunLogger` (default: CSV/JSONL only, no wandb).
+        on_log: ``on_log(step, metrics) -> dict | None`` on the main rank at every log step; returned
+            scalars are logged too (e.g. a validation loss).
+    """
+
+    def __init__(
+        self,
+        module: TrainModule,
+        cfg: TrainerConfig,
+        run_dir: str | os.PathLike,
+        data: Iterable[Any] | Callable[..., Iterator[Any]],
+        *,
+        batch_transform: Callable[[Any], Any] | None = None,
+        logger: RunLogger | None = None,
+        on_log: Callable[[int, dict[str, float]], dict[str, float] | None] | None = None,
+    ):
+        if not isinstance(module, TrainModule):
+            raise ConfigError(f"Trainer needs a TrainModule, got {type(module).__name__}")
+        self.module = module
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.ckpt_path = self.run_dir / "checkpoints" / "last.pt"
+        self.data = data
+        self.batch_transform = batch_transform
+        self.logger = logger or RunLogger(self.run_dir, config={"trainer": cfg.to_dict()})
+        self.on_log = on_log
+        self.step = 0
+        self.data_position = 0
+        self.device = torch.device("cpu")
+        self.optimizer: torch.optim.Optimizer | None = None
+        self._stop_signal: str | None = None
+        self._last_good_step: int | None = None
+        self.last_metrics: dict[str, float] = {}
+
+    # ----------------------------------------------------------------- setup
+    def _setup(self) -> None:
+        cfg = self.cfg
+        self.device = resolve_device(cfg.device)
+        dist.init_distributed(self.device)
+        seed_everything(cfg.seed + dist.rank())
+        module = self.module.to(self.device)
+        if dist.world_size() > 1 and self.device.type == "cuda" and cfg.sync_batchnorm:
+            module = nn.SyncBatchNorm.convert_sync_batchnorm(module)
+            self.module = module
+        groups = module.param_groups(cfg.weight_decay)
+        for g in groups:
+            wd = float(g.get("weight_decay", cfg.weight_decay))
+            g["weight_decay"] = wd
+            g.setdefault("lr_scale", 1.0)
+            # the schedule scales each group's decay relative to the configured one (0 stays 0)
+            g["wd_scale"] = wd / cfg.weight_decay if cfg.weight_decay > 0 else 0.0
+        self.optimizer = build_optimizer(
+            cfg.optimizer,
+            groups,
+            lr=cfg.lr,
+            betas=cfg.betas,
+            momentum=cfg.momentum,
+            fused=self.device.type == "cuda" and cfg.optimizer in ("adam", "adamw"),
+        )
+        if cfg.resume and self.ckpt_path.exists():
+            self._load_checkpoint()
+        self.logger.resume_from(self.step)
+        caller: nn.Module = _StepCaller(module)
+        if dist.world_size() > 1:
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            caller = nn.parallel.DistributedDataParallel(
+                caller, device_ids=ids, find_unused_parameters=cfg.find_unused_parameters
+            )
+        if cfg.compile:
+            caller = torch.compile(caller)
+        self._caller = caller
+
+    def _set_schedules(self, step: int) -> tuple[float, float]:
+        cfg = self.cfg
+        lr = lr_at(
+            step,
+            base_lr=cfg.lr,
+            max_steps=cfg.max_steps,
+            warmup_steps=cfg.warmup_steps,
+            schedule=cfg.schedule,
+            min_lr=cfg.min_lr,
+        )
+        wd = cosine_value(step, start=cfg.weight_decay, end=cfg.weight_decay_end, max_steps=cfg.max_steps)
+        for g in self.optimizer.param_groups:
+            g["lr"] = lr * g["lr_scale"]
+            g["weight_decay"] = wd * g["wd_scale"]
+        return lr, wd
+
+    # ----------------------------------------------------------- checkpoints
+    def save_checkpoint(self) -> Path:
+        """Write the whole run state to ``checkpoints/last.pt`` atomically (temp file + ``os.replace``)."""
+        rngs = dist.all_gather_object(rng_state())
+        if dist.is_main():
+            state = {
+                "format": CHECKPOINT_FORMAT,
+                "module": unwrap(self.module).state_dict(),
+                "optimizer": self.optimizer.state_dict(),
+                "step": self.step,
+                "data_position": self.data_position,
+                "world_size": dist.world_size(),
+                "rng": rngs,
+                "config": self.cfg.to_dict(),
+            }
+            self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.ckpt_path.with_name(f"{self.ckpt_path.name}.tmp-{os.getpid()}")
+            torch.save(state, tmp)
+            os.replace(tmp, self.ckpt_path)
+        dist.barrier()
+        self._last_good_step = self.step
+        return self.ckpt_path
+
+    def _load_checkpoint(self) -> None:
+        from r900ssl.encoders.checkpoint import safe_torch_load
+
+        state = safe_torch_load(self.ckpt_path)
+        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+            raise DataError(
+                f"{self.ckpt_path} is not an r900ssl run checkpoint (format {CHECKPOINT_FORMAT!r})"
+            )
+        try:
+            unwrap(self.module).load_state_dict(state["module"])
+        except RuntimeError as err:
+            first = str(err).strip().splitlines()[0]
+            raise DataError(
+                f"{self.ckpt_path} does not match this model ({first}); use a new run_dir"
+            ) from None
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.step = int(state["step"])
+        self.data_position = int(state["data_position"])
+        self._last_good_step = self.step
+        rngs = state["rng"]
+        if len(rngs) == dist.world_size():
+            set_rng_state(rngs[dist.rank()])
+        else:  # another number of processes: fresh but still deterministic streams
+            seed_everything(self.cfg.seed + dist.rank() + 1_000_003 * self.step)
+
+    # ----------------------------------------------------------------- signals
+    @contextlib.contextmanager
+    def _preemption_handlers(self):
+        installed = {}
+
+        def handler(signum, frame):
+            self._stop_signal = signal.Signals(signum).name
+
+        if _in_main_thread():
+            for name in PREEMPT_SIGNALS:
+                sig = getattr(signal, name, None)
+                if sig is not None:
+                    installed[sig] = signal.signal(sig, handler)
+        try:
+            yield
+        finally:
+            for sig, previous in installed.items():
+                signal.signal(sig, previous)
+
+    def _stop_requested(self) -> bool:
+        flag = self._stop_signal is not None
+        if dist.world_size() > 1:  # one rank's signal stops all ranks at the same step
+            t = torch.tensor(
+                [1.0 if flag else 0.0],
+                device=self.device if dist.is_dist() and torch.distributed.get_backend() == "nccl" else "cpu",
+            )
+            torch.distributed.all_reduce(t)
+            flag = bool(t.item() > 0)
+            if flag and self._stop_signal is None:
+                self._stop_signal = "a signal on another rank"
+        return flag
+
+    # -------------------------------------------------------------------- loop
+    def fit(self) -> dict[str, Any]:
+        """Train to ``max_steps`` (or resume and finish); returns the last logged metrics plus ``step``.
+
+        Raises:
+            TrainingDiverged: the loss became NaN/inf (the last good checkpoint is kept).
+            TrainingPreempted: SIGTERM/SIGUSR1 arrived; the state was saved at the end of that step.
+        """
+        self._setup()
+        cfg = self.cfg
+        stream = DataStream(self.data, self.data_position)
+        window: dict[str, list[torch.Tensor]] = {}
+        samples = 0
+        data_time = 0.0
+        t_window = time.perf_counter()
+        autocast = torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16")
+        bar = _progress(cfg, self.step)
+        self.logger.start_wandb()
+        module = self.module
+        module.train()
+        try:
+            with self._preemption_handlers():
+                while self.step < cfg.max_steps:
+                    step = self.step
+                    t0 = time.perf_counter()
+                    batch = next(stream)
+                    data_time += time.perf_counter() - t0
+                    batch = to_device(batch, self.device)
+                    if self.batch_transform is not None:
+                        with torch.no_grad():
+                            batch = self.batch_transform(batch)
+                    samples += batch_size_of(batch)
+                    lr, wd = self._set_schedules(step)
+                    with autocast:
+                        out = self._caller(batch, step)
+                    if not isinstance(out, Mapping) or "loss" not in out:
+                        raise ConfigError(
+                            f"{type(module).__name__}.training_step must return a dict with 'loss'"
+                        )
+                    loss = out["loss"]
+                    loss.backward()
+                    module.on_after_backward(step)
+                    if cfg.grad_clip:
+                        norm = torch.nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip)
+                        window.setdefault("grad_norm", []).append(norm.detach())
+                    self.optimizer.step()
+                    self.optimizer.zero_grad(set_to_none=True)
+                    module.on_step_end(step, cfg.max_steps)
+                    for key, value in out.items():
+                        if torch.is_tensor(value) and value.numel() == 1:
+                            window.setdefault(key, []).append(value.detach().float().reshape(()))
+                    self.step = step + 1
+                    self.data_position = stream.position
+                    if bar is not None:
+                        bar.update(1)
+                    stop = self._stop_requested()
+                    log_now = self.step % cfg.log_every == 0 or self.step == cfg.max_steps or stop
+                    ckpt_now = self.step % cfg.ckpt_every == 0 or self.step == cfg.max_steps or stop
+                    if log_now or ckpt_now:
+                        self._check_finite(window["loss"], first_step=self.step - len(window["loss"]))
+                    if log_now:
+                        elapsed = max(time.perf_counter() - t_window, 1e-9)
+                        metrics = {k: torch.stack(v).mean().item() for k, v in window.items()}
+                        metrics.update(
+                            lr=lr,
+                            weight_decay=wd,
+                            images_per_s=samples * dist.world_size() / elapsed,
+                            data_wait=min(1.0, data_time / elapsed),
+                        )
+                        if self.on_log is not None and dist.is_main():
+                            metrics.update(self.on_log(self.step, dict(metrics)) or {})
+                        self.logger.log(self.step, metrics)
+                        self.last_metrics = metrics
+                        if bar is not None:
+                            bar.set_postfix(loss=f"{metrics['loss']:.4g}", lr=f"{lr:.2e}")
+                        window, samples, data_time, t_window = {}, 0, 0.0, time.perf_counter()
+                    if ckpt_now:
+                        self.save_checkpoint()
+                    if stop:
+                        raise TrainingPreempted(
+                            f"stopped by {self._stop_signal} after step {self.step}; run state saved to "
+                            f"{self.ckpt_path}; rerun the same command to resume (exit code {PREEMPTED_EXIT_CODE})",
+                            self.step,
+                            self.ckpt_path,
+                        )
+        finally:
+            if bar is not None:
+                bar.close()
+            self.logger.close()
+        return {**self.last_metrics, "step": self.step, "checkpoint": str(self.ckpt_path)}
+
+    def _check_finite(self, losses: list[torch.Tensor], first_step: int) -> None:
+        values = torch.stack(losses)
+        finite = torch.isfinite(values)
+        if bool(finite.all()):
+            return
+        bad = int((~finite).nonzero()[0, 0])
+        kept = (
+            f"last good checkpoint: {self.ckpt_path} (step {self._last_good_step})"
+            if self._last_good_step is not None and self.ckpt_path.exists()
+            else "no checkpoint was written yet"
+        )
+        raise TrainingDiverged(
+            f"training diverged: loss is {values[bad].item()} at step {first_step + bad}; {kept}; "
+            "lower trainer.lr, set trainer.grad_clip or use precision=fp32"
+        )
+
+
+def _in_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _progress(cfg: TrainerConfig, start: int):
+    if not cfg.progress or not dist.is_main():
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=cfg.max_steps, initial=start, desc="train", dynamic_ncols=True, disable=None)
+
+
+__all__ = [
+    "PREEMPTED_EXIT_CODE",
+    "DataStream",
+    "TrainModule",
+    "Trainer",
+    "TrainerConfig",
+    "TrainingDiverged",
+    "TrainingPreempted",
+]
