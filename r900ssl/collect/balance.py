@@ -44,7 +44,9 @@ def _positions(p, name: str) -> np.ndarray:
     if arr.ndim == 1 and arr.size == 0:
         arr = arr.reshape(0, 2)
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):
-        raise DataError(f"{name} must be an (n, 2) or (n, 3) array of start positions; found shape {arr.shape}")
+        raise DataError(
+            f"{name} must be an (n, 2) or (n, 3) array of start positions; found shape {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise DataError(f"{name} contains non-finite start positions")
     return arr
@@ -92,7 +94,7 @@ def select_eq1(candidates, reference, k: int) -> np.ndarray:
 
 
 def select_even(candidates, reference, k: int) -> np.ndarray:
-    """"Enforced even distribution" selection ({1,2}E): greedy max-sum dispersion.
+    """The "enforced even distribution" selection ({1,2}E): greedy max-sum dispersion.
 
     Step t adds the candidate maximising ``sum_{r in reference} ||c - r||_1 + sum_{s in chosen} ||c - s||_1``,
     i.e. Eq. 1's score plus the distances to the candidates picked so far, so the selection spreads

@@ -1,0 +1,117 @@
+"""Data-collection actors of the bootstrapping stages (paper Sec. IV-A/IV-B).
+
+- ``random_grasp`` (S1): :class:`r900ssl.sim.actors.RandomGraspActor`, a blind pick at a random (x, y).
+- ``policy`` (S2, S3, S5, S6): the stage's BC-GMM policy pi_i drives the arm (:class:`PolicyActor`).
+- ``policy_then_random_drop`` (S4): the best S3 policy grasps (subtask i), then a random drop-off
+  (x, y, z) releases the cube (subtask ii): :class:`r900ssl.sim.actors.RandomStackActor` with a
+  :class:`PolicyGrasper` in place of its scripted grasp.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterator
+
+import numpy as np
+
+from r900ssl.errors import unknown_choice
+from r900ssl.sim import spec
+
+COLLECTORS = ("random_grasp", "policy", "policy_then_random_drop")
+
+
+class PolicyActor:
+    """A trained policy as an actor: asks for an action chunk, executes it, asks again.
+
+    ``n_obs_steps > 1`` policies get a history of the last observations (the first one repeated at
+    the start, as in training's edge padding)."""
+
+    def __init__(self, policy, seed: int = 0):
+        self.policy = policy
+        self.seed = int(seed)
+        self.done = False
+        self._queue: deque = deque()
+        self._history: deque = deque(maxlen=int(getattr(policy, "n_obs_steps", 1)))
+
+    def reset(self, env=None, seed: int | None = None) -> None:
+        self.done = False
+        self._queue.clear()
+        self._history.clear()
+        self.policy.reset(seed=self.seed if seed is None else int(seed))
+
+    def act(self, obs, info=None) -> np.ndarray:
+        self._history.append(obs)
+        while len(self._history) < self._history.maxlen:
+            self._history.appendleft(self._history[0])
+        if not self._queue:
+            stacked = {
+                "top_rgb": np.stack([np.asarray(o["top_rgb"]) for o in self._history]),
+                "proprio": np.stack([np.asarray(o["proprio"], np.float32) for o in self._history]),
+            }
+            chunk = np.asarray(self.policy.predict_action(stacked), np.float32).reshape(-1, spec.ACTION_DIM)
+            self._queue.extend(chunk)
+        return np.clip(self._queue.popleft(), spec.ACTION_LOW, spec.ACTION_HIGH).astype(np.float32)
+
+
+class PolicyGrasper:
+    """Subtask i by a policy inside :class:`RandomStackActor`: runs the policy until it has closed the
+    gripper and lifted (``lift_z``) for ``hold_steps`` steps or ``max_steps`` are used; the grasp
+    counts as held when the fingers stopped on something (opening above ``empty_opening``)."""
+
+    def __init__(
+        self,
+        policy_actor: PolicyActor,
+        owner,
+        max_steps: int = 60,
+        hold_steps: int = 2,
+        lift_z: float = spec.GRASP_Z + 0.01,
+        empty_opening: float = 0.05,
+    ):
+        self.policy_actor, self.owner = policy_actor, owner
+        self.max_steps, self.hold_steps = int(max_steps), int(hold_steps)
+        self.lift_z, self.empty_opening = float(lift_z), float(empty_opening)
+        self.env = self._cmd = self.speeds = None  # set by RandomStackActor before _pick
+
+    def _pick(self, cube: str, neighbour: str | None) -> Iterator[np.ndarray]:
+        held_for = 0
+        for _ in range(self.max_steps):
+            obs = self.owner.last_obs
+            a = self.policy_actor.act(obs)
+            self._cmd = a.astype(float)
+            yield a
+            prop = np.asarray(self.owner.last_obs["proprio"])
+            closed_and_lifted = a[4] < 0.5 and prop[2] >= self.lift_z
+            held_for = held_for + 1 if closed_and_lifted else 0
+            if held_for >= self.hold_steps:
+                break
+        return bool(np.asarray(self.owner.last_obs["proprio"])[4] > self.empty_opening)
+
+
+def build_actor(
+    collector: str, seed: int, policy=None, drop_region: str = "near_red", drop_radius: float = 0.02
+):
+    """The actor for a stage's ``collector``; ``seed`` fixes its random choices (episode k: base + k)."""
+    from r900ssl.sim.actors import RandomGraspActor, RandomStackActor
+
+    rng = np.random.default_rng(seed)
+    if collector == "random_grasp":
+        return RandomGraspActor(rng=rng)
+    if collector == "policy":
+        return PolicyActor(policy, seed=seed)
+    if collector == "policy_then_random_drop":
+
+        class _Composite(RandomStackActor):
+            last_obs = None
+
+            def act(self, obs=None, info=None):
+                self.last_obs = obs
+                return super().act(obs, info)
+
+            def reset(self, env) -> None:
+                self.grasper.policy_actor.reset(env)
+                super().reset(env)
+
+        actor = _Composite(rng=rng, region=drop_region, radius=drop_radius)
+        actor.grasper = PolicyGrasper(PolicyActor(policy, seed=seed), actor)
+        return actor
+    raise unknown_choice("collector", collector, COLLECTORS)
