@@ -13,7 +13,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from r900ssl.report.tables import Compute, Table
+from r900ssl.report.tables import Compute, Table, usd
 
 
 @dataclass
@@ -62,7 +62,8 @@ def compute_markdown(compute: list[Compute]) -> str:
         unit = "GPU-h" if c.device_kind == "gpu" else "CPU-core-h"
         lines.append(f"| {c.step} | {c.hours:.4f} {unit} | {c.text().split(' (')[0]} |")
     total = sum(c.usd for c in compute)
-    lines.append(f"| **total** | | **${total:,.2f}** |")
+    hours = sum(c.hours for c in compute)
+    lines.append(f"| **total** | {hours:.4f} device-h | **{usd(total)}** |")
     return "\n".join(lines) + "\n"
 
 

@@ -48,7 +48,7 @@ class Compute:
 
     def text(self) -> str:
         unit = "GPU-h" if self.device_kind == "gpu" else "CPU-core-h"
-        return f"{_usd(self.usd)} ({self.hours:.3g} {unit})"
+        return f"{usd(self.usd)} ({self.hours:.3g} {unit})"
 
 
 @dataclass
@@ -98,7 +98,7 @@ class Table:
         return sum(c.measured != NOT_RUN for _, cells in self.rows for c in cells)
 
 
-def _usd(x: float) -> str:
+def usd(x: float) -> str:
     return f"${x:,.2f}" if x >= 0.01 or x == 0 else f"${x:.2g}"
 
 
@@ -152,9 +152,16 @@ def _stand_in_notes(cells_results: list[PolicyResult | None]) -> list[str]:
     ]
 
 
+PE_NOTE = (
+    "PE here: mean |predicted - true action| over held-out demonstration steps and the 5 action "
+    "dimensions, in env units (m for x, y, z; rad for yaw; 0..1 for the gripper). The paper does not "
+    "state its units."
+)
+
+
 def _task_notes(picked: list[PolicyResult | None]) -> list[str]:
     tasks = sorted({r.task for r in picked if r})
-    notes = []
+    notes = [PE_NOTE] if any(r is not None and r.pe is not None for r in picked) else []
     if "stack_two_layer" in tasks:
         notes.append(
             "Measured on two-layer stacking (grasp green, stack on red): S_grasping = green grasped, "

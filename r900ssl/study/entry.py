@@ -43,10 +43,15 @@ def run_module(
     env: dict[str, str] | None = None,
     echo: bool = True,
     step: str = "",
+    nproc: int = 1,
 ) -> None:
-    """Run ``python -m <module> <overrides...>``; raise :class:`StepFailed` quoting its error on failure."""
+    """Run ``python -m <module> <overrides...>``; raise :class:`StepFailed` quoting its error on failure.
+
+    ``nproc > 1`` starts it under ``torchrun --nproc_per_node=nproc`` (DDP on one node).
+    """
     log_path.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [python_exe(python), "-m", module, *[str(o) for o in overrides]]
+    launch = ["-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}"] if nproc > 1 else []
+    cmd = [python_exe(python), *launch, "-m", module, *[str(o) for o in overrides]]
     child_env = {**os.environ, **(env or {})}
     child_env.setdefault("OMP_NUM_THREADS", "1")
     tail = bytearray()

@@ -27,10 +27,12 @@ def _log(ctx: StepContext, module: str) -> Path:
     return ctx.out / "logs" / f"{module.rsplit('.', 1)[-1]}.log"
 
 
-def _run(ctx: StepContext, rt, module: str, overrides: list[str]) -> None:
+def _run(ctx: StepContext, rt, module: str, overrides: list[str], nproc: int = 1) -> None:
     # Hydra's own output of the child goes inside the step folder, never into ./outputs.
-    overrides = [*overrides, f"hydra.run.dir={ctx.out / 'hydra' / module.rsplit('.', 1)[-1]}"]
-    run_module(module, overrides, _log(ctx, module), python=rt.python, echo=rt.echo, step=ctx.name)
+    overrides = [*overrides, f"hydra.run.dir={_q(ctx.out / 'hydra' / module.rsplit('.', 1)[-1])}"]
+    run_module(
+        module, overrides, _log(ctx, module), python=rt.python, echo=rt.echo, step=ctx.name, nproc=nproc
+    )
 
 
 def _write_json(path: Path, data: Any) -> None:
@@ -103,6 +105,23 @@ def frames(ctx: StepContext, rt) -> dict:
     return {"shard_dir": "shards", "num_frames": _count_frames(shard_dir), "origin": origin}
 
 
+def select_shards(shard_dir: Path, max_frames: int | None) -> str:
+    """The shard directory, or, with ``max_frames``, a brace list of the first shards holding that many
+    frames (paper Tab. V pre-trains each architecture on a different amount of the same video)."""
+    if not max_frames:
+        return str(shard_dir)
+    index = json.loads((shard_dir / "index.json").read_text())
+    chosen, total = [], 0
+    for shard in index["shards"]:
+        if total >= max_frames:
+            break
+        chosen.append(str(shard_dir / shard["name"]))
+        total += int(shard["frames"])
+    if total < max_frames:
+        raise DataError(f"max_frames={max_frames} but the shards in {shard_dir} hold only {total} frames")
+    return "[" + ",".join(chosen) + "]"
+
+
 def resolve_shard_dir(ctx: StepContext) -> Path:
     rec = ctx.result("frames")
     path = Path(rec["shard_dir"])
@@ -113,7 +132,7 @@ def resolve_shard_dir(ctx: StepContext) -> Path:
 def pretrain(ctx: StepContext, rt) -> dict:
     """Pre-train one encoder with ``python -m r900ssl.pretrain`` on the study's frames, export it."""
     e = ctx.config
-    shards = resolve_shard_dir(ctx)
+    shards = select_shards(resolve_shard_dir(ctx), e.get("max_frames"))
     overrides = [
         f"+experiment={e['experiment']}", f"trainer={e['pretrain']['trainer']}", f"encoder={e['arch']}",
         f"data.shards={_q(shards)}", f"run_dir={_q(ctx.out / 'train')}", f"export={_q(ctx.out / 'encoder.pt')}",
@@ -122,7 +141,8 @@ def pretrain(ctx: StepContext, rt) -> dict:
     if e.get("steps"):
         overrides.append(f"trainer.max_steps={e['steps']}")
     overrides += [*e["pretrain"].get("overrides", []), *e.get("overrides", [])]
-    _run(ctx, rt, "r900ssl.pretrain", overrides)
+    nproc = rt.devices if rt.device_kind == "gpu" else 1
+    _run(ctx, rt, "r900ssl.pretrain", overrides, nproc=nproc)
     return _encoder_result(ctx, metrics="train/metrics.csv")
 
 
