@@ -175,7 +175,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
         add(f"policy_{name}", steps.train_policy, deps=deps, config=pcfg, outputs=("policy.pt",), heavy=True)
         add(f"eval_{name}", steps.evaluate, deps=(f"policy_{name}", "demos"),
             config={**common, "eval": c["eval"], "workers": c["workers"], "policy": head},
-            outputs=("eval.json",))  # fmt: skip
+            outputs=("results.json",))  # fmt: skip
         report_inputs[name] = {
             "policy": head,
             "encoder": enc["arch"],

@@ -225,22 +225,43 @@ def evaluate(ctx: StepContext, rt) -> dict:
         *c["eval"].get("overrides", []),
     ]  # fmt: skip
     _run(ctx, rt, "r900ssl.evaluate", overrides)
-    raw = json.loads((ctx.out / "eval.json").read_text())
-    return summarise_eval(raw)
+    raw = json.loads((ctx.out / "results.json").read_text())
+    out = summarise_eval(raw)
+    if (ctx.out / "success_map.png").exists():
+        out["success_map"] = "success_map.png"
+    return out
+
+
+# r900ssl.evaluate's metric names per task -> the paper's rows (S_one does not exist in two-layer stacking).
+METRIC_ROWS = {
+    "grasp": "s_grasping",
+    "stack": "s_two",
+    "S_grasping": "s_grasping",
+    "S_one": "s_one",
+    "S_two": "s_two",
+}
 
 
 def summarise_eval(raw: dict) -> dict:
-    """PE and success counts from ``r900ssl.evaluate``'s ``eval.json``, in the report's vocabulary."""
+    """PE and success counts from ``r900ssl.evaluate``'s ``results.json``, in the report's row names."""
     pe = raw.get("pe")
-    if isinstance(pe, dict):
-        pe = pe.get("pe")
-    success = {}
-    for metric, value in (raw.get("success") or {}).items():
-        if isinstance(value, dict):
-            success[metric] = [int(value["successes"]), int(value["trials"])]
-        else:
-            success[metric] = [int(value[0]), int(value[1])]
-    return {"pe": pe, "success": success, "rollouts": raw.get("rollouts", [])}
+    pe_value = pe.get("pe") if isinstance(pe, dict) else pe
+    success, rollouts = {}, []
+    succ = raw.get("success") or {}
+    for metric, rate in (succ.get("metrics") or {}).items():
+        if rate is not None and metric in METRIC_ROWS:
+            success[METRIC_ROWS[metric]] = [int(rate["successes"]), int(rate["trials"])]
+    for r in succ.get("rollouts") or []:
+        row = {"green_start": r.get("green_start"), "red_start": r.get("red_start")}
+        row.update({METRIC_ROWS[m]: bool(r[m]) for m in METRIC_ROWS if m in r})
+        rollouts.append(row)
+    return {
+        "pe": pe_value,
+        "pe_normalized": pe.get("pe_normalized") if isinstance(pe, dict) else None,
+        "success": success,
+        "rollouts": rollouts,
+        "crashed": int(succ.get("n_crashed", 0)),
+    }
 
 
 def saliency(ctx: StepContext, rt) -> dict:
@@ -329,7 +350,15 @@ def report(ctx: StepContext, rt) -> dict:
             curves_pol[name] = ctx.input(p["policy_step"]) / pol_rec["metrics_csv"]
         rollouts = ev.get("rollouts") or []
         metrics = [m for m in ("s_grasping", "s_one", "s_two") if m in ev.get("success", {})]
-        if rollouts and metrics:
+        if ev.get("success_map"):  # r900ssl.evaluate's own map: one panel per metric
+            figures.append(
+                Figure(
+                    f"Success map: {name}",
+                    ctx.input(p["eval_step"]) / ev["success_map"],
+                    "Cube start positions of every rollout; green = success, red = failure.",
+                )
+            )
+        elif rollouts and metrics:
             png = success_map(
                 rollouts,
                 fig_dir / f"success_map_{name}.png",
