@@ -14,4 +14,3 @@ warmup_teacher_temp_steps: 0    # linear warm-up length in steps (--warmup_teach
 center_momentum: 0.9            # EMA momentum of the teacher-output centre
 momentum_teacher: 0.996         # base teacher EMA momentum, raised to 1 by a per-step cosine (--momentum_teacher)
 freeze_last_layer_steps: 1251   # steps without last-layer updates (--freeze_last_layer 1 epoch = 1.28M/1024 steps)
-sync_batchnorm: true            # multi-GPU: SyncBatchNorm for ResNet encoders, as DINO (CUDA process group only)

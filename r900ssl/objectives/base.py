@@ -15,42 +15,10 @@ from typing import Any
 import torch
 from torch import nn
 
+from r900ssl.engine.trainer import TrainModule, unwrap
 from r900ssl.errors import ConfigError, DataError
 
-try:
-    from r900ssl.engine.trainer import TrainModule
-except ImportError:  # the trainer lands later; the hooks below keep its method names
-
-    class TrainModule(nn.Module):  # type: ignore[no-redef]
-        def training_step(self, batch: dict, step: int) -> dict[str, torch.Tensor]:
-            raise NotImplementedError
-
-        def param_groups(self, weight_decay: float) -> list[dict]:
-            decay, no_decay = [], []
-            for name, p in self.named_parameters():
-                if p.requires_grad:
-                    (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
-            return [
-                {"params": decay, "weight_decay": weight_decay},
-                {"params": no_decay, "weight_decay": 0.0},
-            ]
-
-        def on_after_backward(self, step: int) -> None:
-            pass
-
-        def on_step_end(self, step: int, max_steps: int) -> None:
-            pass
-
-
-def unwrap(module: nn.Module) -> nn.Module:
-    """The module inside a DistributedDataParallel / DataParallel / compiled wrapper (or itself)."""
-    while True:
-        if isinstance(module, (nn.parallel.DistributedDataParallel, nn.DataParallel)):
-            module = module.module
-        elif hasattr(module, "_orig_mod"):  # torch.compile's OptimizedModule
-            module = module._orig_mod
-        else:
-            return module
+__all__ = ["Objective", "frozen_copy", "paired_parameters", "unwrap"]
 
 
 def frozen_copy(module: nn.Module) -> nn.Module:

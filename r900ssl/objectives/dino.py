@@ -17,7 +17,6 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from r900ssl.engine import dist
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters, unwrap
@@ -94,7 +93,6 @@ class DINO(Objective):
         center_momentum: float = 0.9,
         momentum_teacher: float = 0.996,
         freeze_last_layer_steps: int = 1251,
-        sync_batchnorm: bool = True,
     ):
         super().__init__(encoder)
         for key, value in (
@@ -127,9 +125,6 @@ class DINO(Objective):
             use_bn=use_bn_in_head,
             norm_last_layer=norm_last_layer,
         )
-        if sync_batchnorm and dist.world_size() > 1 and torch.cuda.is_available():
-            self.encoder = nn.SyncBatchNorm.convert_sync_batchnorm(self.encoder)
-            self.head = nn.SyncBatchNorm.convert_sync_batchnorm(self.head)
         self.teacher_encoder = frozen_copy(self.encoder)
         self.teacher_head = frozen_copy(self.head)
         self.register_buffer("center", torch.zeros(1, out_dim))

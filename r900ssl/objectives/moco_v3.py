@@ -28,7 +28,6 @@ import math
 import torch
 from torch import nn
 
-from r900ssl.engine import dist
 from r900ssl.errors import ConfigError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
@@ -71,9 +70,9 @@ def fix_sincos_pos_embed(backbone: nn.Module) -> None:
 class MoCoV3(Objective):
     """MoCo v3 on a ViT or ResNet encoder; ``None`` options take the encoder family's paper default.
 
-    Under DDP each rank's keys are gathered (no gradient) so the negatives are the global batch.
-    With ``sync_batchnorm`` (MoCo v3 uses SyncBN in its MLPs) the BatchNorms are converted when a CUDA
-    process group is initialised at construction time; build the objective after ``init_process_group``.
+    Under DDP each rank's keys are gathered (no gradient) so the negatives are the global batch; the
+    trainer converts BatchNorm to SyncBatchNorm on multi-GPU runs (``trainer.sync_batchnorm``), as
+    MoCo v3 does for its MLPs and ResNets.
     """
 
     name = "moco_v3"
@@ -93,7 +92,6 @@ class MoCoV3(Objective):
         predictor_last_bn: bool | None = None,
         freeze_patch_embed: bool = True,
         fixed_pos_embed: bool = True,
-        sync_batchnorm: bool = True,
     ):
         super().__init__(encoder)
         defaults = _VIT_DEFAULTS if self.is_vit else _RESNET_DEFAULTS
@@ -114,10 +112,6 @@ class MoCoV3(Objective):
                 fix_sincos_pos_embed(encoder.backbone)
         self.projector = moco_mlp(n_proj, encoder.feature_dim, hidden_dim, out_dim)
         self.predictor = moco_mlp(predictor_layers, out_dim, hidden_dim, out_dim, last_bn=last_bn)
-        if sync_batchnorm and dist.world_size() > 1 and torch.cuda.is_available():
-            self.encoder = nn.SyncBatchNorm.convert_sync_batchnorm(self.encoder)
-            self.projector = nn.SyncBatchNorm.convert_sync_batchnorm(self.projector)
-            self.predictor = nn.SyncBatchNorm.convert_sync_batchnorm(self.predictor)
         self.momentum_encoder = frozen_copy(self.encoder)
         self.momentum_projector = frozen_copy(self.projector)
 

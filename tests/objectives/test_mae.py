@@ -15,7 +15,7 @@ def _mae(**kw):
 def test_shapes_and_masking():
     mae = _mae()
     x = images(3)
-    tokens, mask, ids_restore = mae.encode_visible(x, torch.Generator().manual_seed(0))
+    tokens, mask, _ = mae.encode_visible(x, torch.Generator().manual_seed(0))
     assert tokens.shape == (3, 1 + 4, 192)  # class token + 25 % of 16 patches
     assert mask.shape == (3, 16) and mask.sum(1).tolist() == [12.0] * 3
     pred, mask = mae.reconstruct(x)

@@ -1,0 +1,56 @@
+"""The registry, option checking, and the configs: every config default is the code's default, commented."""
+
+import inspect
+from pathlib import Path
+
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from objtools import tiny_encoder
+
+from r900ssl.cli import CONFIG_DIR
+from r900ssl.errors import ConfigError
+from r900ssl.objectives import OBJECTIVES, build_objective, load_all
+
+NAMES = ["dino", "mae", "moco_v3"]
+CONFIGS = Path(CONFIG_DIR) / "objective"
+
+
+def test_registry_lists_the_three_objectives():
+    assert load_all().names() == NAMES
+    with pytest.raises(ConfigError, match="unknown objective 'simclr'; choices: dino, mae, moco_v3"):
+        build_objective("simclr", tiny_encoder("vit_tiny"))
+
+
+def test_unknown_option_fails_with_the_options():
+    with pytest.raises(
+        ConfigError, match="unknown option 'tau' for objective 'moco_v3'; options: temperature, "
+    ):
+        build_objective("moco_v3", tiny_encoder("vit_tiny"), tau=0.2)
+    with pytest.raises(ConfigError, match="needs an r900ssl.encoders.Encoder, got Linear"):
+        import torch
+
+        build_objective("moco_v3", torch.nn.Linear(2, 2))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_config_is_the_code_default_and_every_key_is_commented(name):
+    text = (CONFIGS / f"{name}.yaml").read_text()
+    cfg = yaml.safe_load(text)
+    assert cfg.pop("name") == name
+    params = inspect.signature(OBJECTIVES.get(name)).parameters
+    options = {k: p.default for k, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    assert cfg == options
+    for line in text.splitlines():
+        if line and not line.startswith("#"):
+            assert "#" in line, f"{name}.yaml: uncommented key: {line}"
+    assert OBJECTIVES.get(name).views == name
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_smoke_configs_compose_and_build(name):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
+        cfg = compose(config_name=f"objective/{name}_smoke").objective
+    assert cfg.name == name
+    objective = build_objective(cfg.name, tiny_encoder("vit_tiny"), **cfg)
+    assert objective.views == name
