@@ -37,6 +37,10 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return out
 
 
+def _upscale(img: np.ndarray, scale: int) -> np.ndarray:
+    return cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+
+
 def grid(
     frames: Sequence[np.ndarray],
     maps: Sequence[np.ndarray],
@@ -49,10 +53,9 @@ def grid(
     cols = []
     for frame, sal, mask, label in zip(frames, maps, masks, labels):
         scale = max(1, int(np.ceil(min_side / frame.shape[0])))
-        up = lambda a: cv2.resize(a, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
-        rows = [_label(up(frame), label), up(overlay(frame, sal, alpha))]
+        rows = [_label(_upscale(frame, scale), label), _upscale(overlay(frame, sal, alpha), scale)]
         if mask is not None:
-            rows.append(up(mask_image(frame, mask)))
+            rows.append(_upscale(mask_image(frame, mask), scale))
         cols.append(rows)
     depth = max(len(c) for c in cols)
     side = cols[0][0].shape[0]

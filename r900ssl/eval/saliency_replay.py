@@ -51,7 +51,7 @@ def replay_masks(
     tries = _attempts(attrs)
     if not tries:
         return Replay({}, float("nan"), "episode has no seed or start positions to replay")
-    wanted = sorted(set(int(s) for s in steps))
+    wanted = sorted({int(s) for s in steps})
     kwargs: dict[str, Any] = {
         "image_size": int(frames.shape[1]),
         "cameras": (camera,),
