@@ -115,6 +115,13 @@ class MoCoV3(Objective):
         self.momentum_encoder = frozen_copy(self.encoder)
         self.momentum_projector = frozen_copy(self.projector)
 
+    def param_groups(self, weight_decay: float) -> list[dict]:
+        """ViT: weight decay on every trainable parameter, as MoCo v3's AdamW over ``model.parameters()``;
+        ResNet: the default (no decay and no LARS adaptation for biases and BN, as MoCo v3's LARS)."""
+        if not self.is_vit:
+            return super().param_groups(weight_decay)
+        return [{"params": [p for p in self.parameters() if p.requires_grad], "weight_decay": weight_decay}]
+
     def queries(self, images: torch.Tensor) -> torch.Tensor:
         return self.predictor(self.projector(self.encoder(images)))
 

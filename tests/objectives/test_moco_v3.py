@@ -36,7 +36,7 @@ def test_loss_is_the_symmetric_infonce():
     expected = infonce_loss(moco.queries(x1), moco.keys(x2), 0.2) + infonce_loss(
         moco.queries(x2), moco.keys(x1), 0.2
     )
-    assert float(out["loss"]) == pytest.approx(float(expected), rel=1e-5)
+    assert out["loss"].item() == pytest.approx(expected.item(), rel=1e-5)
 
 
 def test_gradients_reach_only_the_online_networks():
@@ -100,3 +100,15 @@ def test_wrong_number_of_views():
         _moco().training_step({"views": [images()]}, 0)
     with pytest.raises(DataError, match=r"view 1 must be a float \(B, 3, H, W\) tensor, got \(4, 32, 32\)"):
         _moco().training_step({"views": [images(), images()[:, 0]]}, 0)
+
+
+def test_param_groups_follow_moco_v3_optimisers():
+    vit, res = _moco("vit_tiny"), _moco("resnet_tiny")
+    trainable = lambda m: {id(p) for p in m.parameters() if p.requires_grad}
+    (group,) = vit.param_groups(0.1)  # AdamW on all parameters, biases and norms included
+    assert group["weight_decay"] == 0.1 and {id(p) for p in group["params"]} == trainable(vit)
+    decay, no_decay = res.param_groups(1e-6)  # LARS: 1-D parameters excluded
+    assert all(p.ndim > 1 for p in decay["params"]) and all(p.ndim == 1 for p in no_decay["params"])
+    assert no_decay["weight_decay"] == 0.0
+    momentum = {id(p) for p in res.momentum_encoder.parameters()}
+    assert not momentum & {id(p) for g in (decay, no_decay) for p in g["params"]}
