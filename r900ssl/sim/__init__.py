@@ -6,6 +6,13 @@ Importing this package registers the gymnasium ids ``r900ssl/StackTwoLayer-v0``,
 
 from __future__ import annotations
 
+import os
+
+# Off-screen rendering needs an OpenGL platform chosen before mujoco is imported: EGL (Mesa llvmpipe on a
+# CPU, the driver on a GPU) unless the user picked one (osmesa, glfw).
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
 import gymnasium as gym
 
 ENV_IDS = {

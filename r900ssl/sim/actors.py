@@ -32,6 +32,10 @@ from r900ssl.sim import spec
 
 Q = math.pi / 2
 CLOSE_WAIT = 4  # control steps the random actions wait for the fingers to close (they close at ~13 cm/s)
+RETREAT_Y = (
+    0.068  # m: where the hand goes after the task: above the back wall, behind the cubes for the top camera
+)
+RETREAT_Z = 0.045  # m: above the walls
 HOLD_GAP = 0.018  # m: the expert opens to cube + 8 mm, like a person who opens only as far as needed
 
 
@@ -229,7 +233,12 @@ class ScriptedExpert(_WaypointActor):
             return
         red = self.env.state()["objects"]["red_cube"]["pos"]  # planned now, after lifting
         yield from self._place("green_cube", red[:2], red[2] + spec.CUBE_SIZE, "red_cube")
-        yield from self._wait(3)
+        yield from self._retreat()
+
+    def _retreat(self) -> Iterator[np.ndarray]:
+        """Move the hand back towards the front, out of the cameras' view of the stack, and rest."""
+        yield from self._move(x=self._cmd[0] * 0.5, y=RETREAT_Y + self._jitter(0.002), z=RETREAT_Z)
+        yield from self._wait(2)
 
 
 class RandomGraspActor(_WaypointActor):
@@ -298,7 +307,7 @@ class RandomStackActor(_WaypointActor):
         self,
         rng: np.random.Generator | None = None,
         region: str = "near_red",
-        radius: float = 0.02,
+        radius: float = 0.035,
         z_range: tuple[float, float] = (spec.CUBE_REST_Z + spec.CUBE_SIZE, spec.TRAVEL_Z),
         grasper: ScriptedExpert | None = None,
     ):
@@ -347,7 +356,8 @@ class RandomStackActor(_WaypointActor):
         yield from self._move(g=self._open_fraction(HOLD_GAP))
         yield from self._wait(2)
         yield from self._move(z=spec.TRAVEL_Z)
-        yield from self._wait(3)
+        yield from self._move(y=RETREAT_Y, z=RETREAT_Z)  # the pipeline judges once the hand is out of view
+        yield from self._wait(2)
 
 
 class RandomPusher(_WaypointActor):

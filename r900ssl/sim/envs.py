@@ -28,7 +28,9 @@ from r900ssl.sim.cell import PUSH_COLOURS, CellConfig, PushObject, cell_xml
 
 CAMERAS = ("top", "bottom")
 SUBSTEPS = round(1.0 / spec.CONTROL_HZ / 0.002)  # physics steps per control step
-HOME = np.array([0.0, -0.055, 0.045, 0.0, 1.0])  # start pose: in front of the workspace, above the walls
+HOME = np.array(
+    [0.0, 0.068, 0.045, 0.0, 1.0]
+)  # start pose: above the back wall, hiding no cube from the top camera
 ON_PLATE_TOL = 0.002  # m: a cube's centre within this of CUBE_REST_Z rests on the plate
 ON_CUBE_TOL = 0.002  # m: a cube's centre within this of one cube height above another rests on it
 
@@ -62,7 +64,9 @@ class CellEnv(gym.Env):
         cell: CellConfig | None = None,
         gripper_max_gap: float | None = None,
         offsamples: int = 4,
+        terminate_on_success: bool = True,
     ):
+        self.terminate_on_success = bool(terminate_on_success)
         cameras = (cameras,) if isinstance(cameras, str) else tuple(cameras)
         for cam in cameras:
             if cam not in CAMERAS:
@@ -153,7 +157,7 @@ class CellEnv(gym.Env):
         return self._observation(), 0.0 if not info["success"] else 1.0, terminated, truncated, info
 
     def _terminate_on_success(self) -> bool:
-        return True
+        return self.terminate_on_success
 
     def render(self):
         if self.render_mode == "rgb_array":
