@@ -1,0 +1,368 @@
+"""View transforms of the SSL objectives, split into a CPU part and a batch part.
+
+The reference recipes (MoCo v3, DINO, MAE) run every augmentation per image in PIL inside the data
+loader, where a 23-px Gaussian blur dominates the cost (issue 2, item 5). Here each recipe is two
+pieces:
+
+* the **CPU part** (:class:`MultiView`), run per frame in the loader workers: random-resized crop,
+  horizontal flip and resize with OpenCV, returning uint8 ``(3, S, S)`` tensors, one per view;
+* the **batch part** (:class:`BatchAugment`), an ``nn.Module`` applied to the whole batch on any
+  device (CPU or GPU) with per-sample random parameters: colour jitter (brightness, contrast,
+  saturation, hue in a random order per sample, as torchvision's ``ColorJitter``), grayscale,
+  Gaussian blur, solarize, then normalisation with the ImageNet mean/std.
+
+Flip commutes with every batch-part operation (all are per-pixel or isotropic), so moving it before
+them leaves the distribution of views unchanged.
+
+Recipes (``build_views(name)``):
+
+* ``moco_v3``: MoCo v3 (Chen et al. 2021, ``moco-v3/main_moco.py``): two 224-px views, crop scale
+  (0.08, 1), jitter 0.4/0.4/0.2/0.1 with p=0.8, grayscale p=0.2, blur sigma (0.1, 2) with p=1.0 /
+  0.1, solarize p=0 / 0.2, flip.
+* ``dino``: DINO (Caron et al. 2021, ``dino/main_dino.py`` ViT defaults): two global 224-px crops
+  scale (0.4, 1) (blur 1.0 / 0.1, solarize 0 / 0.2) and ``n_local`` 96-px crops scale (0.05, 0.4)
+  with blur p=0.5; jitter and grayscale as MoCo v3.
+* ``mae``: MAE (He et al. 2022): one view, crop scale (0.2, 1), flip, normalisation only.
+
+>>> cpu, batch = build_views("moco_v3", seed=0)
+>>> import numpy as np, torch
+>>> v1, v2 = cpu(np.zeros((256, 341, 3), np.uint8))
+>>> tuple(v1.shape), v1.dtype
+((3, 224, 224), torch.uint8)
+>>> out = batch([v1[None], v2[None]])
+>>> tuple(out[0].shape), out[0].dtype
+((1, 3, 224, 224), torch.float32)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from r900ssl.errors import ConfigError, DataError
+from r900ssl.registry import Registry
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+VIEWS = Registry("view recipe")
+
+
+# ----------------------------------------------------------------------------------------------
+# CPU part
+
+
+def random_resized_crop_params(
+    rng: np.random.Generator, height: int, width: int, scale: tuple[float, float], ratio: tuple[float, float]
+) -> tuple[int, int, int, int]:
+    """``(top, left, h, w)`` of a random crop, transcribed from torchvision's
+    ``RandomResizedCrop.get_params``: 10 tries of area fraction ~ U(scale) and log-uniform aspect
+    ratio, then a central crop as fallback."""
+    area = height * width
+    log_ratio = (math.log(ratio[0]), math.log(ratio[1]))
+    for _ in range(10):
+        target_area = area * rng.uniform(scale[0], scale[1])
+        aspect = math.exp(rng.uniform(log_ratio[0], log_ratio[1]))
+        w = round(math.sqrt(target_area * aspect))
+        h = round(math.sqrt(target_area / aspect))
+        if 0 < w <= width and 0 < h <= height:
+            top = int(rng.integers(0, height - h + 1))
+            left = int(rng.integers(0, width - w + 1))
+            return top, left, h, w
+    in_ratio = width / height
+    if in_ratio < min(ratio):
+        w, h = width, round(width / min(ratio))
+    elif in_ratio > max(ratio):
+        h, w = height, round(height * max(ratio))
+    else:
+        w, h = width, height
+    return (height - h) // 2, (width - w) // 2, h, w
+
+
+@dataclass(frozen=True)
+class CropView:
+    """One view's geometric part: random-resized crop to ``size`` px, then horizontal flip."""
+
+    size: int = 224
+    scale: tuple[float, float] = (0.08, 1.0)
+    ratio: tuple[float, float] = (3 / 4, 4 / 3)
+    flip_p: float = 0.5
+
+    def __call__(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        top, left, h, w = random_resized_crop_params(rng, img.shape[0], img.shape[1], self.scale, self.ratio)
+        crop = img[top : top + h, left : left + w]
+        # INTER_AREA when shrinking (antialiased, as PIL's bilinear resize), linear when enlarging.
+        interp = cv2.INTER_AREA if h > self.size and w > self.size else cv2.INTER_LINEAR
+        out = cv2.resize(crop, (self.size, self.size), interpolation=interp)
+        if rng.random() < self.flip_p:
+            out = out[:, ::-1]
+        return out
+
+
+class MultiView:
+    """The CPU part: ``(H, W, 3)`` uint8 RGB frame -> tuple of uint8 ``(3, S, S)`` tensors, one per view
+    (a single tensor when there is one view). ``seed(s)`` resets the random stream; the loader calls
+    it in each worker with a seed derived from (seed, rank, worker, epoch)."""
+
+    def __init__(self, views: Sequence[CropView], seed: int | None = None):
+        if not views:
+            raise ConfigError("a view transform needs at least one view")
+        self.views = tuple(views)
+        self.rng = np.random.default_rng(seed)
+
+    def seed(self, seed: int | Sequence[int]) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, img: np.ndarray) -> torch.Tensor | tuple[torch.Tensor, ...]:
+        if not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+            shape = getattr(img, "shape", None)
+            raise DataError(
+                f"view transform got an image of shape {shape}, dtype {getattr(img, 'dtype', None)}; "
+                "expected (H, W, 3) uint8 RGB"
+            )
+        out = tuple(
+            torch.from_numpy(np.ascontiguousarray(v(img, self.rng).transpose(2, 0, 1))) for v in self.views
+        )
+        return out[0] if len(out) == 1 else out
+
+    def __repr__(self) -> str:
+        return f"MultiView({list(self.views)})"
+
+
+# ----------------------------------------------------------------------------------------------
+# batch part
+
+
+@dataclass(frozen=True)
+class ColorAugment:
+    """One view's photometric part (probabilities per sample)."""
+
+    jitter_p: float = 0.8
+    brightness: float = 0.4
+    contrast: float = 0.4
+    saturation: float = 0.2
+    hue: float = 0.1
+    grayscale_p: float = 0.2
+    blur_p: float = 1.0
+    blur_sigma: tuple[float, float] = (0.1, 2.0)
+    solarize_p: float = 0.0
+
+
+def _gray(x: torch.Tensor) -> torch.Tensor:
+    """ITU-R 601-2 luma, as torchvision's rgb_to_grayscale: (B, 3, H, W) -> (B, 1, H, W)."""
+    r, g, b = x.unbind(1)
+    return (0.299 * r + 0.587 * g + 0.114 * b).unsqueeze(1)
+
+
+def _blend(a: torch.Tensor, b: torch.Tensor, ratio: torch.Tensor) -> torch.Tensor:
+    return (ratio * a + (1 - ratio) * b).clamp_(0, 1)
+
+
+def adjust_hue(x: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+    """Rotate the hue of (B, 3, H, W) images in [0, 1] by ``shift`` (B,) turns, in HSV as torchvision's
+    ``adjust_hue`` (RGB -> HSV, h += shift mod 1, HSV -> RGB)."""
+    maxc, _ = x.max(1)
+    minc, _ = x.min(1)
+    eqc = maxc == minc
+    cr = maxc - minc
+    ones = torch.ones_like(maxc)
+    s = cr / torch.where(eqc, ones, maxc)
+    cr_div = torch.where(eqc, ones, cr)
+    r, g, b = x.unbind(1)
+    rc, gc, bc = (maxc - r) / cr_div, (maxc - g) / cr_div, (maxc - b) / cr_div
+    hr = (maxc == r) * (bc - gc)
+    hg = ((maxc == g) & (maxc != r)) * (2.0 + rc - bc)
+    hb = ((maxc != g) & (maxc != r)) * (4.0 + gc - rc)
+    h = torch.fmod((hr + hg + hb) / 6.0 + 1.0, 1.0)
+    h = torch.remainder(h + shift.view(-1, 1, 1), 1.0)
+    # HSV -> RGB in closed form: c_n = v - v s clamp(min(k, 4 - k), 0, 1), k = (n + 6h) mod 6.
+    v = maxc
+    out = []
+    for n in (5.0, 3.0, 1.0):
+        k = torch.remainder(n + h * 6.0, 6.0)
+        out.append(v - v * s * torch.clamp(torch.minimum(k, 4.0 - k), 0.0, 1.0))
+    return torch.stack(out, 1).clamp_(0, 1)
+
+
+def gaussian_blur(x: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+    """Separable Gaussian blur of (B, C, H, W) with one ``sigma`` (B,) per image (reflect padding).
+
+    The kernel spans +-3 sigma_max (99.7 % of the mass) instead of torchvision's fixed 23 px, which
+    gives the same images at half the cost for sigma <= 2."""
+    bsz, ch, hgt, wid = x.shape
+    radius = max(1, math.ceil(3.0 * float(sigma.max())))
+    t = torch.arange(-radius, radius + 1, device=x.device, dtype=x.dtype)
+    k = torch.exp(-0.5 * (t.view(1, -1) / sigma.view(-1, 1).to(x.dtype)) ** 2)
+    k = (k / k.sum(1, keepdim=True)).repeat_interleave(ch, 0)  # (B*C, 2r+1)
+    y = x.reshape(1, bsz * ch, hgt, wid)
+    y = torch.nn.functional.pad(y, (radius, radius, radius, radius), mode="reflect")
+    y = torch.nn.functional.conv2d(y, k.view(bsz * ch, 1, 1, -1), groups=bsz * ch)
+    y = torch.nn.functional.conv2d(y, k.view(bsz * ch, 1, -1, 1), groups=bsz * ch)
+    return y.view(bsz, ch, hgt, wid)
+
+
+class BatchAugment(nn.Module):
+    """The batch part: a list of uint8 (or float in [0, 1]) ``(B, 3, S, S)`` views -> list of float
+    views, photometrically augmented with per-sample random parameters and normalised.
+
+    ``augments[i]`` applies to view i; views beyond the list use the last entry (DINO's local crops).
+    Random parameters come from a CPU ``torch.Generator`` (``seed``), so a seed gives the same views
+    on any device. Accepts and returns a batch dict too (``batch["views"]`` replaced).
+    """
+
+    def __init__(
+        self,
+        augments: Sequence[ColorAugment],
+        mean: Sequence[float] = IMAGENET_MEAN,
+        std: Sequence[float] = IMAGENET_STD,
+        seed: int | None = None,
+    ):
+        super().__init__()
+        if not augments:
+            raise ConfigError("BatchAugment needs at least one view augmentation")
+        self.augments = tuple(augments)
+        self.register_buffer(
+            "mean", torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1), persistent=False
+        )
+        self.register_buffer("std", torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1), persistent=False)
+        self.generator = torch.Generator()
+        self.generator.manual_seed(seed if seed is not None else int(torch.randint(0, 2**62, (1,)).item()))
+
+    def seed(self, seed: int) -> None:
+        self.generator.manual_seed(seed)
+
+    def _uniform(self, n: int, lo: float, hi: float) -> torch.Tensor:
+        return lo + (hi - lo) * torch.rand(n, generator=self.generator)
+
+    def _coin(self, n: int, p: float) -> torch.Tensor:
+        return torch.rand(n, generator=self.generator) < p
+
+    def augment_view(self, x: torch.Tensor, aug: ColorAugment) -> torch.Tensor:
+        if x.ndim != 4 or x.shape[1] != 3:
+            raise DataError(f"batch view has shape {tuple(x.shape)}, expected (B, 3, H, W)")
+        # A copy either way: the views are changed in place below.
+        x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float().clone()
+        n, dev = x.shape[0], x.device
+        # Every random number is drawn on the CPU generator in a fixed order, then moved.
+        jit = self._coin(n, aug.jitter_p)
+        factors = {
+            "brightness": torch.where(
+                jit, self._uniform(n, max(0, 1 - aug.brightness), 1 + aug.brightness), 1.0
+            ),
+            "contrast": torch.where(jit, self._uniform(n, max(0, 1 - aug.contrast), 1 + aug.contrast), 1.0),
+            "saturation": torch.where(
+                jit, self._uniform(n, max(0, 1 - aug.saturation), 1 + aug.saturation), 1.0
+            ),
+            "hue": torch.where(jit, self._uniform(n, -aug.hue, aug.hue), 0.0),
+        }
+        order = torch.argsort(torch.rand(n, 4, generator=self.generator), dim=1)  # a random order per sample
+        gray = self._coin(n, aug.grayscale_p)
+        blur = self._coin(n, aug.blur_p)
+        sigma = self._uniform(n, *aug.blur_sigma)
+        solar = self._coin(n, aug.solarize_p)
+        f = {k: v.to(dev).view(-1, 1, 1, 1) for k, v in factors.items()}
+        order = order.to(dev)
+        if bool(jit.any()):
+            ops = ("brightness", "contrast", "saturation", "hue")
+            for step in range(4):
+                for op_index, op in enumerate(ops):
+                    sel = (order[:, step] == op_index) & jit.to(dev)
+                    if not bool(sel.any()):
+                        continue
+                    xs, fs = x[sel], f[op][sel]
+                    if op == "brightness":
+                        xs = (xs * fs).clamp_(0, 1)
+                    elif op == "contrast":
+                        xs = _blend(xs, _gray(xs).mean(dim=(1, 2, 3), keepdim=True), fs)
+                    elif op == "saturation":
+                        xs = _blend(xs, _gray(xs), fs)
+                    else:
+                        xs = adjust_hue(xs, fs.view(-1))
+                    x[sel] = xs
+        if bool(gray.any()):
+            g = gray.to(dev)
+            x[g] = _gray(x[g]).expand(-1, 3, -1, -1)
+        if bool(blur.any()):
+            b = blur.to(dev)
+            x[b] = gaussian_blur(x[b], sigma[blur].to(dev))
+        if bool(solar.any()):
+            s = solar.to(dev)
+            xs = x[s]
+            # PIL's solarize inverts pixels >= 128 (of 255).
+            x[s] = torch.where(xs >= 128 / 255, 1.0 - xs, xs)
+        return (x - self.mean) / self.std
+
+    def forward(self, views):
+        if isinstance(views, dict):
+            return {**views, "views": self.forward(views["views"])}
+        if isinstance(views, torch.Tensor):
+            return self.augment_view(views, self.augments[0])
+        return [
+            self.augment_view(v, self.augments[min(i, len(self.augments) - 1)]) for i, v in enumerate(views)
+        ]
+
+    def extra_repr(self) -> str:
+        return "\n".join(repr(a) for a in self.augments)
+
+
+# ----------------------------------------------------------------------------------------------
+# recipes
+
+
+@VIEWS.register("moco_v3")
+def moco_v3_views(image_size: int = 224, seed: int | None = None, scale: tuple[float, float] = (0.08, 1.0)):
+    """MoCo v3's asymmetric two-view recipe (``moco-v3/main_moco.py``, augmentation1/2)."""
+    crop = CropView(image_size, tuple(scale))
+    view1 = ColorAugment(blur_p=1.0, solarize_p=0.0)
+    view2 = replace(view1, blur_p=0.1, solarize_p=0.2)
+    return MultiView([crop, crop], seed=seed), BatchAugment(
+        [view1, view2], seed=None if seed is None else seed + 1
+    )
+
+
+@VIEWS.register("dino")
+def dino_views(
+    image_size: int = 224,
+    seed: int | None = None,
+    n_local: int = 8,
+    local_size: int = 96,
+    global_scale: tuple[float, float] = (0.4, 1.0),
+    local_scale: tuple[float, float] = (0.05, 0.4),
+):
+    """DINO's multi-crop (``dino/main_dino.py`` DataAugmentationDINO, ViT defaults)."""
+    if isinstance(n_local, bool) or not isinstance(n_local, int) or n_local < 0:
+        raise ConfigError(f"n_local={n_local!r}, expected a non-negative integer")
+    glob = CropView(image_size, tuple(global_scale))
+    local = CropView(local_size, tuple(local_scale))
+    g1 = ColorAugment(blur_p=1.0, solarize_p=0.0)
+    g2 = replace(g1, blur_p=0.1, solarize_p=0.2)
+    loc = replace(g1, blur_p=0.5, solarize_p=0.0)
+    augments = [g1, g2] + ([loc] if n_local else [])
+    return MultiView([glob, glob] + [local] * n_local, seed=seed), BatchAugment(
+        augments, seed=None if seed is None else seed + 1
+    )
+
+
+@VIEWS.register("mae")
+def mae_views(image_size: int = 224, seed: int | None = None, scale: tuple[float, float] = (0.2, 1.0)):
+    """MAE's single view: random-resized crop (0.2, 1), flip, normalise (``mae/main_pretrain.py``)."""
+    plain = ColorAugment(jitter_p=0.0, grayscale_p=0.0, blur_p=0.0, solarize_p=0.0)
+    return MultiView([CropView(image_size, tuple(scale))], seed=seed), BatchAugment(
+        [plain], seed=None if seed is None else seed + 1
+    )
+
+
+def build_views(name: str, image_size: int = 224, **kw) -> tuple[MultiView, BatchAugment]:
+    """``(cpu_transform, batch_augment)`` of the recipe ``name`` (``moco_v3``, ``dino``, ``mae``).
+
+    ``cpu_transform(frame_uint8_HWC_RGB)`` -> uint8 view tensor(s), for the frame loader;
+    ``batch_augment(list_of_BCHW_views)`` -> float normalised views, on the training device.
+    """
+    if isinstance(image_size, bool) or not isinstance(image_size, int) or image_size < 8:
+        raise ConfigError(f"image_size={image_size!r}, expected an integer >= 8")
+    return VIEWS.build(name, image_size=image_size, **kw)

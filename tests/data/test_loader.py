@@ -1,0 +1,155 @@
+import numpy as np
+import pytest
+import torch
+
+from r900ssl.data.loader import expand_shards, make_frame_loader
+from r900ssl.data.shards import ShardWriter
+from r900ssl.data.views import build_views
+from r900ssl.errors import ConfigError, DataError
+
+
+@pytest.fixture
+def shard_dir(tmp_path):
+    """8 shards x 5 frames of 40x48 px; frame i is filled with the value i."""
+    out = tmp_path / "shards"
+    with ShardWriter(out, frames_per_shard=5) as w:
+        for i in range(40):
+            w.add(np.full((40, 48, 3), 5 * i, np.uint8), {"source": "synthetic", "frame": i})
+    return out
+
+
+def small_moco(seed=0):
+    cpu, _ = build_views("moco_v3", image_size=32, seed=seed)
+    return cpu
+
+
+def keys_of(loader):
+    return [k for batch in loader for k in batch["key"]]
+
+
+def test_two_view_batches_over_a_brace_pattern(shard_dir):
+    pattern = str(shard_dir / "frames-{000000..000007}.tar")
+    assert len(expand_shards(pattern)) == 8
+    loader = make_frame_loader(pattern, small_moco(), batch_size=16, shuffle=0, with_meta=True)
+    batches = list(loader)
+    assert [len(b["key"]) for b in batches] == [16, 16, 8]
+    v1, v2 = batches[0]["views"]
+    assert v1.shape == v2.shape == (16, 3, 32, 32) and v1.dtype == torch.uint8
+    assert batches[0]["meta"][3] == {
+        "source": "synthetic",
+        "frame": 3,
+        "episode": None,
+        "timestamp": None,
+        "camera": None,
+    }
+    keys = [k for b in batches for k in b["key"]]
+    assert len(set(keys)) == 40 and loader.corrupt == 0
+    # Frame 20 was filled with 100: both views of it keep that value (crop/resize of a flat image).
+    assert abs(float(batches[1]["views"][0][4].float().mean()) - 100) < 2
+
+
+def test_single_view_transform_gives_one_view(shard_dir):
+    cpu, _ = build_views("mae", image_size=24, seed=0)
+    (views,) = [b["views"] for b in make_frame_loader(shard_dir, cpu, batch_size=40, shuffle=0)]
+    assert len(views) == 1 and views[0].shape == (40, 3, 24, 24)
+
+
+def test_two_ranks_x_two_workers_see_disjoint_complete_sets(shard_dir):
+    seen: dict[tuple[int, int], set[str]] = {}
+    for rank in range(2):
+        loader = make_frame_loader(
+            shard_dir, small_moco(), batch_size=3, shuffle=10, num_workers=2, rank=rank, world_size=2, seed=3
+        )
+        for batch in loader:
+            seen.setdefault(tuple(batch["stream"]), set()).update(batch["key"])
+    assert sorted(seen) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    streams = list(seen.values())
+    assert sum(len(s) for s in streams) == 40 and len(set().union(*streams)) == 40  # disjoint and complete
+    assert all(len(s) == 10 for s in streams)  # 8 shards / 4 streams = 2 shards of 5 each
+
+
+def test_fewer_shards_than_ranks_x_workers_is_an_error_not_a_hang(shard_dir):
+    three = [str(shard_dir / f"frames-00000{i}.tar") for i in range(3)]
+    with pytest.raises(
+        DataError,
+        match=r"^3 shards for 2 ranks x 2 workers = 4 streams: each stream needs at least one shard",
+    ):
+        make_frame_loader(three, small_moco(), batch_size=2, num_workers=2, rank=0, world_size=2)
+    # Resampled (endless) streams draw shards at random, so they work with any count.
+    loader = make_frame_loader(
+        three, small_moco(), batch_size=4, num_workers=0, rank=1, world_size=2, resampled=True
+    )
+    it = iter(loader)
+    keys = [k for _ in range(10) for k in next(it)["key"]]  # 40 samples from 15 frames: it wraps around
+    assert len(keys) == 40 and set(keys) <= {f"00000{s}-00000{j}" for s in range(3) for j in range(5)}
+
+
+def test_shuffle_is_seeded_and_changes_with_the_epoch(shard_dir):
+    def order(seed, epoch=0):
+        loader = make_frame_loader(shard_dir, small_moco(), batch_size=8, shuffle=16, seed=seed)
+        loader.set_epoch(epoch)
+        return keys_of(loader)
+
+    a = order(0)
+    assert a == order(0) and sorted(a) == sorted(order(1)) and len(set(a)) == 40
+    assert a != order(1) and a != order(0, epoch=1)
+    loader = make_frame_loader(shard_dir, small_moco(), batch_size=40, shuffle=16, seed=0)
+    first, second = keys_of(loader), keys_of(loader)  # each pass is a new epoch
+    assert first == a and second == order(0, epoch=1)
+
+
+def test_same_seed_gives_same_views(tmp_path):
+    rng = np.random.default_rng(0)
+    with ShardWriter(tmp_path, frames_per_shard=4) as w:
+        for _ in range(8):  # textured frames, so that different crops differ
+            w.add(rng.integers(0, 256, (40, 48, 3), dtype=np.uint8), {})
+
+    def views(seed):
+        loader = make_frame_loader(tmp_path, small_moco(seed=seed), batch_size=8, shuffle=0, seed=seed)
+        return next(iter(loader))["views"]
+
+    a, b, c = views(0), views(0), views(1)
+    assert all(torch.equal(x, y) for x, y in zip(a, b))
+    assert not torch.equal(a[0], c[0])
+
+
+def corrupt_member(shard):
+    """Overwrite the JPEG bytes of the second sample, keeping the tar structure intact."""
+    data = bytearray(shard.read_bytes())
+    start = data.find(b"000000-000001.jpg")
+    body = start + 512
+    data[body : body + 400] = b"\x00" * 400
+    shard.write_bytes(bytes(data))
+
+
+def test_corrupt_member_is_skipped_and_counted(shard_dir, caplog):
+    corrupt_member(shard_dir / "frames-000000.tar")
+    loader = make_frame_loader(shard_dir, small_moco(), batch_size=7, shuffle=0)
+    keys = keys_of(loader)
+    assert len(keys) == 39 and "000000-000001" not in keys and loader.corrupt == 1
+    assert "skipping sample 000000-000001 of" in caplog.text and "undecodable jpg" in caplog.text
+
+
+def test_truncated_shard_counts_and_keeps_going(shard_dir):
+    shard = shard_dir / "frames-000003.tar"
+    shard.write_bytes(shard.read_bytes()[:3000])
+    loader = make_frame_loader(shard_dir, small_moco(), batch_size=64, shuffle=0, num_workers=2)
+    keys = keys_of(loader)
+    assert 35 <= len(keys) < 40 and loader.corrupt >= 1
+    assert {k for k in keys if not k.startswith("000003")} == {
+        f"{s:06d}-{j:06d}" for s in range(8) if s != 3 for j in range(5)
+    }
+
+
+def test_bad_arguments(shard_dir, tmp_path):
+    with pytest.raises(
+        DataError, match=r"shard '.*frames-000008.tar' does not exist \(2 of 10 shards missing\)"
+    ):
+        make_frame_loader(str(shard_dir / "frames-{000000..000009}.tar"), small_moco(), batch_size=2)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DataError, match="shard directory '.*empty' holds no frames-\\*.tar shards"):
+        make_frame_loader(tmp_path / "empty", small_moco(), batch_size=2)
+    with pytest.raises(ConfigError, match="batch_size=0, expected a positive integer"):
+        make_frame_loader(shard_dir, small_moco(), batch_size=0)
+    with pytest.raises(ConfigError, match="rank=2 with world_size=2"):
+        make_frame_loader(shard_dir, small_moco(), batch_size=2, rank=2, world_size=2)

@@ -1,0 +1,163 @@
+import numpy as np
+import pytest
+import torch
+from torchvision.transforms import functional as TF
+
+from r900ssl.data.views import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    BatchAugment,
+    ColorAugment,
+    adjust_hue,
+    build_views,
+    gaussian_blur,
+    random_resized_crop_params,
+)
+from r900ssl.errors import ConfigError, DataError
+
+OFF = ColorAugment(jitter_p=0.0, grayscale_p=0.0, blur_p=0.0, solarize_p=0.0)
+
+
+def frame(seed=0, hw=(64, 85)):
+    return np.random.default_rng(seed).integers(0, 256, (*hw, 3), dtype=np.uint8)
+
+
+def normalise(x):
+    mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+    std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+    return (x - mean) / std
+
+
+def test_moco_v3_two_views_and_asymmetric_recipe():
+    cpu, batch = build_views("moco_v3", image_size=32, seed=0)
+    v1, v2 = cpu(frame())
+    assert v1.shape == v2.shape == (3, 32, 32) and v1.dtype == torch.uint8
+    assert not torch.equal(v1, v2)  # two independent crops
+    a1, a2 = batch.augments
+    assert (a1.blur_p, a1.solarize_p, a2.blur_p, a2.solarize_p) == (1.0, 0.0, 0.1, 0.2)
+    assert (a1.brightness, a1.contrast, a1.saturation, a1.hue, a1.jitter_p, a1.grayscale_p) == (
+        0.4,
+        0.4,
+        0.2,
+        0.1,
+        0.8,
+        0.2,
+    )
+    assert cpu.views[0].scale == (0.08, 1.0) and cpu.views[0].flip_p == 0.5
+    out = batch([torch.stack([v1] * 4), torch.stack([v2] * 4)])
+    assert [tuple(o.shape) for o in out] == [(4, 3, 32, 32)] * 2 and out[0].dtype == torch.float32
+
+
+def test_dino_multi_crop_shapes():
+    cpu, batch = build_views("dino", image_size=48, n_local=3, local_size=16, seed=0)
+    views = cpu(frame())
+    assert [tuple(v.shape) for v in views] == [(3, 48, 48)] * 2 + [(3, 16, 16)] * 3
+    assert [v.scale for v in cpu.views] == [(0.4, 1.0)] * 2 + [(0.05, 0.4)] * 3
+    assert [a.blur_p for a in batch.augments] == [1.0, 0.1, 0.5] and batch.augments[1].solarize_p == 0.2
+    out = batch([v[None] for v in views])
+    assert [tuple(o.shape) for o in out] == [(1, 3, 48, 48)] * 2 + [(1, 3, 16, 16)] * 3
+
+
+def test_mae_is_one_view_normalised_only():
+    cpu, batch = build_views("mae", image_size=32, seed=0)
+    view = cpu(frame())
+    assert isinstance(view, torch.Tensor) and view.shape == (3, 32, 32)
+    x = torch.stack([view, view])
+    (out,) = batch([x])
+    torch.testing.assert_close(out, normalise(x.float() / 255))
+
+
+def test_unknown_recipe_and_bad_arguments():
+    with pytest.raises(ConfigError, match="^unknown view recipe 'simclr'; choices: dino, mae, moco_v3$"):
+        build_views("simclr")
+    with pytest.raises(ConfigError, match="image_size=0, expected an integer >= 8"):
+        build_views("mae", image_size=0)
+    with pytest.raises(ConfigError, match="n_local=-1"):
+        build_views("dino", n_local=-1)
+    cpu, batch = build_views("mae", image_size=16)
+    with pytest.raises(DataError, match=r"shape \(4, 4\), dtype uint8; expected \(H, W, 3\) uint8 RGB"):
+        cpu(np.zeros((4, 4), np.uint8))
+    with pytest.raises(DataError, match=r"batch view has shape \(2, 1, 4, 4\), expected \(B, 3, H, W\)"):
+        batch([torch.zeros(2, 1, 4, 4)])
+
+
+def test_seed_gives_the_same_views_cpu_and_batch():
+    def run(seed):
+        cpu, batch = build_views("moco_v3", image_size=32, seed=seed)
+        views = [cpu(frame(i)) for i in range(6)]
+        stacked = [torch.stack([v[k] for v in views]) for k in range(2)]
+        return stacked, batch(stacked)
+
+    (c1, b1), (c2, b2), (c3, b3) = run(0), run(0), run(1)
+    assert all(torch.equal(x, y) for x, y in zip(c1 + b1, c2 + b2))
+    assert not torch.equal(c1[0], c3[0]) and not torch.equal(b1[0], b3[0])
+
+
+def test_random_resized_crop_respects_scale_and_ratio():
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        top, left, h, w = random_resized_crop_params(rng, 256, 341, (0.08, 1.0), (3 / 4, 4 / 3))
+        assert 0 <= top and top + h <= 256 and 0 <= left and left + w <= 341
+        if (h, w) != (256, 341):  # not the fallback
+            assert 0.07 <= h * w / (256 * 341) <= 1.01 and 0.74 <= w / h <= 1.35
+
+
+def test_flip_happens_about_half_the_time():
+    cpu, _ = build_views("mae", image_size=16, scale=(1.0, 1.0), seed=0)
+    img = np.zeros((16, 16, 3), np.uint8)
+    img[:, :8] = 255  # left half white
+    left_white = [bool(cpu(img)[0, 0, 0] == 255) for _ in range(200)]
+    assert 70 < sum(left_white) < 130
+
+
+def test_blur_matches_torchvision_gaussian_blur():
+    x = torch.rand(3, 3, 20, 20)
+    sigma = torch.tensor([0.3, 1.0, 2.0])
+    ours = gaussian_blur(x, sigma)
+    radius = 6  # ceil(3 * max sigma)
+    for i in range(3):
+        ref = TF.gaussian_blur(x[i], kernel_size=2 * radius + 1, sigma=float(sigma[i]))
+        torch.testing.assert_close(ours[i], ref, atol=1e-5, rtol=0)
+
+
+def test_hue_matches_torchvision_adjust_hue():
+    x = torch.rand(4, 3, 10, 10)
+    shifts = torch.tensor([-0.1, 0.0, 0.05, 0.3])
+    ours = adjust_hue(x, shifts)
+    for i in range(4):
+        torch.testing.assert_close(ours[i], TF.adjust_hue(x[i], float(shifts[i])), atol=1e-5, rtol=0)
+
+
+def test_grayscale_solarize_and_brightness_on_their_own():
+    x = torch.randint(0, 256, (5, 3, 8, 8), dtype=torch.uint8)
+    xf = x.float() / 255
+    gray = BatchAugment([ColorAugment(**{**OFF.__dict__, "grayscale_p": 1.0})], seed=0)([x])[0]
+    expect = (0.299 * xf[:, 0] + 0.587 * xf[:, 1] + 0.114 * xf[:, 2]).unsqueeze(1).expand(-1, 3, -1, -1)
+    torch.testing.assert_close(gray, normalise(expect))
+    solar = BatchAugment([ColorAugment(**{**OFF.__dict__, "solarize_p": 1.0})], seed=0)([x])[0]
+    torch.testing.assert_close(solar, normalise(torch.where(x >= 128, 255 - x, x).float() / 255))
+    bright_only = ColorAugment(
+        **{**OFF.__dict__, "jitter_p": 1.0, "contrast": 0.0, "saturation": 0.0, "hue": 0.0}
+    )
+    out = BatchAugment([bright_only], seed=0)([x])[0] * torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+    out = out + torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+    ratio = out[xf > 0.05] / xf[xf > 0.05]
+    unclipped = out[xf > 0.05] < 0.999
+    assert ratio[unclipped].min() >= 0.6 - 1e-4 and ratio[unclipped].max() <= 1.4 + 1e-4
+
+
+def test_probabilities_are_per_sample():
+    x = torch.full((400, 3, 4, 4), 200, dtype=torch.uint8)
+    aug = ColorAugment(**{**OFF.__dict__, "solarize_p": 0.2})
+    out = BatchAugment([aug], mean=(0, 0, 0), std=(1, 1, 1), seed=0)([x])[0]
+    solarized = (out[:, 0, 0, 0] < 0.5).float().mean().item()
+    assert 0.13 < solarized < 0.27
+
+
+def test_batch_dict_and_float_input_are_accepted():
+    _, batch = build_views("mae", image_size=8, seed=0)
+    x = torch.rand(2, 3, 8, 8)
+    keep = x.clone()
+    out = batch({"views": [x], "key": ["a", "b"]})
+    assert out["key"] == ["a", "b"] and out["views"][0].shape == (2, 3, 8, 8)
+    assert torch.equal(x, keep)  # the caller's tensor is not changed in place
