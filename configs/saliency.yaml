@@ -1,6 +1,6 @@
 # python -m r900ssl.saliency policy_path=<policy.pt> demos=<episodes>   (docs/saliency.md)
 policy_path: null  # policy checkpoint (r900ssl.train_policy output) whose encoder + head are explained
-encoder: null  # instead of a policy: an encoder name (random init) or an exported encoder file (explains its feature norm)
+encoder_only: null  # instead of a policy: an encoder name (random init) or an exported encoder file (explains its feature norm)
 demos: ???  # episode file or folder of .hdf5 episodes whose frames are explained
 episode: 0  # which episode: index in sorted order, or its name
 frames: 4  # evenly spaced frames of the episode shown in the grid

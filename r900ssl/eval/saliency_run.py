@@ -25,7 +25,9 @@ from r900ssl.eval.saliency_targets import component_indices, encoder_setup, poli
 def load_model(policy_path: str | None, encoder: str | None, device: str):
     """A policy from its checkpoint, or a bare encoder (registry name or exported file)."""
     if bool(policy_path) == bool(encoder):
-        raise ConfigError("give exactly one of policy_path (a policy checkpoint) or encoder (a name or file)")
+        raise ConfigError(
+            "give exactly one of policy_path (a policy checkpoint) or encoder_only (an encoder name or file)"
+        )
     if policy_path:
         from r900ssl.policies.base import load_policy
 
@@ -138,7 +140,7 @@ class Explainer:
 def run_saliency(cfg: dict[str, Any]) -> dict[str, Any]:
     """Write the PNG grid (and optional mp4) and ``saliency.json``; return the JSON's content."""
     device = cfg.get("device", "cpu")
-    policy, encoder = load_model(cfg.get("policy_path"), cfg.get("encoder"), device)
+    policy, encoder = load_model(cfg.get("policy_path"), cfg.get("encoder_only"), device)
     name, frames, proprio, actions, attrs = read_episode(
         cfg["demos"], cfg.get("episode", 0), cfg.get("camera", "top")
     )

@@ -158,6 +158,17 @@ class DiffusionObsEncoder(nn.Module):
         self.image_size = image_size
         self.num_prefix_tokens = int(getattr(self.backbone, "num_prefix_tokens", 0))
         channels = int(self.backbone.num_features)
+        was_training = self.backbone.training
+        with torch.no_grad():
+            grid = self.backbone.eval() and self.feature_map(torch.zeros(1, 3, crop, crop)).shape[-2:]
+        self.backbone.train(was_training)
+        if pool == "spatial_softmax" and grid[0] * grid[1] < 2:
+            # A softmax over one position is constant: the image would not influence the policy.
+            raise ConfigError(
+                f"spatial_softmax needs a feature map larger than 1x1, but the {crop}px crop gives "
+                f"{grid[0]}x{grid[1]}; use a larger image_size or pool=avg"
+            )
+        self.feature_grid = tuple(int(g) for g in grid)
         if pool == "spatial_softmax":
             self.pool = nn.Sequential(SpatialSoftmax(channels, num_kp), nn.Linear(2 * num_kp, feature_dim))
         elif pool == "avg":

@@ -13,7 +13,7 @@ from r900ssl.policies.unet1d import ConditionalUnet1D
 
 TINY = {
     "encoder": {"name": "resnet_tiny"},
-    "image_size": 32,
+    "image_size": 64,
     "down_dims": [16, 32],
     "step_embed_dim": 16,
     "n_groups": 4,
@@ -33,7 +33,7 @@ def fixed_batch(n=8, seed=0):
     # Smooth action sequences that depend on the proprio, so the condition carries information.
     proprio = torch.rand(n, 2, 5, generator=g)
     action = proprio[:, -1:, :] + 0.3 * torch.sin(6 * t)[None, :, None] * torch.ones(n, 1, 5)
-    images = torch.randint(0, 256, (n, 2, 32, 32, 3), dtype=torch.uint8, generator=g)
+    images = torch.randint(0, 256, (n, 2, 64, 64, 3), dtype=torch.uint8, generator=g)
     return {"obs": {"top_rgb": images, "proprio": proprio}, "action": action}
 
 
@@ -72,6 +72,12 @@ def test_replace_batchnorm_counts_groups_like_diffusion_policy():
     ]
 
 
+def test_spatial_softmax_needs_more_than_one_position():
+    with pytest.raises(ConfigError, match="the 29px crop gives 1x1; use a larger image_size or pool=avg"):
+        tiny_policy(image_size=32)
+    assert tiny_policy(image_size=32, pool="avg").obs_encoder.feature_grid == (1, 1)
+
+
 def test_spatial_softmax_finds_the_peak():
     ss = SpatialSoftmax(1, num_kp=1, temperature=0.01)
     ss.keypoints.weight.data.fill_(1.0)
@@ -89,7 +95,7 @@ def _eval_loss(policy, batch):
 
 def test_ddpm_noise_prediction_loss_decreases():
     policy = tiny_policy(use_ema=False)
-    batch = fixed_batch()
+    batch = fixed_batch(4)
     from r900ssl.policies.normalize import Normalizer
 
     policy.set_normalizer(Normalizer.fit({"action": batch["action"], "proprio": batch["obs"]["proprio"]}))
