@@ -109,7 +109,7 @@ def test_bare_encoder_and_cli(demo_file, tmp_path):
     out = tmp_path / "enc.png"
     run = subprocess.run([sys.executable, "-m", "r900ssl.saliency", "encoder_only=resnet_tiny", f"demos={demo_file}",
                           "frames=2", "task_area=false", f"output={out}"],
-                         capture_output=True, text=True, env=env, cwd=tmp_path)  # fmt: skip
+                         check=False, capture_output=True, text=True, env=env, cwd=tmp_path)  # fmt: skip
     assert run.returncode == 0, run.stderr
     saved = json.loads((tmp_path / "saliency.json").read_text())
     assert saved["task_area_share"] is None and "feature vector" in saved["explained"]
