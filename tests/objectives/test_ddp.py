@@ -13,7 +13,8 @@ from r900ssl.objectives.losses import infonce_loss, update_center
 @pytest.fixture(scope="module")
 def ranks(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ddp")
-    mp.spawn(run, args=(2, str(tmp / "init"), str(tmp)), nprocs=2, join=True)
+    # fork: the workers inherit the imported torch/timm instead of importing them again (CPU only, no CUDA)
+    mp.start_processes(run, args=(2, str(tmp / "init"), str(tmp)), nprocs=2, join=True, start_method="fork")
     return [torch.load(tmp / f"rank{r}.pt", weights_only=True) for r in range(2)]
 
 

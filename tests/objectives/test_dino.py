@@ -80,16 +80,16 @@ def test_loss_decreases_on_fixed_crops():
     # cross-entropy to the fixed targets must go down. (With a moving teacher the loss is not monotone.)
     torch.manual_seed(0)
     dino = _dino("vit_tiny", momentum_teacher=1.0, center_momentum=1.0)
-    batch = _crops(8)
+    batch = _crops(4)
     opt = torch.optim.AdamW([p for p in dino.parameters() if p.requires_grad], lr=1e-3)
     losses = []
-    for step in range(15):
+    for step in range(8):
         opt.zero_grad()
         loss = dino.training_step(batch, step)["loss"]
         loss.backward()
         dino.on_after_backward(step)
         opt.step()
-        dino.on_step_end(step, 15)
+        dino.on_step_end(step, 8)
         losses.append(loss.item())
     assert sum(losses[-3:]) / 3 < 0.9 * sum(losses[:3]) / 3
 

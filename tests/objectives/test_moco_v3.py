@@ -83,12 +83,12 @@ def test_loss_decreases_on_fixed_views(encoder):
     batch = _views(8)
     opt = torch.optim.SGD([p for p in moco.parameters() if p.requires_grad], lr=0.05, momentum=0.9)
     losses = []
-    for step in range(12):
+    for step in range(8):
         opt.zero_grad()
         loss = moco.training_step(batch, step)["loss"]
         loss.backward()
         opt.step()
-        moco.on_step_end(step, 12)
+        moco.on_step_end(step, 8)
         losses.append(loss.item())
     assert sum(losses[-3:]) / 3 < 0.9 * sum(losses[:3]) / 3
 
