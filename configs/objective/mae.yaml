@@ -7,3 +7,4 @@ decoder_depth: 8          # decoder blocks (MAE Tab. 1a; CPU smoke: 1)
 decoder_heads: 16         # decoder attention heads (MAE models_mae.py; CPU smoke: 4)
 decoder_mlp_ratio: 4.0    # decoder MLP hidden size / width (standard ViT block)
 fixed_pos_embed: true     # frozen 2-D sin-cos position embedding in the encoder, as MAE's ViT
+keep_weights: false       # true: freeze the position embedding as loaded (continued pre-training) instead of sin-cos

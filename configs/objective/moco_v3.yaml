@@ -10,3 +10,4 @@ predictor_layers: 2       # predictor depth (MoCo v3 Sec. 4)
 predictor_last_bn: null   # BN on the predictor output; null: on for ViT, off for ResNet (MoCo v3 builder)
 freeze_patch_embed: true  # ViT: random, frozen patch projection (MoCo v3 Sec. 4.2 stability trick, --stop-grad-conv1)
 fixed_pos_embed: true     # ViT: frozen 2-D sin-cos position embedding, as MoCo v3's ViTs
+keep_weights: false       # true: freeze patch / position embeddings as loaded (continued pre-training) instead of re-drawing them

@@ -62,6 +62,16 @@ def allow_any_image_size(backbone: nn.Module) -> None:
     backbone.patch_embed.output_fmt = Format.NHWC
 
 
+def without_stochastic_depth(module: nn.Module) -> nn.Module:
+    """Turn off drop-path in ``module`` (DINO's teacher is built without it; the student keeps 0.1)."""
+    from timm.layers import DropPath
+
+    for m in module.modules():
+        if isinstance(m, DropPath):
+            m.drop_prob = 0.0
+    return module
+
+
 @OBJECTIVES.register("dino")
 class DINO(Objective):
     """DINO on a ViT or ResNet encoder. The teacher's encoder is what DINO releases and R900 exports.
@@ -125,7 +135,7 @@ class DINO(Objective):
             use_bn=use_bn_in_head,
             norm_last_layer=norm_last_layer,
         )
-        self.teacher_encoder = frozen_copy(self.encoder)
+        self.teacher_encoder = without_stochastic_depth(frozen_copy(self.encoder))
         self.teacher_head = frozen_copy(self.head)
         self.register_buffer("center", torch.zeros(1, out_dim))
         # the teacher momentum of the cosine schedule; a buffer so that a resumed run logs the same value

@@ -1,4 +1,4 @@
-"""Heads the objectives put on top of an encoder: MoCo v3's BN-MLPs, DINO's head, MAE's fixed position embedding.
+"""Heads the objectives put on an encoder (MoCo v3's BN-MLPs, DINO's head) and their ViT embedding tricks.
 
 >>> import torch
 >>> head = DINOHead(in_dim=32, out_dim=64, hidden_dim=48, bottleneck_dim=16)
@@ -7,6 +7,8 @@ torch.Size([3, 64])
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import torch
@@ -113,3 +115,34 @@ def sincos_pos_embed_2d(dim: int, grid: tuple[int, int], num_prefix: int = 0) ->
     emb = np.concatenate([encode(cols), encode(rows)], axis=1)
     emb = np.concatenate([np.zeros((num_prefix, dim)), emb], axis=0)
     return torch.from_numpy(emb).float().unsqueeze(0)
+
+
+def freeze_patch_embedding(backbone: nn.Module, reinit: bool = True) -> None:
+    """MoCo v3's stability trick (Sec. 4.2): a random, fixed patch projection.
+
+    With ``reinit`` the projection is first drawn as MoCo v3's ViT does (uniform +-sqrt(6 / (3 p^2 + D)),
+    xavier as a linear layer); without it (continued pre-training) the loaded weights are kept. Either
+    way its gradient is stopped.
+    """
+    proj = backbone.patch_embed.proj
+    if reinit:
+        w = proj.weight
+        bound = math.sqrt(6.0 / float(w.shape[1] * w.shape[2] * w.shape[3] + w.shape[0]))
+        with torch.no_grad():
+            nn.init.uniform_(w, -bound, bound)
+            if proj.bias is not None:
+                nn.init.zeros_(proj.bias)
+    for p in proj.parameters():
+        p.requires_grad_(False)
+
+
+def fix_sincos_pos_embed(backbone: nn.Module, reinit: bool = True) -> None:
+    """A ViT's position embedding made the frozen 2-D sin-cos one (MAE, MoCo v3); ``reinit=False`` freezes it as loaded."""
+    if backbone.pos_embed is None:
+        return
+    if reinit:
+        n_prefix = 0 if backbone.no_embed_class else backbone.num_prefix_tokens
+        grid = tuple(int(g) for g in backbone.patch_embed.grid_size)
+        with torch.no_grad():
+            backbone.pos_embed.copy_(sincos_pos_embed_2d(backbone.embed_dim, grid, n_prefix))
+    backbone.pos_embed.requires_grad_(False)

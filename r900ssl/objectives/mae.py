@@ -17,7 +17,7 @@ from torch import nn
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective
-from r900ssl.objectives.heads import sincos_pos_embed_2d
+from r900ssl.objectives.heads import fix_sincos_pos_embed, sincos_pos_embed_2d
 from r900ssl.objectives.losses import mae_loss, patchify, random_masking
 
 
@@ -103,6 +103,7 @@ class MAE(Objective):
         decoder_heads: int = 16,
         decoder_mlp_ratio: float = 4.0,
         fixed_pos_embed: bool = True,
+        keep_weights: bool = False,
     ):
         super().__init__(encoder)
         if not self.is_vit:
@@ -117,12 +118,8 @@ class MAE(Objective):
         self.patch_size = int(encoder.patch_size)
         self.grid = tuple(int(g) for g in backbone.patch_embed.grid_size)
         self.num_prefix = int(backbone.num_prefix_tokens)
-        if fixed_pos_embed and backbone.pos_embed is not None:
-            # MAE's encoder uses a frozen 2-D sin-cos position embedding, as its decoder.
-            n_pos_prefix = 0 if backbone.no_embed_class else self.num_prefix
-            with torch.no_grad():
-                backbone.pos_embed.copy_(sincos_pos_embed_2d(backbone.embed_dim, self.grid, n_pos_prefix))
-            backbone.pos_embed.requires_grad_(False)
+        if fixed_pos_embed:
+            fix_sincos_pos_embed(backbone, reinit=not keep_weights)
         self.decoder = MAEDecoder(
             backbone.embed_dim,
             self.grid,

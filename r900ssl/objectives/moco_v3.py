@@ -23,47 +23,17 @@ wd 1e-6) belong to the trainer configuration.
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 
 from r900ssl.errors import ConfigError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
-from r900ssl.objectives.heads import moco_mlp, sincos_pos_embed_2d
+from r900ssl.objectives.heads import fix_sincos_pos_embed, freeze_patch_embedding, moco_mlp
 from r900ssl.objectives.losses import cosine_momentum, ema_update, infonce_loss
 
 _VIT_DEFAULTS = {"temperature": 0.2, "projector_layers": 3, "predictor_last_bn": True}
 _RESNET_DEFAULTS = {"temperature": 1.0, "projector_layers": 2, "predictor_last_bn": False}
-
-
-def freeze_patch_embedding(backbone: nn.Module) -> None:
-    """MoCo v3's stability trick (Sec. 4.2): a random, fixed patch projection.
-
-    Re-initialises the patch projection as MoCo v3's ViT does (uniform, +-sqrt(6 / (3 p^2 + D)),
-    xavier as a linear layer) and stops its gradient.
-    """
-    proj = backbone.patch_embed.proj
-    fan = proj.weight.shape[1] * proj.weight.shape[2] * proj.weight.shape[3] + proj.weight.shape[0]
-    bound = math.sqrt(6.0 / float(fan))
-    with torch.no_grad():
-        nn.init.uniform_(proj.weight, -bound, bound)
-        if proj.bias is not None:
-            nn.init.zeros_(proj.bias)
-    for p in proj.parameters():
-        p.requires_grad_(False)
-
-
-def fix_sincos_pos_embed(backbone: nn.Module) -> None:
-    """Replace a ViT's learnt position embedding by the frozen 2-D sin-cos one (MoCo v3 and MAE ViTs)."""
-    if backbone.pos_embed is None:
-        return
-    n_prefix = 0 if backbone.no_embed_class else backbone.num_prefix_tokens
-    grid = tuple(int(g) for g in backbone.patch_embed.grid_size)
-    with torch.no_grad():
-        backbone.pos_embed.copy_(sincos_pos_embed_2d(backbone.embed_dim, grid, n_prefix))
-    backbone.pos_embed.requires_grad_(False)
 
 
 @OBJECTIVES.register("moco_v3")
@@ -92,6 +62,7 @@ class MoCoV3(Objective):
         predictor_last_bn: bool | None = None,
         freeze_patch_embed: bool = True,
         fixed_pos_embed: bool = True,
+        keep_weights: bool = False,
     ):
         super().__init__(encoder)
         defaults = _VIT_DEFAULTS if self.is_vit else _RESNET_DEFAULTS
@@ -107,9 +78,9 @@ class MoCoV3(Objective):
         last_bn = bool(defaults["predictor_last_bn"] if predictor_last_bn is None else predictor_last_bn)
         if self.is_vit:
             if freeze_patch_embed:
-                freeze_patch_embedding(encoder.backbone)
+                freeze_patch_embedding(encoder.backbone, reinit=not keep_weights)
             if fixed_pos_embed:
-                fix_sincos_pos_embed(encoder.backbone)
+                fix_sincos_pos_embed(encoder.backbone, reinit=not keep_weights)
         self.projector = moco_mlp(n_proj, encoder.feature_dim, hidden_dim, out_dim)
         self.predictor = moco_mlp(predictor_layers, out_dim, hidden_dim, out_dim, last_bn=last_bn)
         self.momentum_encoder = frozen_copy(self.encoder)

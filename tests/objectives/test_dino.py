@@ -2,6 +2,7 @@ import pytest
 import torch
 from objtools import SMALL, images, tiny_encoder
 
+from r900ssl.encoders import build_encoder
 from r900ssl.errors import DataError
 from r900ssl.objectives import build_objective
 from r900ssl.objectives.dino import multicrop_forward
@@ -102,3 +103,13 @@ def test_bad_views():
         dino.training_step({"views": [images(), images(size=16)]}, 0)
     with pytest.raises(DataError, match=r"same batch size, got \[4, 4, 2\]"):
         dino.training_step({"views": [images(), images(), images(2, size=16)]}, 0)
+
+
+def test_teacher_has_no_stochastic_depth():
+    from timm.layers import DropPath
+
+    torch.manual_seed(0)
+    encoder = build_encoder("vit_tiny", image_size=32, drop_path_rate=0.1)
+    dino = build_objective("dino", encoder, **SMALL["dino"])
+    rates = lambda m: [x.drop_prob for x in m.modules() if isinstance(x, DropPath)]
+    assert max(rates(dino.encoder)) > 0 and set(rates(dino.teacher_encoder)) == {0.0}

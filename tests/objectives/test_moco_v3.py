@@ -112,3 +112,14 @@ def test_param_groups_follow_moco_v3_optimisers():
     assert no_decay["weight_decay"] == 0.0
     momentum = {id(p) for p in res.momentum_encoder.parameters()}
     assert not momentum & {id(p) for g in (decay, no_decay) for p in g["params"]}
+
+
+def test_keep_weights_freezes_loaded_embeddings_without_redrawing_them():
+    encoder = tiny_encoder("vit_tiny")
+    loaded = encoder.backbone.patch_embed.proj.weight.clone(), encoder.backbone.pos_embed.clone()
+    moco = build_objective("moco_v3", encoder, keep_weights=True, **SMALL["moco_v3"])
+    bb = moco.encoder.backbone
+    assert torch.equal(bb.patch_embed.proj.weight, loaded[0]) and torch.equal(bb.pos_embed, loaded[1])
+    assert not bb.patch_embed.proj.weight.requires_grad and not bb.pos_embed.requires_grad
+    redrawn = _moco().encoder.backbone  # same seed, default: MoCo v3's own init
+    assert not torch.equal(redrawn.patch_embed.proj.weight, loaded[0])
