@@ -34,8 +34,27 @@ def local_rank() -> int:
     return int(os.environ.get("LOCAL_RANK", "0"))
 
 
+def _export_slurm_env() -> None:
+    """Under ``srun``/submitit with several tasks (and no torchrun), derive torchrun's env:// variables."""
+    if "RANK" in os.environ or int(os.environ.get("SLURM_NTASKS", "1")) <= 1 or "SLURM_PROCID" not in os.environ:
+        return
+    try:
+        from submitit.helpers import TorchDistributedEnvironment
+
+        TorchDistributedEnvironment().export(set_cuda_visible_devices=False)
+    except (ImportError, RuntimeError):  # plain srun without submitit: SLURM's own variables
+        os.environ.update(
+            RANK=os.environ["SLURM_PROCID"],
+            WORLD_SIZE=os.environ["SLURM_NTASKS"],
+            LOCAL_RANK=os.environ.get("SLURM_LOCALID", "0"),
+        )
+        os.environ.setdefault("MASTER_ADDR", os.environ.get("SLURM_LAUNCH_NODE_IPADDR", "127.0.0.1"))
+        os.environ.setdefault("MASTER_PORT", str(20000 + int(os.environ.get("SLURM_JOB_ID", "0")) % 40000))
+
+
 def launched_distributed() -> bool:
-    """True when a launcher (torchrun, SLURM via submitit) started several processes for this run."""
+    """True when a launcher (torchrun, or SLURM with several tasks) started several processes for this run."""
+    _export_slurm_env()
     return int(os.environ.get("WORLD_SIZE", "1")) > 1
 
 

@@ -49,7 +49,7 @@ from r900ssl.errors import ConfigError, DataError, R900Error
 CHECKPOINT_FORMAT = "r900ssl-run/1"
 #: Exit status after a preemption signal was handled (checkpoint saved): EX_TEMPFAIL, "try again".
 PREEMPTED_EXIT_CODE = 75
-PREEMPT_SIGNALS = ("SIGTERM", "SIGUSR1")
+PREEMPT_SIGNALS = ("SIGTERM", "SIGUSR1", "SIGUSR2")
 PRECISIONS = ("fp32", "bf16")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -100,7 +100,7 @@ class TrainerConfig:
     """Optimisation and run settings (the ``trainer`` config group has the same keys and comments)."""
 
     max_steps: int = 1000  # optimisation steps in total (iterations, not epochs)
-    batch_size: int = 64  # samples per process and step (the data side batches; logged for reference)
+    batch_size: int = 64  # samples per step summed over all processes (entry points split it by rank)
     optimizer: str = "adamw"  # adamw | adam | lars | sgd
     lr: float = 1e-4  # peak learning rate after warm-up
     betas: tuple[float, float] = (0.9, 0.999)  # Adam(W) betas
@@ -389,6 +389,8 @@ class Trainer:
         if cfg.compile:
             caller = torch.compile(caller)
         self._caller = caller
+        if isinstance(self.batch_transform, nn.Module):
+            self.batch_transform.to(self.device)
 
     def _set_schedules(self, step: int) -> tuple[float, float]:
         cfg = self.cfg
@@ -457,21 +459,34 @@ class Trainer:
     # ----------------------------------------------------------------- signals
     @contextlib.contextmanager
     def _preemption_handlers(self):
-        installed = {}
+        """SIGTERM (SLURM preemption), SIGUSR1 and SIGUSR2 (submitit's timeout/preemption signal) set a flag.
+
+        The step in flight finishes, the state is saved, then a handler that was installed before ours
+        (submitit's, which requeues the job) is called; without one, ``TrainingPreempted`` is raised.
+        """
+        self._previous_handlers = {}
 
         def handler(signum, frame):
             self._stop_signal = signal.Signals(signum).name
+            self._stop_frame = frame
 
         if _in_main_thread():
             for name in PREEMPT_SIGNALS:
                 sig = getattr(signal, name, None)
                 if sig is not None:
-                    installed[sig] = signal.signal(sig, handler)
+                    self._previous_handlers[sig] = signal.signal(sig, handler)
         try:
             yield
         finally:
-            for sig, previous in installed.items():
+            for sig, previous in self._previous_handlers.items():
                 signal.signal(sig, previous)
+
+    def _chain_previous_handler(self) -> None:
+        sig = getattr(signal, self._stop_signal or "", None)
+        previous = self._previous_handlers.get(sig) if sig is not None else None
+        if callable(previous) and previous not in (signal.default_int_handler,):
+            signal.signal(sig, previous)
+            previous(sig, getattr(self, "_stop_frame", None))
 
     def _stop_requested(self) -> bool:
         flag = self._stop_signal is not None
@@ -565,6 +580,7 @@ class Trainer:
                     if ckpt_now:
                         self.save_checkpoint()
                     if stop:
+                        self._chain_previous_handler()
                         raise TrainingPreempted(
                             f"stopped by {self._stop_signal} after step {self.step}; run state saved to "
                             f"{self.ckpt_path}; rerun the same command to resume (exit code {PREEMPTED_EXIT_CODE})",

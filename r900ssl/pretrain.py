@@ -1,0 +1,263 @@
+"""``python -m r900ssl.pretrain +experiment=moco_vits``: self-supervised pre-training of one encoder.
+
+Builds the encoder (``r900ssl.encoders``), wraps it in the objective (``r900ssl.objectives``), streams
+frames from shards through the objective's view recipe (``r900ssl.data``), trains with the one
+``Trainer`` (``r900ssl.engine``) and exports the backbone with ``save_encoder`` (R900 Sec. IV-C).
+
+    python -m r900ssl.pretrain +experiment=moco_vits frames.shards=data/shards      # the paper's best cell
+    python -m r900ssl.pretrain +experiment=moco_vits trainer=cpu_smoke               # ~1 min on a CPU
+    torchrun --nproc_per_node 8 -m r900ssl.pretrain +experiment=dino_vits frames.shards=...
+    python -m r900ssl.pretrain -m +experiment=moco_vits,moco_r18 hydra/launcher=slurm frames.shards=...
+
+Rerunning the same command resumes from ``run_dir/checkpoints/last.pt``. After SIGTERM/SIGUSR1/SIGUSR2
+(SLURM preemption) the run saves and exits with status 75 so that the job can be requeued.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.engine import dist
+from r900ssl.engine.logging import RunLogger, WandbConfig
+from r900ssl.engine.trainer import Trainer, TrainerConfig, TrainingPreempted, resolve_device, seed_everything
+from r900ssl.errors import ConfigError
+
+log = logging.getLogger("r900ssl.pretrain")
+
+# Keys of the composed config that decide what is trained (the config hash in the export's metadata).
+HASHED_KEYS = ("encoder", "objective", "trainer", "frames", "views", "recipe", "seed")
+
+
+def effective_config(cfg: DictConfig) -> DictConfig:
+    """The config as run: with ``smoke`` on, ``encoder.smoke``, ``objective/<name>_smoke.yaml`` and
+    ``smoke_overrides`` replace their parts. Resolved, so the saved copy is the truth."""
+    cfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    if not cfg.get("smoke"):
+        return cfg
+    smoke_encoder = cfg.encoder.get("smoke")
+    if smoke_encoder:
+        cfg.encoder = OmegaConf.merge({"pretrained": None}, smoke_encoder)
+    smoke_file = Path(CONFIG_DIR) / "objective" / f"{cfg.objective.name}_smoke.yaml"
+    if smoke_file.exists():
+        smoke_objective = OmegaConf.load(smoke_file)
+        smoke_objective.pop("defaults", None)
+        cfg.objective = OmegaConf.merge(cfg.objective, smoke_objective)
+    if cfg.get("smoke_overrides"):
+        cfg = OmegaConf.merge(cfg, cfg.smoke_overrides)
+    return cfg
+
+
+def config_hash(cfg: DictConfig) -> str:
+    picked = {
+        k: OmegaConf.to_container(cfg[k]) if OmegaConf.is_config(cfg[k]) else cfg[k]
+        for k in HASHED_KEYS
+        if k in cfg
+    }
+    return hashlib.sha256(json.dumps(picked, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def build_model(cfg: DictConfig):
+    """(encoder, objective) from ``cfg.encoder`` and ``cfg.objective``."""
+    from r900ssl.encoders import build_encoder
+    from r900ssl.objectives import build_objective
+
+    enc_cfg = {
+        k: v
+        for k, v in OmegaConf.to_container(cfg.encoder).items()
+        if k not in ("name", "smoke", "pretrained")
+    }
+    encoder = build_encoder(cfg.encoder.name, pretrained=cfg.encoder.get("pretrained"), **enc_cfg)
+    obj_cfg = OmegaConf.to_container(cfg.objective)
+    objective = build_objective(obj_cfg.pop("name"), encoder, **obj_cfg)
+    return encoder, objective
+
+
+def per_rank_batch(global_batch: int) -> int:
+    world = dist.world_size()
+    if global_batch % world:
+        raise ConfigError(f"trainer.batch_size {global_batch} is not divisible by the {world} processes")
+    return global_batch // world
+
+
+class SyntheticFrames:
+    """In-memory frames (coloured squares on a noisy plate) run through the objective's CPU views.
+
+    ``SyntheticFrames(...)(position)`` yields batches from ``position`` on; the view randomness is a
+    function of the position, so a resumed run sees the batches an uninterrupted one would.
+    """
+
+    def __init__(self, cpu_transform, batch_size: int, *, frames: int, size: int, seed: int):
+        from r900ssl.eval.knn import square_frames
+
+        self.images, _ = square_frames(frames, size=size, grid=4, seed=seed + 7919 * dist.rank())
+        self.cpu_transform = cpu_transform
+        self.batch_size = batch_size
+        self.seed = seed
+
+    def batch(self, position: int) -> dict[str, Any]:
+        rng = np.random.default_rng([self.seed, dist.rank(), position])
+        if hasattr(self.cpu_transform, "seed"):
+            self.cpu_transform.seed([self.seed, dist.rank(), position])
+        idx = rng.integers(0, len(self.images), self.batch_size)
+        views = [self.cpu_transform(self.images[i]) for i in idx]
+        views = [v if isinstance(v, (tuple, list)) else (v,) for v in views]
+        return {"views": [torch.stack([v[j] for v in views]) for j in range(len(views[0]))]}
+
+    def __call__(self, position: int):
+        while True:
+            yield self.batch(position)
+            position += 1
+
+
+def build_data(cfg: DictConfig, cpu_transform, batch_size: int):
+    """A resumable batch factory ``data(position)``: frame shards, or synthetic frames without shards."""
+    frames = cfg.frames
+    if frames.shards:
+        from r900ssl.data.loader import make_frame_loader
+
+        loader = make_frame_loader(
+            frames.shards if isinstance(frames.shards, str) else list(frames.shards),
+            cpu_transform,
+            batch_size,
+            shuffle=int(frames.shuffle),
+            num_workers=int(cfg.trainer.num_workers),
+            resampled=bool(frames.resampled),
+            seed=int(cfg.seed),
+            drop_last=True,
+            pin_memory=torch.cuda.is_available(),
+            prefetch_factor=frames.prefetch_factor,
+        )
+
+        def shard_batches(position: int):
+            # A new stream order per (re)start: the loader's epoch seeds it, so a resumed run does not
+            # replay the frames it already saw.
+            loader.set_epoch(position)
+            return iter(loader)
+
+        return shard_batches, f"shards {frames.shards}"
+    if frames.synthetic:
+        source = SyntheticFrames(
+            cpu_transform,
+            batch_size,
+            frames=int(frames.synthetic_frames),
+            size=int(frames.synthetic_size),
+            seed=int(cfg.seed),
+        )
+        return source, f"synthetic {frames.synthetic_frames} frames of {frames.synthetic_size} px"
+    raise ConfigError("no frames: set frames.shards=<shard dir or pattern> or frames.synthetic=true")
+
+
+def knn_report(cfg: DictConfig, encoder) -> dict[str, float]:
+    """k-NN accuracy of the trained encoder and of a randomly initialised twin (``knn.*`` options)."""
+    from r900ssl.encoders import build_encoder
+    from r900ssl.eval.knn import knn_accuracy, labelled_frames
+
+    k = cfg.knn
+    size = encoder.image_size
+    train = labelled_frames(k.source, int(k.train), image_size=size, grid=int(k.grid), seed=1)
+    test = labelled_frames(k.source, int(k.test), image_size=size, grid=int(k.grid), seed=2)
+    torch.manual_seed(int(cfg.seed) + 12345)
+    enc_cfg = {
+        kk: v
+        for kk, v in OmegaConf.to_container(cfg.encoder).items()
+        if kk not in ("name", "smoke", "pretrained")
+    }
+    random_encoder = build_encoder(cfg.encoder.name, **enc_cfg)
+    device = next(encoder.parameters()).device
+    return {
+        "knn_trained": knn_accuracy(encoder, *train, *test, k=int(k.k)),
+        "knn_random": knn_accuracy(random_encoder.to(device), *train, *test, k=int(k.k)),
+        "knn_chance": 1.0 / int(k.grid) ** 2,
+    }
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Pre-train and export; returns the final metrics (plus ``export`` and, with ``knn.enabled``, k-NN)."""
+    from r900ssl.data.views import build_views
+
+    cfg = effective_config(cfg)
+    trainer_cfg = TrainerConfig.from_dict(cfg.trainer)
+    run_dir = Path(cfg.run_dir)
+    dist.init_distributed(resolve_device(trainer_cfg.device))
+    seed_everything(trainer_cfg.seed)  # same initial weights on every rank (DDP also broadcasts rank 0's)
+    encoder, objective = build_model(cfg)
+    if dist.is_main():
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    cpu_transform, batch_augment = build_views(
+        objective.views,
+        image_size=encoder.image_size,
+        seed=int(cfg.seed),
+        **OmegaConf.to_container(cfg.views),
+    )
+    batch_size = per_rank_batch(trainer_cfg.batch_size)
+    data, data_desc = build_data(cfg, cpu_transform, batch_size)
+    log.info(
+        "pre-training %s on %s (%s), %d steps, global batch %d; run_dir %s",
+        objective.views,
+        cfg.encoder.name,
+        data_desc,
+        trainer_cfg.max_steps,
+        trainer_cfg.batch_size,
+        run_dir,
+    )
+    logger = RunLogger(run_dir, config=OmegaConf.to_container(cfg), wandb=WandbConfig(**cfg.logger.wandb))
+    trainer = Trainer(objective, trainer_cfg, run_dir, data, batch_transform=batch_augment, logger=logger)
+    try:
+        result = trainer.fit()
+    except TrainingPreempted as stop:
+        print(f"r900ssl.pretrain: {stop}", file=sys.stderr)
+        sys.exit(stop.exit_code)
+    exported = objective.export_encoder() if hasattr(objective, "export_encoder") else objective.encoder
+    result = {k: v for k, v in result.items()}
+    if dist.is_main():
+        from r900ssl.encoders import save_encoder
+
+        meta = {
+            "objective": cfg.objective.name,
+            "data": data_desc,
+            "num_frames": cfg.frames.num_frames,
+            "steps": trainer.step,
+            "config_hash": config_hash(cfg),
+            "experiment": cfg.name,
+            "run_dir": str(run_dir),
+            "final_loss": result.get("loss"),
+        }
+        save_encoder(cfg.export, exported, meta)
+        result["export"] = str(cfg.export)
+        if cfg.knn.enabled:
+            result.update(knn_report(cfg, exported))
+            log.info(
+                "k-NN on %s bins: trained %.3f, random init %.3f (chance %.3f)",
+                cfg.knn.source,
+                result["knn_trained"],
+                result["knn_random"],
+                result["knn_chance"],
+            )
+            (run_dir / "knn.json").write_text(
+                json.dumps({k: result[k] for k in ("knn_trained", "knn_random", "knn_chance")})
+            )
+        log.info("exported %s (%d steps, final loss %s)", cfg.export, trainer.step, result.get("loss"))
+    dist.barrier()
+    return result
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="pretrain", version_base=None)
+@friendly_errors
+def main(cfg: DictConfig) -> dict[str, Any]:
+    return run(cfg)
+
+
+if __name__ == "__main__":
+    main()
