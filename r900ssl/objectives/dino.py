@@ -158,6 +158,12 @@ class DINO(Objective):
                 f"DINO's first {n_global} views are the global crops and must have the same shape, got "
                 f"{[tuple(c.shape) for c in crops[:n_global]]}"
             )
+        patch = getattr(self.encoder, "patch_size", None) if self.is_vit else None
+        if patch and any(c.shape[-1] % patch or c.shape[-2] % patch for c in crops):
+            raise DataError(
+                f"DINO crops of sizes {sorted({tuple(c.shape[-2:]) for c in crops})} must be multiples of "
+                f"the ViT patch size {patch}"
+            )
         if any(c.shape[0] != crops[0].shape[0] for c in crops):
             raise DataError(f"all DINO views need the same batch size, got {[c.shape[0] for c in crops]}")
         with torch.no_grad():

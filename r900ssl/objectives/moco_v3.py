@@ -26,7 +26,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from r900ssl.errors import ConfigError
+from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
 from r900ssl.objectives.heads import fix_sincos_pos_embed, freeze_patch_embedding, moco_mlp
@@ -102,6 +102,12 @@ class MoCoV3(Objective):
 
     def training_step(self, batch: dict, step: int) -> dict[str, torch.Tensor]:
         x1, x2 = self.check_views(batch)
+        size = getattr(self.encoder, "image_size", None)
+        if self.is_vit and size and (tuple(x1.shape[-2:]) != (size, size) or x1.shape != x2.shape):
+            raise DataError(
+                f"MoCo v3 views of size {tuple(x1.shape[-2:])} and {tuple(x2.shape[-2:])} do not match "
+                f"the ViT input size ({size}, {size})"
+            )
         # Two separate passes, as MoCo v3: each view's BatchNorm statistics are its own.
         q1, q2 = self.queries(x1), self.queries(x2)
         k1, k2 = self.keys(x1), self.keys(x2)

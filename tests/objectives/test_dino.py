@@ -101,6 +101,10 @@ def test_bad_views():
         dino.training_step({"views": [images()]}, 0)
     with pytest.raises(DataError, match="first 2 views are the global crops and must have the same shape"):
         dino.training_step({"views": [images(), images(size=16)]}, 0)
+    with pytest.raises(
+        DataError, match=r"sizes \[\(12, 12\), \(32, 32\)\] must be multiples of the ViT patch size 8"
+    ):
+        dino.training_step({"views": [images(), images(), images(size=12)]}, 0)
     with pytest.raises(DataError, match=r"same batch size, got \[4, 4, 2\]"):
         dino.training_step({"views": [images(), images(), images(2, size=16)]}, 0)
 
