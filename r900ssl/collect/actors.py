@@ -18,6 +18,7 @@ from r900ssl.errors import unknown_choice
 from r900ssl.sim import spec
 
 COLLECTORS = ("random_grasp", "policy", "policy_then_random_drop")
+ACTOR_STREAM = 0xAC7  # second SeedSequence word: the actor's random stream, independent of the env's
 
 
 class PolicyActor:
@@ -93,7 +94,9 @@ def build_actor(
     """The actor for a stage's ``collector``; ``seed`` fixes its random choices (episode k: base + k)."""
     from r900ssl.sim.actors import RandomGraspActor, RandomStackActor
 
-    rng = np.random.default_rng(seed)
+    # Not default_rng(seed): the simulator's reset(seed) draws the cube starts from that very stream, and
+    # a random actor sharing it would "sample" the cube's own position (a 100 % random grasp rate).
+    rng = np.random.default_rng([int(seed), ACTOR_STREAM])
     if collector == "random_grasp":
         return RandomGraspActor(rng=rng)
     if collector == "policy":

@@ -413,6 +413,7 @@ class StageRunner:
                             seed,
                             self.spec.subtask,
                             self.spec.max_steps,
+                            options=start_options(sim, seed),
                         )
                         self._write(k, seed, rec, policy_stage)
                         n, k = n + 1, k + 1
@@ -498,6 +499,26 @@ class StageRunner:
             dataset_count=record["count"],
             finished=time.time(),
         )
+
+
+START_STREAM = 0x57A7  # SeedSequence word of the start-region draws (independent of env and actor)
+
+
+def start_options(sim: dict, seed: int) -> dict | None:
+    """Reset options placing the cubes: ``sim.green_region: [cx, cy, half]`` draws green uniformly in
+    that square, ``sim.red_start: [x, y]`` fixes red; both null (default): the simulator's own uniform
+    starts over the whole workspace, as in the paper."""
+    region, red = sim.get("green_region"), sim.get("red_start")
+    if region is None and red is None:
+        return None
+    options = {}
+    if region is not None:
+        cx, cy, half = (float(v) for v in region)
+        rng = np.random.default_rng([int(seed), START_STREAM])
+        options["green_start"] = (cx + rng.uniform(-half, half), cy + rng.uniform(-half, half))
+    if red is not None:
+        options["red_start"] = tuple(float(v) for v in red)
+    return options
 
 
 def _grasp_xy(rec) -> list[float] | None:

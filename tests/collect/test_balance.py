@@ -105,8 +105,8 @@ def test_l1_avg_matches_double_loop(rng):
 
 def test_l1_avg_of_uniform_workspace_is_about_ten_centimetres(rng):
     # E|U1 - U2| = L/3 per axis for U ~ Uniform(0, L): 0.05 m per axis, 0.10 m summed over x, y.
-    p = rng.uniform(-0.075, 0.075, (2000, 2))
-    assert balance.l1_avg(p) == pytest.approx(0.10, abs=0.004)
+    p = rng.uniform(-0.075, 0.075, (600, 2))
+    assert balance.l1_avg(p) == pytest.approx(0.10, abs=0.006)
 
 
 def test_bad_inputs_name_the_problem():

@@ -68,8 +68,11 @@ def serve(
     sub = transport.subscriber([*logic.inputs, CONTROL])
     beat = {"service": logic.name, "incarnation": incarnation, "pid": os.getpid()}
     last_beat = 0.0
+    parent = os.getppid()
     try:
         while not stop.is_set():
+            if in_process and os.getppid() != parent:
+                break  # the supervisor died (kill -9): do not linger as an orphan
             now = time.monotonic()
             if now - last_beat >= heartbeat_s:
                 pub.send(HEARTBEAT, {**beat, "t": time.time()})

@@ -1,0 +1,75 @@
+"""Training a stage's data-collection policy pi_i (paper Sec. IV-A step 1, "Policy Update").
+
+The BC-GMM head (:mod:`r900ssl.policies.bc_gmm`) on the stage's training episodes
+(:class:`r900ssl.policies.dataset.DemoDataset`), through the one trainer (:mod:`r900ssl.engine.trainer`),
+which checkpoints to ``stages/<S>/train/checkpoints/last.pt`` and resumes an interrupted training.
+The finished policy is written atomically to ``stages/<S>/policy.pt``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from r900ssl.errors import ConfigError
+
+
+def _plain(cfg) -> dict[str, Any]:
+    try:
+        from omegaconf import OmegaConf
+
+        if OmegaConf.is_config(cfg):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return dict(cfg or {})
+
+
+def train_stage_policy(
+    episodes: list[str], out_path: str | os.PathLike, train_dir: str | os.PathLike, cfg
+) -> Path:
+    """Train ``cfg.name`` (default ``bc_gmm``) on ``episodes`` (episode files) and save it to ``out_path``."""
+    from r900ssl.engine.trainer import Trainer, TrainerConfig
+    from r900ssl.policies import build_policy
+    from r900ssl.policies.dataset import DemoDataset
+
+    cfg = _plain(cfg)
+    unknown = sorted(set(cfg) - {"name", "kwargs", "trainer", "val_fraction"})
+    if unknown:
+        raise ConfigError(
+            f"unknown policy option {unknown[0]!r}; choices: kwargs, name, trainer, val_fraction"
+        )
+    policy = build_policy(cfg.get("name", "bc_gmm"), **dict(cfg.get("kwargs") or {}))
+    n_obs = int(getattr(policy, "n_obs_steps", 1))
+    horizon = int(getattr(policy, "horizon", n_obs))
+    dataset = DemoDataset(episodes, n_obs_steps=n_obs, horizon=horizon, image_size=policy.image_size)
+    train_set, _ = dataset.split(float(cfg.get("val_fraction", 0.0)))
+    policy.set_normalizer(train_set.get_normalizer(policy.config.get("normalizer_mode", "minmax")))
+    if getattr(getattr(policy, "encoder", None), "frozen", False):
+        # A frozen encoder sees each frame once: train the head on cached features (paper protocol).
+        from r900ssl.policies.features import compute_features
+
+        train_set.attach_features(compute_features(policy.encoder, train_set))
+    tcfg = TrainerConfig.from_dict({"num_workers": 0, **dict(cfg.get("trainer") or {})})
+    batch_size = int(tcfg.batch_size)
+
+    def batches():
+        # An endless shuffled stream; the trainer counts steps and restores its data position on resume.
+        gen = torch.Generator().manual_seed(tcfg.seed)
+        while True:
+            loader = torch.utils.data.DataLoader(
+                train_set,
+                batch_size=batch_size,
+                shuffle=True,
+                generator=gen,
+                drop_last=len(train_set) > batch_size,
+                num_workers=0,
+            )
+            yield from loader
+
+    Trainer(policy, tcfg, train_dir, batches).fit()
+    meta = {"episodes": [str(e) for e in episodes], "steps": tcfg.max_steps, "windows": len(train_set)}
+    return policy.eval().save(out_path, meta=meta)
