@@ -103,18 +103,24 @@ def build_schedulers(num_train_timesteps: int, beta_schedule: str, sampler: str,
     return train, sample
 
 
-def _vision_encoder(spec: dict[str, Any] | str, input_size: int) -> nn.Module:
-    """Build the image backbone named by the policy config (``{"name": ..., "checkpoint": ...}``).
+def diffusion_encoder_spec(spec: dict[str, Any] | str | None) -> dict[str, Any]:
+    """The encoder spec of :mod:`r900ssl.policies.frozen` (``name``, ``checkpoint``, ``freeze``,
+    ``kwargs``), with ``freeze=False`` by default: Diffusion Policy trains its vision net end-to-end."""
+    from r900ssl.policies.frozen import encoder_spec
 
-    ``input_size`` is the side of the (cropped) frames it will see; ViTs are built for it.
-    """
+    spec = {"name": spec} if isinstance(spec, str) else dict(spec or {"name": "resnet18"})
+    spec.setdefault("freeze", False)
+    return encoder_spec(spec)
+
+
+def _vision_encoder(spec: dict[str, Any], input_size: int) -> nn.Module:
+    """Build the image backbone of an encoder spec for frames of side ``input_size`` (the crop;
+    ViTs are built for it, ResNets record it)."""
     from r900ssl.encoders import build_encoder
 
-    spec = {"name": spec} if isinstance(spec, str) else dict(spec)
-    name, checkpoint = spec.pop("name", "resnet18"), spec.pop("checkpoint", None)
-    spec.pop("freeze", None)  # Diffusion Policy trains its vision net end-to-end
-    spec.setdefault("image_size", input_size)
-    return build_encoder(name, pretrained=checkpoint, **spec)
+    return build_encoder(
+        spec["name"], pretrained=spec["checkpoint"], **{**spec["kwargs"], "image_size": input_size}
+    )
 
 
 @POLICIES.register("diffusion")
@@ -155,6 +161,7 @@ class DiffusionPolicy(Policy):
         sample_seed: int | None = None,
         **unused: Any,
     ):
+        encoder = diffusion_encoder_spec(encoder)
         config = {k: v for k, v in locals().items() if k not in ("self", "unused", "__class__")}
         config.update(unused)
         super().__init__(config)
@@ -196,6 +203,7 @@ class DiffusionPolicy(Policy):
             feature_dim=feature_dim,
             group_norm=group_norm,
             proprio_dim=PROPRIO_DIM,
+            freeze=bool(encoder["freeze"]),
         )
         self.unet = ConditionalUnet1D(
             ACTION_DIM,

@@ -122,6 +122,9 @@ class DiffusionObsEncoder(nn.Module):
         num_kp: keypoints of the spatial softmax.
         feature_dim: output size of the linear layer after pooling (robomimic ``feature_dimension``).
         group_norm: replace the backbone's BatchNorm by GroupNorm (the original: ``True``).
+        freeze: keep a pre-trained backbone fixed (``requires_grad=False`` and eval mode; its
+            BatchNorm statistics stay as trained, so ``group_norm`` must be off). The original trains
+            the backbone end-to-end (``False``); pooling and projection always train.
     """
 
     def __init__(
@@ -134,11 +137,20 @@ class DiffusionObsEncoder(nn.Module):
         feature_dim: int = 64,
         group_norm: bool = True,
         proprio_dim: int = 5,
+        freeze: bool = False,
     ):
         super().__init__()
         self.backbone = encoder.backbone
+        if freeze and group_norm:
+            raise ConfigError(
+                "group_norm=true would replace the BatchNorm of the frozen encoder by untrained GroupNorm; "
+                "set group_norm=false to keep a frozen encoder, or encoder.freeze=false to train it"
+            )
         if group_norm:
             replace_batchnorm_with_groupnorm(self.backbone)
+        self.frozen = bool(freeze)
+        if self.frozen:
+            self.backbone.requires_grad_(False)
         self.register_buffer(
             "mean",
             torch.as_tensor(getattr(encoder, "mean", (0.485, 0.456, 0.406)), dtype=torch.float32).reshape(
@@ -159,9 +171,10 @@ class DiffusionObsEncoder(nn.Module):
         self.num_prefix_tokens = int(getattr(self.backbone, "num_prefix_tokens", 0))
         channels = int(self.backbone.num_features)
         was_training = self.backbone.training
+        self.backbone.eval()  # a probe forward must not touch BatchNorm statistics
         with torch.no_grad():
-            grid = self.backbone.eval() and self.feature_map(torch.zeros(1, 3, crop, crop)).shape[-2:]
-        self.backbone.train(was_training)
+            grid = self.feature_map(torch.zeros(1, 3, crop, crop)).shape[-2:]
+        self.backbone.train(was_training and not self.frozen)
         if pool == "spatial_softmax" and grid[0] * grid[1] < 2:
             # A softmax over one position is constant: the image would not influence the policy.
             raise ConfigError(
@@ -178,6 +191,12 @@ class DiffusionObsEncoder(nn.Module):
         self.image_feature_dim = feature_dim
         self.proprio_dim = proprio_dim
         self.out_dim = feature_dim + proprio_dim
+
+    def train(self, mode: bool = True) -> DiffusionObsEncoder:
+        super().train(mode)
+        if self.frozen:
+            self.backbone.eval()  # frozen = no gradients AND fixed BatchNorm statistics
+        return self
 
     def normalize_pixels(self, images: Tensor) -> Tensor:
         """uint8 ``(B,H,W,3)`` -> cropped float ``(B,3,h,w)`` normalised with the encoder's statistics."""
