@@ -123,6 +123,9 @@ def test_keep_weights_freezes_loaded_embeddings_without_redrawing_them():
     assert not bb.patch_embed.proj.weight.requires_grad and not bb.pos_embed.requires_grad
     redrawn = _moco().encoder.backbone  # same seed, default: MoCo v3's own init
     assert not torch.equal(redrawn.patch_embed.proj.weight, loaded[0])
+
+
+def test_vit_views_must_have_the_encoder_size():
     with pytest.raises(
         DataError, match=r"views of size \(16, 16\) and \(16, 16\) do not match the ViT input size \(32, 32\)"
     ):
