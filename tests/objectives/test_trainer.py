@@ -82,3 +82,14 @@ def test_resume_equals_uninterrupted(tmp_path, name):
     assert a.keys() == b.keys()
     for key in a:
         assert torch.allclose(a[key], b[key], atol=1e-6), key
+
+
+@pytest.mark.parametrize("name", ["mae", "moco_v3", "dino"])
+def test_bf16_autocast_step_has_a_float32_finite_loss(name):
+    objective = build_objective(name, tiny_encoder("vit_tiny"), **SMALL[name])
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        loss = objective.training_step(_batches(name, n=1)[0], 0)["loss"]
+    assert loss.dtype == torch.float32 and torch.isfinite(loss)
+    loss.backward()
+    grads = [p.grad for p in objective.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
