@@ -239,6 +239,22 @@ class DiffusionPolicy(Policy):
         self._generator: torch.Generator | None = None
         self.reset()
 
+    def set_sampler(self, sampler: str, num_inference_steps: int | None = None) -> DiffusionPolicy:
+        """Switch the reverse process of a trained policy (e.g. DDPM 100 -> DDIM 10) without retraining:
+        the betas and the noise predictor are shared; ``config`` is updated so a saved policy keeps it."""
+        steps = int(num_inference_steps or self.config["num_train_timesteps"])
+        total = int(self.config["num_train_timesteps"])
+        if sampler == "ddpm" and steps != total:
+            raise ConfigError(
+                f"sampler 'ddpm' runs all {total} steps, got num_inference_steps={steps}; use sampler=ddim for fewer steps"
+            )
+        if not 1 <= steps <= total:
+            raise ConfigError(f"num_inference_steps must be in 1..{total}, got {steps}")
+        _, self.sample_scheduler = build_schedulers(total, self.config["beta_schedule"], sampler)
+        self.config.update(sampler=sampler, num_inference_steps=steps)
+        self.num_inference_steps = steps
+        return self
+
     # --- the nets --------------------------------------------------------------------------------
     def trained_modules(self) -> nn.ModuleDict:
         return nn.ModuleDict({"obs_encoder": self.obs_encoder, "unet": self.unet})

@@ -124,6 +124,12 @@ def test_ddpm_and_ddim_sampling_shapes_and_seed_determinism():
         assert not torch.allclose(a, c)
     with pytest.raises(ConfigError, match="use sampler=ddim"):
         tiny_policy(sampler="ddpm", num_inference_steps=10)
+    # A DDPM-trained policy switched to DDIM 10 at evaluation time.
+    policy = tiny_policy().set_sampler("ddim", 10)
+    assert policy.config["sampler"] == "ddim" and policy.predict_action(
+        {"top_rgb": obs["top_rgb"][0].numpy(), "proprio": obs["proprio"][0].numpy()}
+    ).shape == (8, 5)
+    assert len(policy.sample_scheduler.timesteps) == 10
 
 
 def test_ema_decay_matches_the_power_law():
