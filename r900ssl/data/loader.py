@@ -22,11 +22,11 @@ shards than ranks x workers some streams would be empty and DDP would wait forev
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import logging
 import os
 import random
-import tarfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -74,35 +74,86 @@ def decode_jpeg_rgb(data: bytes) -> np.ndarray | None:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
+_BLOCK = 512
+_ZERO_BLOCK = bytes(_BLOCK)
+
+
+class TarFormatError(Exception):
+    """A shard that is not a well-formed tar file (bad header checksum, cut short)."""
+
+
+def _octal(field: bytes) -> int:
+    if field[:1] and field[0] & 0x80:  # GNU base-256 for sizes >= 8 GiB
+        return int.from_bytes(field[1:], "big")
+    text = field.rstrip(b"\0 ").lstrip(b" ")
+    return int(text, 8) if text else 0
+
+
+def _iter_tar_members(f: io.BufferedReader) -> Iterator[tuple[str, bytes]]:
+    """``(name, data)`` of the regular files of a tar stream (USTAR, GNU long names, pax paths).
+
+    A direct reader instead of ``tarfile``: it is several times faster per member, checks every
+    header's checksum, and requires the end-of-archive marker, so a file cut anywhere is an error
+    rather than a silently shorter shard."""
+    long_name: str | None = None
+    while True:
+        header = f.read(_BLOCK)
+        if len(header) < _BLOCK:
+            raise TarFormatError("unexpected end of file (no end-of-archive marker)")
+        if header == _ZERO_BLOCK:
+            return
+        stored = _octal(header[148:156])
+        if stored != sum(header[:148]) + 256 + sum(header[156:]):  # the checksum field counts as spaces
+            raise TarFormatError(f"bad tar header checksum at byte {f.tell() - _BLOCK}")
+        size = _octal(header[124:136])
+        kind = header[156:157]
+        data = f.read(size)
+        if len(data) < size:
+            raise TarFormatError("unexpected end of file inside a member")
+        pad = (-size) % _BLOCK
+        if pad and len(f.read(pad)) < pad:
+            raise TarFormatError("unexpected end of file inside a member")
+        if kind == b"L":  # GNU long name for the next member
+            long_name = data.rstrip(b"\0").decode("utf-8", "replace")
+            continue
+        if kind == b"x":  # pax extended header: only the path matters here
+            for record in data.split(b"\n"):
+                _, _, kv = record.partition(b" ")
+                if kv.startswith(b"path="):
+                    long_name = kv[5:].decode("utf-8", "replace")
+            continue
+        if kind not in (b"0", b"\0", b"7"):
+            long_name = None
+            continue
+        if long_name is not None:
+            name, long_name = long_name, None
+        else:
+            name = header[:100].split(b"\0", 1)[0].decode("utf-8", "replace")
+            if header[257:262] == b"ustar" and header[345] != 0:
+                name = header[345:500].split(b"\0", 1)[0].decode("utf-8", "replace") + "/" + name
+        yield name, data
+
+
 def iter_tar_samples(path: str) -> Iterator[dict[str, Any] | Exception]:
     """Stream the samples of one shard as ``{"__key__", "jpg", "json", "__shard__"}`` dicts.
 
     Members are grouped by key (the file name before the first dot, as webdataset does). A read
-    error is yielded as the exception (and ends the shard) so the caller can count it."""
+    error is yielded as a DataError (and ends the shard) so that the caller can count it."""
     current: dict[str, Any] | None = None
     try:
-        size = os.path.getsize(path)
-        with tarfile.open(path, mode="r|") as tar:
-            for member in tar:
-                if not member.isreg():
-                    continue
-                base = os.path.basename(member.name)
-                key, _, ext = base.partition(".")
-                f = tar.extractfile(member)
-                data = f.read() if f is not None else b""
+        with open(path, "rb", buffering=1 << 20) as f:
+            for name, data in _iter_tar_members(f):
+                key, _, ext = name.rpartition("/")[2].partition(".")
                 if current is None or current["__key__"] != key:
                     if current is not None:
                         yield current
                     current = {"__key__": key, "__shard__": path}
                 current[ext.lower()] = data
-            # tarfile takes a file cut at a header boundary for a complete one; a whole archive
-            # ends with two zero blocks after the last member.
-            if tar.offset + 2 * tarfile.BLOCKSIZE > size:
-                raise tarfile.ReadError("unexpected end of file (no end-of-archive marker)")
-    except (tarfile.TarError, OSError, EOFError) as err:
+    except (TarFormatError, OSError, ValueError) as err:
         if current is not None:
             yield current
-        yield DataError(f"shard {path!r} is unreadable after key {current and current['__key__']!r}: {err}")
+        after = current["__key__"] if current is not None else None
+        yield DataError(f"shard {path!r} is unreadable after key {after!r}: {err}")
         return
     if current is not None:
         yield current

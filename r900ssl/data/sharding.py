@@ -54,7 +54,7 @@ from r900ssl.data.shards import (
     tar_trailer,
     write_index,
 )
-from r900ssl.data.sources import CorruptInput, Skipped, Source, discover, iter_frames, resize_short_side
+from r900ssl.data.sources import CorruptInput, Skipped, Source, discover, iter_frames
 from r900ssl.errors import ConfigError, DataError
 
 log = logging.getLogger(__name__)
@@ -208,7 +208,9 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
     image_skips: list[Skipped] = []
     pending = 0
     try:
-        for frame_index, bgr, timestamp in iter_frames(job.source, wanted, image_skips, job.threads):
+        for frame_index, bgr, timestamp in iter_frames(
+            job.source, wanted, image_skips, job.threads, resize=st.resize
+        ):
             gslot = job.offset + frame_index // st.stride
             shard, slot = divmod(gslot, f)
             if shard not in files:
@@ -225,7 +227,7 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
                 "timestamp": None if timestamp is None else round(timestamp, 6),
                 "camera": job.source.camera,
             }
-            jpeg = encode_jpeg_bgr(resize_short_side(bgr, st.resize), st.jpeg_quality)
+            jpeg = encode_jpeg_bgr(bgr, st.jpeg_quality)
             files[shard].write(sample_bytes(sample_key(shard, slot), jpeg, meta))
             counts[shard] += 1
             pending += 1

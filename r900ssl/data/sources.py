@@ -179,33 +179,58 @@ def discover(
     return sources, skipped
 
 
+def short_side_size(height: int, width: int, short: int) -> tuple[int, int]:
+    """``(width, height)`` with the shorter side ``short`` px and the aspect ratio kept."""
+    scale = short / min(height, width)
+    return (
+        (short, max(1, round(height * scale))) if width <= height else (max(1, round(width * scale)), short)
+    )
+
+
 def resize_short_side(img: np.ndarray, short: int | None) -> np.ndarray:
-    """Resize so that the shorter side is ``short`` px (aspect kept); ``None`` keeps the size."""
+    """Resize so that the shorter side is ``short`` px (aspect kept); ``None`` keeps the size.
+
+    Shrinking by 2x or more first takes OpenCV's fast integer box filter (INTER_AREA by an exact
+    integer factor: every source pixel counted once, no aliasing), then finishes the remaining
+    < 2x with bilinear interpolation; the direct non-integer INTER_AREA costs 3-4x as much."""
     if short is None:
         return img
     h, w = img.shape[:2]
     if min(h, w) == short:
         return img
+    size = short_side_size(h, w, short)
     scale = short / min(h, w)
-    size = (short, max(1, round(h * scale))) if w <= h else (max(1, round(w * scale)), short)
-    # INTER_AREA averages whole source pixels when shrinking (no aliasing); linear when enlarging.
-    interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
-    return cv2.resize(img, size, interpolation=interp)
+    if scale >= 1:
+        return cv2.resize(img, size, interpolation=cv2.INTER_LINEAR)
+    k = int(1 / scale)
+    if k >= 2:
+        if h % k or w % k:
+            return cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+        img = cv2.resize(img, (w // k, h // k), interpolation=cv2.INTER_AREA)
+        if img.shape[1] == size[0] and img.shape[0] == size[1]:
+            return img
+    return cv2.resize(img, size, interpolation=cv2.INTER_LINEAR)
 
 
 def iter_frames(
-    source: Source, wanted: Sequence[int], skipped: list[Skipped] | None = None, threads: int | None = None
+    source: Source,
+    wanted: Sequence[int],
+    skipped: list[Skipped] | None = None,
+    threads: int | None = None,
+    resize: int | None = None,
 ) -> Iterator[tuple[int, np.ndarray, float | None]]:
-    """Yield ``(frame_index, bgr, timestamp)`` for the sorted frame indices ``wanted``.
+    """Yield ``(frame_index, bgr, timestamp)`` for the sorted frame indices ``wanted``, resized to
+    short side ``resize`` (``None``: original size).
 
-    A video is always decoded to its end (frames not wanted are only grabbed, not converted) so
+    A video is always decoded to its end (frames not wanted are only decoded, not converted) so
     that truncation is detected the same way whichever frames a caller wants; it raises
     :class:`CorruptInput` if it ends early. An unreadable image is skipped and appended to
     ``skipped``.
     """
     wanted_set = set(wanted)
     if source.kind == "video":
-        yield from _iter_video(source, wanted_set, threads)
+        for i, img, t in _iter_video(source, wanted_set, threads):
+            yield i, resize_short_side(img, resize), t
     elif source.kind == "images":
         files = _image_files(Path(source.path))
         if len(files) != source.frames:
@@ -220,7 +245,7 @@ def iter_frames(
                         Skipped(f"{source.label}/{files[i].name}", "corrupt: cannot decode the image")
                     )
                 continue
-            yield i, img, None
+            yield i, resize_short_side(img, resize), None
     elif source.kind == "episode":
         with h5py.File(source.path, "r") as f:
             ds = f["data"][source.episode]["obs"][f"{source.camera}_rgb"]
@@ -230,9 +255,13 @@ def iter_frames(
                 block = ds[chunk[0] : chunk[-1] + 1]
                 for i in chunk:
                     rgb = block[i - chunk[0]]
-                    yield i, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), i / CONTROL_HZ
+                    yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), i / CONTROL_HZ
     else:  # pragma: no cover - kinds are created by discover()
         raise AssertionError(source.kind)
+
+
+def _truncated(source: Source, decoded: int) -> CorruptInput:
+    return CorruptInput(f"video {source.label!r} is truncated: decoded {decoded} of {source.frames} frames")
 
 
 def _iter_video(
@@ -248,9 +277,7 @@ def _iter_video(
             else:
                 ok, frame = cap.grab(), None
             if not ok:
-                raise CorruptInput(
-                    f"video {source.label!r} is truncated: decoded {i} of {source.frames} frames"
-                )
+                raise _truncated(source, i)
             if frame is not None:
                 yield i, frame, (i / source.fps if source.fps else None)
     finally:

@@ -96,11 +96,12 @@ class CropView:
     def __call__(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         top, left, h, w = random_resized_crop_params(rng, img.shape[0], img.shape[1], self.scale, self.ratio)
         crop = img[top : top + h, left : left + w]
-        # INTER_AREA when shrinking (antialiased, as PIL's bilinear resize), linear when enlarging.
-        interp = cv2.INTER_AREA if h > self.size and w > self.size else cv2.INTER_LINEAR
+        # Bilinear up to a 2x shrink (from 256-px frames to 224 px it is at most 1.5x); the box filter
+        # (INTER_AREA, antialiased like PIL's resize) beyond, where bilinear would alias.
+        interp = cv2.INTER_AREA if min(h, w) >= 2 * self.size else cv2.INTER_LINEAR
         out = cv2.resize(crop, (self.size, self.size), interpolation=interp)
         if rng.random() < self.flip_p:
-            out = out[:, ::-1]
+            out = cv2.flip(out, 1)
         return out
 
 
@@ -125,9 +126,8 @@ class MultiView:
                 f"view transform got an image of shape {shape}, dtype {getattr(img, 'dtype', None)}; "
                 "expected (H, W, 3) uint8 RGB"
             )
-        out = tuple(
-            torch.from_numpy(np.ascontiguousarray(v(img, self.rng).transpose(2, 0, 1))) for v in self.views
-        )
+        # (3, S, S) views of the HWC arrays, without a copy: the loader's torch.stack makes the one copy.
+        out = tuple(torch.from_numpy(v(img, self.rng)).permute(2, 0, 1) for v in self.views)
         return out[0] if len(out) == 1 else out
 
     def __repr__(self) -> str:

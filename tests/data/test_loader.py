@@ -153,3 +153,37 @@ def test_bad_arguments(shard_dir, tmp_path):
         make_frame_loader(shard_dir, small_moco(), batch_size=0)
     with pytest.raises(ConfigError, match="rank=2 with world_size=2"):
         make_frame_loader(shard_dir, small_moco(), batch_size=2, rank=2, world_size=2)
+
+
+def test_garbled_tar_header_is_counted_and_the_shard_abandoned(shard_dir):
+    shard = shard_dir / "frames-000005.tar"
+    data = bytearray(shard.read_bytes())
+    start = data.find(b"000005-000002.jpg")
+    data[start : start + 8] = b"garbage!"  # breaks the header checksum
+    shard.write_bytes(bytes(data))
+    loader = make_frame_loader(shard_dir, small_moco(), batch_size=64, shuffle=0)
+    keys = keys_of(loader)
+    assert loader.corrupt == 1 and sorted(k for k in keys if k.startswith("000005")) == [
+        "000005-000000",
+        "000005-000001",
+    ]
+
+
+def test_reads_tars_written_by_tarfile_with_long_names(tmp_path):
+    import io
+    import tarfile
+
+    import cv2
+
+    _, jpg = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
+    path = tmp_path / "frames-000000.tar"
+    with tarfile.open(path, "w", format=tarfile.PAX_FORMAT) as tar:
+        for key in ["a" * 120, "short"]:
+            for ext, data in (("jpg", jpg.tobytes()), ("json", b'{"frame": 1}')):
+                info = tarfile.TarInfo(f"dir/{key}.{ext}")
+                info.size = len(data)
+                tar.addfile(info, io.BytesIO(data))
+    cpu, _ = build_views("mae", image_size=8)
+    loader = make_frame_loader(path, cpu, batch_size=4, shuffle=0, with_meta=True)
+    (batch,) = list(loader)
+    assert batch["key"] == ["a" * 120, "short"] and batch["meta"][0]["frame"] == 1 and loader.corrupt == 0

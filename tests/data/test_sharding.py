@@ -8,6 +8,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import webdataset as wds
@@ -231,3 +232,25 @@ def test_cli_runs_and_reports_errors_in_one_line(inputs, tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1] == "error: input '/does/not/exist' does not exist"
     assert np.all([not line.startswith("Traceback") for line in proc.stderr.splitlines()])
+
+
+@pytest.mark.parametrize(
+    "hw, short, expect",
+    [
+        ((720, 1280), 256, (256, 455)),
+        ((721, 1283), 256, (256, 456)),
+        ((48, 64), 24, (24, 32)),
+        ((40, 50), 64, (64, 80)),
+        ((300, 200), 100, (150, 100)),
+    ],
+)
+def test_resize_short_side_sizes_and_quality(hw, short, expect):
+    from r900ssl.data.sources import resize_short_side
+
+    rng = np.random.default_rng(0)
+    img = cv2.resize(rng.integers(0, 256, (8, 8, 3), dtype=np.uint8), hw[::-1], interpolation=cv2.INTER_CUBIC)
+    out = resize_short_side(img, short)
+    assert out.shape == (*expect, 3)
+    # The fast two-step shrink stays close to a direct box filter.
+    ref = cv2.resize(img, expect[::-1], interpolation=cv2.INTER_AREA if short < min(hw) else cv2.INTER_LINEAR)
+    assert np.abs(out.astype(int) - ref.astype(int)).mean() < 2.0

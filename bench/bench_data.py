@@ -1,0 +1,291 @@
+"""Data benchmark (issue 2, item 5): sharding throughput and peak RSS, decoder speed, and MoCo v3
+two-view loader throughput against the plain torchvision ImageFolder + PIL baseline.
+
+    .venv/bin/python bench/bench_data.py            # default: about 1-2 minutes on one core
+    .venv/bin/python bench/bench_data.py --frames 300 1200 --samples 1500 --baseline-samples 200
+
+All rates are *per core*: work divided by the CPU time (user + sys) of the process doing it, which
+is fairer than wall time on a shared machine; wall-time rates are printed beside them. Every
+measurement runs in one process with one thread (OMP_NUM_THREADS=1, cv2.setNumThreads(1),
+torch.set_num_threads(1)). Numbers are noisy when other jobs share the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import platform
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import cv2
+import numpy as np
+import torch
+
+cv2.setNumThreads(1)
+torch.set_num_threads(1)
+
+
+def make_video(path: Path, frames: int, size=(1280, 720), fps=30.0, seed=0) -> None:
+    """A synthetic 720p scene: a textured static background (the cell) and moving objects."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    small = rng.integers(0, 256, (h // 16, w // 16, 3), dtype=np.uint8)
+    background = cv2.resize(small, size, interpolation=cv2.INTER_CUBIC)
+    background = cv2.add(background, rng.integers(0, 12, (h, w, 3), dtype=np.uint8))
+    objects = [
+        (
+            rng.uniform(0, w),
+            rng.uniform(0, h),
+            rng.uniform(-6, 6),
+            rng.uniform(-6, 6),
+            rng.integers(30, 90),
+            tuple(int(c) for c in rng.integers(0, 256, 3)),
+        )
+        for _ in range(6)
+    ]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+    for t in range(frames):
+        img = background.copy()
+        for x, y, vx, vy, r, colour in objects:
+            cx, cy = int((x + vx * t) % w), int((y + vy * t) % h)
+            cv2.circle(img, (cx, cy), int(r), colour, -1)
+            cv2.rectangle(img, (cx - 20, cy - 20), (cx + 20, cy + 20), (255 - colour[0], 80, colour[2]), 3)
+        writer.write(img)
+    writer.release()
+
+
+SHARD_CHILD = """
+import json, sys, time
+from r900ssl.data.sharding import ShardingRun, ShardSettings
+video, out, fps_ = sys.argv[1], sys.argv[2], int(sys.argv[3])
+t0, c0 = time.perf_counter(), time.process_time()
+index = ShardingRun(video, out, ShardSettings(resize=256, jpeg_quality=90, frames_per_shard=fps_), progress=False).run()
+wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+# VmHWM (peak resident set of this process image): ru_maxrss would include the parent's RSS at fork.
+with open("/proc/self/status") as f:
+    rss = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024
+print(json.dumps({"frames": index["total_frames"], "wall": wall, "cpu": cpu, "rss_mb": rss,
+                  "bytes": sum(s["bytes"] for s in index["shards"])}))
+"""
+
+
+def bench_sharding(tmp: Path, lengths: list[int]) -> list[dict]:
+    rows = []
+    for n in lengths:
+        video = tmp / f"cell_{n}.mp4"
+        t0 = time.perf_counter()
+        make_video(video, n)
+        made = time.perf_counter() - t0
+        out = tmp / f"shards_{n}"
+        env = {**os.environ, "OMP_NUM_THREADS": "1"}
+        proc = subprocess.run(
+            [sys.executable, "-c", SHARD_CHILD, str(video), str(out), "1000"],
+            capture_output=True,
+            text=True,
+            env=env,
+            check=True,
+        )
+        r = json.loads(proc.stdout.strip().splitlines()[-1])
+        r.update(input_frames=n, video_mb=video.stat().st_size / 2**20, make_s=made, out=str(out))
+        rows.append(r)
+    return rows
+
+
+def bench_decoders(jpegs: list[bytes], repeat: int) -> dict[str, float]:
+    from PIL import Image
+
+    def pil(b):
+        return np.asarray(Image.open(io.BytesIO(b)).convert("RGB"))
+
+    def pil_draft(b):
+        im = Image.open(io.BytesIO(b))
+        im.draft("RGB", (im.width // 2, im.height // 2))
+        return np.asarray(im.convert("RGB"))
+
+    def cv(b):
+        return cv2.cvtColor(cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+    def cv_reduced(b):
+        img = cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_REDUCED_COLOR_2)
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+    out = {}
+    for name, fn in [
+        ("PIL open+convert", pil),
+        ("PIL draft 1/2", pil_draft),
+        ("cv2.imdecode", cv),
+        ("cv2 IMREAD_REDUCED_COLOR_2", cv_reduced),
+    ]:
+        for b in jpegs[:5]:
+            fn(b)
+        c0 = time.process_time()
+        for _ in range(repeat):
+            for b in jpegs:
+                fn(b)
+        out[name] = repeat * len(jpegs) / (time.process_time() - c0)
+    return out
+
+
+def moco_v3_pil_transforms():
+    """MoCo v3's reference augmentation (moco-v3/main_moco.py, moco/loader.py), in PIL."""
+    import torchvision.transforms as T
+    from PIL import ImageFilter, ImageOps
+
+    class GaussianBlur:
+        def __init__(self, sigma=(0.1, 2.0)):
+            self.sigma = sigma
+
+        def __call__(self, x):
+            return x.filter(ImageFilter.GaussianBlur(radius=random.uniform(*self.sigma)))
+
+    class Solarize:
+        def __call__(self, x):
+            return ImageOps.solarize(x)
+
+    normalize = T.Normalize(mean=[0.485, 0.456, 0.406], std=[0.229, 0.224, 0.225])
+
+    def aug(blur_p, solar_p):
+        return T.Compose(
+            [
+                T.RandomResizedCrop(224, scale=(0.08, 1.0)),
+                T.RandomApply([T.ColorJitter(0.4, 0.4, 0.2, 0.1)], p=0.8),
+                T.RandomGrayscale(p=0.2),
+                T.RandomApply([GaussianBlur()], p=blur_p),
+                T.RandomApply([Solarize()], p=solar_p),
+                T.RandomHorizontalFlip(),
+                T.ToTensor(),
+                normalize,
+            ]
+        )
+
+    a1, a2 = aug(1.0, 0.0), aug(0.1, 0.2)
+    return lambda x: (a1(x), a2(x))
+
+
+def bench_baseline(folder: Path, samples: int, batch_size: int) -> dict[str, float]:
+    import torchvision
+
+    ds = torchvision.datasets.ImageFolder(str(folder), transform=moco_v3_pil_transforms())
+    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=True, num_workers=0)
+    n, c0, t0 = 0, time.process_time(), time.perf_counter()
+    while n < samples:
+        for (v1, _v2), _ in loader:
+            n += v1.shape[0]
+            if n >= samples:
+                break
+    return {"samples": n, "per_core": n / (time.process_time() - c0), "wall": n / (time.perf_counter() - t0)}
+
+
+def bench_ours(shards: str, samples: int, batch_size: int) -> tuple[dict[str, float], dict[str, float], list]:
+    from r900ssl.data.loader import make_frame_loader
+    from r900ssl.data.views import build_views
+
+    cpu, batch_aug = build_views("moco_v3", image_size=224, seed=0)
+    loader = make_frame_loader(
+        shards, cpu, batch_size=batch_size, shuffle=1000, resampled=True, num_workers=0
+    )
+    batches = []
+    n, c0, t0 = 0, time.process_time(), time.perf_counter()
+    for batch in loader:
+        n += len(batch["key"])
+        if len(batches) < 4:
+            batches.append(batch["views"])
+        if n >= samples:
+            break
+    cpu_part = {
+        "samples": n,
+        "per_core": n / (time.process_time() - c0),
+        "wall": n / (time.perf_counter() - t0),
+    }
+    m, c0, t0 = 0, time.process_time(), time.perf_counter()
+    with torch.no_grad():
+        for views in batches:
+            batch_aug(views)
+            m += views[0].shape[0]
+    batch_part = {
+        "samples": m,
+        "per_core": m / (time.process_time() - c0),
+        "wall": m / (time.perf_counter() - t0),
+    }
+    return cpu_part, batch_part, batches
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, nargs="+", default=[300, 900], help="720p video lengths to shard")
+    ap.add_argument("--samples", type=int, default=1024, help="two-view samples for our loader")
+    ap.add_argument("--baseline-samples", type=int, default=128, help="two-view samples for the PIL baseline")
+    ap.add_argument("--batch-size", type=int, default=64)
+    ap.add_argument("--keep", help="keep the generated data in this directory")
+    args = ap.parse_args()
+    tmp_ctx = tempfile.TemporaryDirectory(prefix="r900ssl-bench-")
+    tmp = Path(args.keep) if args.keep else Path(tmp_ctx.name)
+    tmp.mkdir(parents=True, exist_ok=True)
+
+    shard_rows = bench_sharding(tmp, args.frames)
+    shards_dir = shard_rows[-1]["out"]
+
+    # The baseline reads the very same 256-px frames, as JPEG files in an ImageFolder.
+    import webdataset as wds
+
+    folder = tmp / "imagefolder" / "cell"
+    folder.mkdir(parents=True, exist_ok=True)
+    jpegs = []
+    for sample in wds.WebDataset(f"{shards_dir}/frames-000000.tar", shardshuffle=False):
+        (folder / f"{sample['__key__']}.jpg").write_bytes(sample["jpg"])
+        jpegs.append(sample["jpg"])
+    h, w = cv2.imdecode(np.frombuffer(jpegs[0], np.uint8), cv2.IMREAD_COLOR).shape[:2]
+    decoders = bench_decoders(jpegs[:200], repeat=3)
+    ours_cpu, ours_batch, _ = bench_ours(f"{shards_dir}", args.samples, args.batch_size)
+    base = bench_baseline(tmp / "imagefolder", args.baseline_samples, args.batch_size)
+
+    print(
+        f"\n# r900ssl data benchmark  ({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs visible, "
+        f"1 thread per measurement; shared machine: expect noise)\n"
+    )
+    print("## Sharding a synthetic 720p mp4 (mp4v) -> 256-px JPEG q90 shards, workers=1")
+    print("| input frames | video MB | frames/s per core | frames/s wall | peak RSS MB | output MB |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for r in shard_rows:
+        print(
+            f"| {r['frames']} | {r['video_mb']:.1f} | {r['frames'] / r['cpu']:.0f} | {r['frames'] / r['wall']:.0f} | "
+            f"{r['rss_mb']:.0f} | {r['bytes'] / 2**20:.1f} |"
+        )
+    print(f"\n## JPEG decoding of {h}x{w} frames (images/s per core)")
+    print("| decoder | images/s |")
+    print("|---|---:|")
+    for name, rate in decoders.items():
+        print(f"| {name} | {rate:.0f} |")
+    print("\n## MoCo v3 two-view samples at 224 px from 256-px frames (samples/s per core)")
+    print("| pipeline | samples/s per core | samples/s wall | x baseline |")
+    print("|---|---:|---:|---:|")
+    b = base["per_core"]
+    print(
+        f"| baseline: torchvision ImageFolder + PIL MoCo v3 transforms | {b:.1f} | {base['wall']:.1f} | 1.0 |"
+    )
+    print(
+        f"| r900ssl loader, CPU part (decode + 2x crop/flip/resize) | {ours_cpu['per_core']:.0f} | "
+        f"{ours_cpu['wall']:.0f} | {ours_cpu['per_core'] / b:.1f} |"
+    )
+    print(
+        f"| r900ssl batch part (jitter/gray/blur/solarize/normalise) on CPU | {ours_batch['per_core']:.0f} | "
+        f"{ours_batch['wall']:.0f} | {ours_batch['per_core'] / b:.1f} |"
+    )
+    both = 1 / (1 / ours_cpu["per_core"] + 1 / ours_batch["per_core"])
+    print(f"| r900ssl both parts on CPU | {both:.0f} | - | {both / b:.1f} |")
+    print(
+        "\nOn a GPU the batch part runs on the accelerator, leaving the CPU part as the CPU cost per sample."
+    )
+
+
+if __name__ == "__main__":
+    main()
