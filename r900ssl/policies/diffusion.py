@@ -237,6 +237,7 @@ class DiffusionPolicy(Policy):
             self.ema.requires_grad_(False)
             self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self._generator: torch.Generator | None = None
+        self._seed: int | None = None
         self.reset()
 
     def set_sampler(self, sampler: str, num_inference_steps: int | None = None) -> DiffusionPolicy:
@@ -359,20 +360,49 @@ class DiffusionPolicy(Policy):
         start = self.n_obs_steps - 1
         return slice(start, start + self.n_action_steps)
 
-    def reset(self) -> None:
-        """Re-seed the sampling noise (when ``sample_seed`` is set) so each episode is reproducible."""
-        if self.sample_seed is not None:
-            self._generator = torch.Generator().manual_seed(int(self.sample_seed))
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode: the sampling noise is re-seeded with ``seed`` (or ``sample_seed``) so the
+        episode's chunks are reproducible; with neither, the global torch RNG is used."""
+        self._seed = self.sample_seed if seed is None else seed
+        self._generator = None
+
+    def _episode_generator(self, device: torch.device) -> torch.Generator | None:
+        """The episode's noise stream on ``device`` (created at the first chunk after ``reset``)."""
+        if self._seed is None:
+            return None
+        if self._generator is None or self._generator.device != device:
+            self._generator = torch.Generator(device=device).manual_seed(int(self._seed))
+        return self._generator
+
+    def set_normalizer(self, normalizer) -> None:
+        """Install the training-set statistics; actions must be min-max normalised to [-1, 1], the
+        range the DDPM sampler clips its samples to (``clip_sample=True``)."""
+        mode = normalizer["action"].mode
+        if mode != "minmax":
+            raise ConfigError(
+                f"Diffusion Policy needs the 'minmax' action normaliser (samples clip to [-1, 1]); got {mode!r}"
+            )
+        super().set_normalizer(normalizer)
+
+    def _frames_at_input_size(self, frames: np.ndarray) -> np.ndarray:
+        """Resize frames to ``image_size`` as :class:`DemoDataset` does for training (cv2 INTER_AREA)."""
+        size = self.obs_encoder.image_size
+        if frames.shape[1:3] == (size, size):
+            return frames
+        import cv2
+
+        return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in frames])
 
     def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         self.check_obs(obs)
         device = next(self.parameters()).device
-        images = torch.as_tensor(np.asarray(obs["top_rgb"]), device=device)[None]
+        frames = self._frames_at_input_size(np.ascontiguousarray(obs["top_rgb"]))
+        images = torch.as_tensor(frames, device=device)[None]
         proprio = torch.as_tensor(np.asarray(obs["proprio"], dtype=np.float32), device=device)[None]
         was_training = self.training
         self.eval()
         try:
-            generator = self._generator if device.type == "cpu" else None
+            generator = self._episode_generator(device)
             actions = self.sample_actions(images, proprio, generator)[0, self.executed_slice()]
         finally:
             self.train(was_training)

@@ -180,6 +180,17 @@ def test_predict_action_executes_8_of_16_from_the_current_step(tmp_path):
     assert chunk.shape == (8, 5) and chunk.dtype == np.float32
     np.testing.assert_allclose(chunk, full[1:9].numpy(), atol=1e-6)  # n_obs_steps - 1 = 1 onwards
 
+    # reset(seed) restarts the episode's noise stream; frames of another size are resized first
+    # (a 2x nearest-upsampled frame area-resizes back to the original exactly).
+    big = {"top_rgb": np.repeat(np.repeat(obs["top_rgb"][0].numpy(), 2, axis=1), 2, axis=2),
+           "proprio": obs["proprio"][0].numpy()}  # fmt: skip
+    policy.reset(seed=3)
+    a, b = policy.predict_action(big), policy.predict_action(big)
+    np.testing.assert_allclose(a, chunk, atol=1e-6)
+    assert not np.allclose(a, b)  # the stream moves on within an episode
+    policy.reset(seed=4)
+    assert not np.allclose(policy.predict_action(big), a)
+
     from r900ssl.policies.base import load_policy
 
     path = policy.save(tmp_path / "dp.pt")
@@ -190,6 +201,17 @@ def test_predict_action_executes_8_of_16_from_the_current_step(tmp_path):
         chunk,
         atol=1e-6,
     )
+
+
+def test_action_normaliser_must_be_minmax():
+    from r900ssl.policies.normalize import Normalizer
+
+    batch = fixed_batch(2)
+    gaussian = Normalizer.fit(
+        {"action": batch["action"], "proprio": batch["obs"]["proprio"]}, mode="gaussian"
+    )
+    with pytest.raises(ConfigError, match="needs the 'minmax' action normaliser"):
+        tiny_policy().set_normalizer(gaussian)
 
 
 def test_bad_configuration_names_the_value():
