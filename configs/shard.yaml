@@ -1,4 +1,8 @@
 # python -m r900ssl.shard input=<videos|image folders|episode files|dirs> output=<dir> [options]
+defaults:
+  - _self_
+  - override hydra/job_logging: stdout  # log to the terminal only, no shard.log file
+
 input: ???  # a path or a list of paths: videos (mp4/avi/mov/mkv/webm), image folders, episode files (.hdf5/.h5), or directories holding them
 output: ???  # directory that receives frames-%06d.tar shards and index.json
 camera: top  # camera read from episode files: top | bottom
