@@ -35,6 +35,11 @@ def _run(ctx: StepContext, rt, module: str, overrides: list[str], nproc: int = 1
     )
 
 
+def _tty() -> str:
+    """``true`` when the study's console shows progress bars (the child's output is piped through it)."""
+    return str(sys.stderr.isatty()).lower()
+
+
 def _write_json(path: Path, data: Any) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2))
@@ -76,9 +81,10 @@ def frames(ctx: StepContext, rt) -> dict:
     source = f.get("source")
     if source is None:
         _run(ctx, rt, "r900ssl.sim.generate", [
-            "task=push", f"episodes={f['episodes']}", f"max_steps={f['max_steps']}",
-            f"image_size={f['image_size']}", f"output={_q(shard_dir)}", f"workers={ctx.config['workers']}",
-            f"seed={ctx.config['seed']}", f"frames_per_shard={f['frames_per_shard']}",
+            "task=push", "actor=pusher", f"episodes={f['episodes']}", f"task.steps_per_episode={f['max_steps']}",
+            f"image_size={f['image_size']}", "cameras=[top]", f"out={_q(shard_dir)}",
+            f"workers={ctx.config['workers']}", f"seed={ctx.config['seed']}",
+            f"task.frames_per_shard={f['frames_per_shard']}", f"progress={_tty()}",
         ])  # fmt: skip
         origin = "simulated planar pushing"
     else:
@@ -97,7 +103,7 @@ def frames(ctx: StepContext, rt) -> dict:
         _run(ctx, rt, "r900ssl.shard", [
             f"input={_q(src)}", f"output={_q(shard_dir)}", f"stride={f['stride']}", f"resize={f['resize']}",
             f"camera={f['camera']}", f"frames_per_shard={f['frames_per_shard']}", f"workers={ctx.config['workers']}",
-            f"progress={str(sys.stderr.isatty()).lower()}",
+            f"progress={_tty()}",
         ])  # fmt: skip
         origin = f"user data {src}"
     shard_list(shard_dir)
@@ -106,16 +112,16 @@ def frames(ctx: StepContext, rt) -> dict:
 
 
 def select_shards(shard_dir: Path, max_frames: int | None) -> str:
-    """The shard directory, or, with ``max_frames``, a brace list of the first shards holding that many
+    """The shard directory, or, with ``max_frames``, a Hydra list of the first shards holding that many
     frames (paper Tab. V pre-trains each architecture on a different amount of the same video)."""
     if not max_frames:
-        return str(shard_dir)
+        return _q(shard_dir)
     index = json.loads((shard_dir / "index.json").read_text())
     chosen, total = [], 0
     for shard in index["shards"]:
         if total >= max_frames:
             break
-        chosen.append(str(shard_dir / shard["name"]))
+        chosen.append(_q(shard_dir / shard["name"]))
         total += int(shard["frames"])
     if total < max_frames:
         raise DataError(f"max_frames={max_frames} but the shards in {shard_dir} hold only {total} frames")
@@ -135,9 +141,11 @@ def pretrain(ctx: StepContext, rt) -> dict:
     shards = select_shards(resolve_shard_dir(ctx), e.get("max_frames"))
     overrides = [
         f"+experiment={e['experiment']}", f"trainer={e['pretrain']['trainer']}", f"encoder={e['arch']}",
-        f"data.shards={_q(shards)}", f"run_dir={_q(ctx.out / 'train')}", f"export={_q(ctx.out / 'encoder.pt')}",
-        f"seed={e['seed']}", f"device={e['device']}",
+        f"frames.shards={shards}", "frames.synthetic=false", f"run_dir={_q(ctx.out / 'train')}",
+        f"export={_q(ctx.out / 'encoder.pt')}", f"seed={e['seed']}", f"device={e['device']}",
     ]  # fmt: skip
+    if e.get("max_frames"):
+        overrides.append(f"frames.num_frames={e['max_frames']}")
     if e.get("steps"):
         overrides.append(f"trainer.max_steps={e['steps']}")
     overrides += [*e["pretrain"].get("overrides", []), *e.get("overrides", [])]
@@ -179,8 +187,9 @@ def demos(ctx: StepContext, rt) -> dict:
         ("heldout", d["heldout"], c["seed"] + 1_000_000),
     ):
         overrides = [
-            f"task={c['task']}", f"episodes={n}", f"image_size={c['image_size']}", f"output={_q(ctx.out / split)}",
-            f"workers={c['workers']}", f"seed={seed}", "actor=expert",
+            f"task={c['task']}", "actor=expert", f"episodes={n}", f"image_size={c['image_size']}",
+            "cameras=[top]", f"out={_q(ctx.out / split)}", f"workers={c['workers']}", f"seed={seed}",
+            f"progress={_tty()}",
         ]  # fmt: skip
         if d.get("max_steps"):
             overrides.append(f"max_steps={d['max_steps']}")
