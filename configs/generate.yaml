@@ -26,7 +26,7 @@ random_grasp:
 
 random_stack:
   region: near_red  # near_red (disc around the red cube) | workspace (the cube start square)
-  radius: 0.035  # m, disc radius for near_red (calibrated to the paper's ~2 %; docs/sim.md)
+  radius: 0.042  # m, disc radius for near_red (calibrated to the paper's ~2 %; docs/sim.md)
   z_range: [0.015, 0.03]  # m, release height of the held cube's centre (resting on red .. travel height)
 
 pusher:

@@ -307,7 +307,7 @@ class RandomStackActor(_WaypointActor):
         self,
         rng: np.random.Generator | None = None,
         region: str = "near_red",
-        radius: float = 0.035,
+        radius: float = 0.042,
         z_range: tuple[float, float] = (spec.CUBE_REST_Z + spec.CUBE_SIZE, spec.TRAVEL_Z),
         grasper: ScriptedExpert | None = None,
     ):

@@ -1,0 +1,130 @@
+"""Scripted expert and random actors: success rates measured on fixed seeds, without rendering."""
+
+import math
+
+import numpy as np
+import pytest
+
+from r900ssl.errors import ConfigError
+from r900ssl.sim import spec
+from r900ssl.sim.actors import RandomGraspActor, RandomPusher, RandomStackActor, ScriptedExpert
+from r900ssl.sim.envs import PlanarPushEnv, StackExtendedEnv, StackTwoLayerEnv
+
+
+def play(env, actor, seed, until_done=False, options=None):
+    obs, info = env.reset(seed=seed, options=options)
+    actor.reset(env)
+    actions = []
+    for _ in range(env.max_steps):
+        a = actor.act(obs, info)
+        actions.append(a)
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc or (until_done and actor.done):
+            break
+    return info, np.array(actions)
+
+
+@pytest.mark.parametrize(
+    "env_cls, task", [(StackTwoLayerEnv, "stack_two_layer"), (StackExtendedEnv, "stack_extended")]
+)
+def test_expert_succeeds_on_at_least_19_of_20_seeds(env_cls, task):
+    env = env_cls(cameras=())
+    wins = sum(
+        play(env, ScriptedExpert(task, rng=np.random.default_rng(s)), seed=100 + s)[0]["success"]
+        for s in range(20)
+    )
+    assert wins >= 19, f"{task}: expert succeeded on {wins}/20"
+
+
+def test_expert_demonstrations_vary_and_are_reproducible():
+    env = StackTwoLayerEnv(cameras=())
+    start = {"green_start": (0.03, 0.02), "red_start": (-0.03, -0.02), "green_yaw": 0.1, "red_yaw": -0.2}
+    runs = []
+    for s in (0, 1, 0):
+        runs.append(play(env, ScriptedExpert(rng=np.random.default_rng(s)), seed=5, options=start)[1])
+    assert runs[0].shape == runs[2].shape and np.array_equal(runs[0], runs[2])
+    assert runs[0].shape != runs[1].shape or not np.allclose(runs[0], runs[1])
+    # Yaw is aligned with the cube mod 90 deg at the grasp (closing fingers, low z).
+    grasp = runs[0][(runs[0][:, 2] < 0.01) & (runs[0][:, 4] < 0.05)][0]
+    assert abs(((grasp[3] - 0.1) + math.pi / 4) % (math.pi / 2) - math.pi / 4) < 1e-6
+
+
+# Measured on 3000 seeds (docs/sim.md): random grasp 3.9 %. An actor must never share the env's seed:
+# the same stream would draw the pick-up exactly at the cube's start (the generator uses [seed, 1] too). 300 episodes: expected ~10; the bounds are the
+# binomial 99.9 % range around the measured rate, far from both the 0.1 % of a 5 x 5 mm capture region
+# over the whole plate and from a rigged rate.
+RANDOM_GRASP_RATE = 0.039
+RANDOM_STACK_RATE = 0.02
+
+
+def binomial_range(n, p, z=3.29):
+    sd = math.sqrt(n * p * (1 - p))
+    return max(0, math.floor(n * p - z * sd)), math.ceil(n * p + z * sd)
+
+
+def test_random_grasp_rate_matches_the_measured_figure():
+    env = StackTwoLayerEnv(cameras=(), subtask="grasp")
+    n, wins, near = 300, 0, 0
+    for s in range(n):
+        actor = RandomGraspActor(rng=np.random.default_rng([50_000 + s, 1]))
+        info, _ = play(env, actor, seed=50_000 + s, until_done=True)
+        red = info["red_start"][:2]
+        assert np.linalg.norm(actor.target - red) >= spec.RED_EXCLUSION_RADIUS  # exclusion zone respected
+        wins += info["success"]
+        if info["success"]:
+            # Only a pick-up near the cube can succeed: within half the finger gap along x, the pad across.
+            d = np.abs(actor.target - info["green_start"][:2])
+            near += d[0] <= env.cell.gripper_max_gap / 2 and d[1] <= spec.CUBE_SIZE
+    lo, hi = binomial_range(n, RANDOM_GRASP_RATE)
+    assert lo <= wins <= hi, f"random grasp: {wins}/{n} outside [{lo}, {hi}]"
+    assert near == wins
+
+
+def test_random_stack_rate_matches_the_measured_figure_and_depends_on_the_region():
+    env = StackTwoLayerEnv(cameras=(), subtask="stack")
+    n, wins, grasped = 200, 0, 0
+    for s in range(n):
+        actor = RandomStackActor(rng=np.random.default_rng([70_000 + s, 1]))
+        info, _ = play(env, actor, seed=70_000 + s, until_done=True)
+        wins += info["success"]
+        grasped += actor.grasp_ok
+    lo, hi = binomial_range(n, RANDOM_STACK_RATE)
+    assert grasped >= 0.95 * n  # the episode starts from a grasped green cube
+    assert lo <= wins <= hi, f"random stack: {wins}/{n} outside [{lo}, {hi}]"
+    # A drop-off drawn within 4 mm of the red cube mostly stacks: the success is physical, not a dice roll.
+    close = sum(
+        play(
+            env,
+            RandomStackActor(rng=np.random.default_rng([s, 1]), radius=0.004, z_range=(0.016, 0.017)),
+            seed=s,
+            until_done=True,
+        )[0]["success"]
+        for s in range(10)
+    )
+    assert close >= 7
+
+
+def test_random_pusher_moves_objects_and_stays_in_the_workspace():
+    env = PlanarPushEnv(cameras=(), max_steps=120)
+    obs, info = env.reset(seed=0)
+    start = {k: v.copy() for k, v in info["objects"].items()}
+    pusher = RandomPusher(rng=np.random.default_rng(0))
+    pusher.reset(env)
+    for _ in range(120):
+        a = pusher.act(obs, info)
+        assert np.all(np.abs(a[:2]) <= spec.WORKSPACE_HALF)
+        obs, _, _term, _trunc, info = env.step(a)
+    moved = sum(np.linalg.norm(info["objects"][k][:2] - start[k][:2]) > 0.005 for k in start)
+    assert moved >= 2
+    assert all(np.all(np.abs(p[:2]) < spec.WORKSPACE_HALF) for p in info["objects"].values())
+
+
+def test_actor_errors_name_the_bad_value():
+    with pytest.raises(ConfigError, match="unknown task 'stack'"):
+        ScriptedExpert("stack")
+    with pytest.raises(ConfigError, match="unknown yaw mode 'spin'"):
+        RandomGraspActor(yaw="spin")
+    with pytest.raises(ConfigError, match="unknown drop-off region 'table'"):
+        RandomStackActor(region="table")
+    with pytest.raises(ConfigError, match="before reset"):
+        ScriptedExpert().act()

@@ -1,0 +1,109 @@
+"""Dataset generators: episode files in the foundation format, seeded, resumable, worker-independent."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from r900ssl.cli import CONFIG_DIR
+from r900ssl.data.episodes import EpisodeReader
+from r900ssl.errors import ConfigError
+from r900ssl.sim.generate import generate
+
+
+def config(out, **over):
+    cfg = OmegaConf.load(f"{CONFIG_DIR}/generate.yaml")
+    task = over.pop("task", "stack_two_layer")
+    cfg.task = OmegaConf.load(f"{CONFIG_DIR}/task/{task}.yaml")
+    del cfg["defaults"], cfg["hydra"]
+    cfg.out = str(out)
+    cfg.progress = False
+    for k, v in over.items():
+        OmegaConf.update(cfg, k, v)
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def test_generate_expert_episodes_resume_and_do_not_depend_on_workers(tmp_path):
+    cfg = config(tmp_path / "a", episodes=3, chunk=1, image_size=48, stage_label="demo")
+    first = generate(cfg)
+    assert first["chunks_made"] == 3 and first["success_sim_made"] == 3
+    r = EpisodeReader(tmp_path / "a")
+    assert r.names() == ["ep_000000", "ep_000001", "ep_000002"]
+    attrs = r.attrs("ep_000001")
+    assert attrs["task"] == "stack_two_layer" and attrs["subtask"] == "full" and attrs["stage"] == "demo"
+    assert attrs["seed"] == 1 and attrs["success_sim"] is True and isinstance(attrs["success"], bool)
+    assert attrs["meta"]["sim"]["success"] is True and len(attrs["green_start"]) == 3
+    ep = r["ep_000001"]
+    assert ep.top_rgb.shape[1:] == (48, 48, 3) and ep.bottom_rgb.shape == ep.top_rgb.shape
+    assert ep.actions.shape == ep.proprio.shape == (len(ep.top_rgb), 5)
+    assert ep.flags.shape == (len(ep.top_rgb), 3)
+
+    # A rerun makes nothing; a larger request makes only the missing chunk.
+    assert generate(cfg)["chunks_made"] == 0
+    more = generate({**cfg, "episodes": 4})
+    assert more["chunks_made"] == 1 and more["chunks_skipped"] == 3
+
+    # Episode k depends only on seed + k: two workers and another chunking give the same episode 2.
+    other = generate(config(tmp_path / "b", episodes=4, chunk=2, workers=2, image_size=48))
+    assert other["chunks_made"] == 2
+    a = EpisodeReader(tmp_path / "a")["ep_000002"]
+    b = EpisodeReader(tmp_path / "b")["ep_000002"]
+    np.testing.assert_array_equal(a.actions, b.actions)
+    np.testing.assert_array_equal(a.top_rgb, b.top_rgb)
+
+
+def test_generate_random_grasp_episodes_carry_both_labels(tmp_path):
+    out = generate(
+        config(tmp_path, actor="random_grasp", episodes=4, chunk=4, image_size=48, stage_label="S1")
+    )
+    r = EpisodeReader(tmp_path)
+    for name in r.names():
+        a = r.attrs(name)
+        assert a["subtask"] == "grasp" and a["stage"] == "S1"
+        assert a["meta"]["actor"] == "random_grasp" and len(a["meta"]["actor_target"]) == 2
+        assert {"success", "success_sim"} <= set(a)
+    assert out["episodes_made"] == 4
+
+
+def test_generate_push_video_into_frame_shards(tmp_path):
+    cfg = config(tmp_path, task="push", actor="pusher", episodes=2, chunk=1, image_size=32, cameras=["top"])
+    cfg["task"].update(steps_per_episode=12, frames_per_shard=5)
+    out = generate(cfg)
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert out["frames"] == index["total_frames"] == 24
+    assert len(index["shards"]) == 6 and all((tmp_path / s["name"]).exists() for s in index["shards"])
+    again = generate(cfg)
+    assert again["chunks_made"] == 0 and again["frames"] == 24
+
+
+def test_generate_rejects_bad_choices(tmp_path):
+    with pytest.raises(ConfigError, match="actor 'pusher' does not fit task 'stack_two_layer'"):
+        generate(config(tmp_path, actor="pusher"))
+    with pytest.raises(ConfigError, match="episodes=-1"):
+        generate(config(tmp_path, episodes=-1))
+
+
+def test_cli_prints_one_line_error():
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "r900ssl.sim.generate",
+            "actor=random_stack",
+            "task=stack_extended",
+            "episodes=1",
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert (
+        proc.stderr.strip()
+        .splitlines()[-1]
+        .startswith("error: actor 'random_stack' does not fit task 'stack_extended'")
+    )
