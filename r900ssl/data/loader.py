@@ -355,6 +355,15 @@ def make_frame_loader(
             f"{len(paths)} shards for {world_size} ranks x {max(1, num_workers)} workers = {streams} streams: "
             "each stream needs at least one shard (write smaller shards, use fewer workers, or resampled=true)"
         )
+    if not resampled and world_size > 1 and len(paths) % world_size:
+        # Ranks that get one shard fewer run out of batches first; DDP then waits for them.
+        log.warning(
+            "%d shards do not split evenly over %d ranks: ranks may see different numbers of batches; "
+            "use resampled=true (or a multiple of %d shards) for DDP training",
+            len(paths),
+            world_size,
+            world_size,
+        )
     stream = FrameStream(
         paths,
         view_transform,
