@@ -330,6 +330,14 @@ class SuccessDetector:
             and dy <= spec.STACK_TOLERANCE[1] + TOP_BIAS_MARGIN
         )
 
+    def frame_decisions(self, st: TrackState) -> dict[str, bool]:
+        """This frame's own (unlatched) decisions, for services that keep their own history."""
+        return {
+            "grasped": self._grasped_now(st),
+            "placed": self._placed_now(st),
+            "stacked": self._stacked_now(st),
+        }
+
     def update(self, bottom_rgb, top_rgb=None, proprio=None) -> dict[str, bool]:
         """Feed one frame; returns the latched flags and ``success`` so far."""
         st = self.tracker.update(bottom_rgb, top_rgb, proprio)
