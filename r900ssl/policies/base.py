@@ -24,6 +24,7 @@ checkpoint file is not needed any more).
 
 from __future__ import annotations
 
+import importlib
 import os
 import tempfile
 from pathlib import Path
@@ -174,13 +175,20 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
 def load_policy(path: str | os.PathLike, expect: str | None = None, map_location: str = "cpu") -> Policy:
     """Rebuild a policy from its checkpoint. ``expect`` (a registry name) guards against loading the
     wrong head: ``checkpoint 'p.pt' holds a 'diffusion' policy; expected 'bc_gmm'``."""
-    from r900ssl.policies import build_policy
+    from r900ssl.policies import POLICIES, load_all
 
     ckpt = read_checkpoint(path)
-    if expect is not None and ckpt["policy"] != expect:
-        raise R900Error(f"checkpoint {str(path)!r} holds a {ckpt['policy']!r} policy; expected {expect!r}")
-    config = dict(ckpt["config"])
-    policy = build_policy(ckpt["policy"], **_for_rebuild(config))
+    name = ckpt["policy"]
+    if expect is not None and name != expect:
+        raise R900Error(f"checkpoint {str(path)!r} holds a {name!r} policy; expected {expect!r}")
+    if name not in POLICIES:  # import only the head's own module when it is named after it (fast workers)
+        try:
+            importlib.import_module(f"r900ssl.policies.{name}")
+        except ImportError:
+            pass
+    if name not in POLICIES:
+        load_all()
+    policy = POLICIES.build(name, **_for_rebuild(dict(ckpt["config"])))
     policy.load_weights(ckpt["state_dict"], source=f"checkpoint {str(path)!r}")
     policy.checkpoint_meta = ckpt.get("meta", {})
     return policy.to(map_location).eval()

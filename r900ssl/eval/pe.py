@@ -1,0 +1,56 @@
+"""PE on held-out demonstrations: predict each step's action and compare with the demonstrated one.
+
+For a policy with ``n_obs_steps = o`` and ``n_action_steps = a`` every step ``t`` of every held-out
+episode is the current observation once (history ``t-o+1 .. t``, edge-padded); the ``a`` predicted
+actions are compared with the demonstrated actions ``t .. t+a-1`` (the last one repeated past the end,
+as the training windows are padded). BC-GMM: ``o = a = 1``, one prediction per step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+from tqdm.auto import tqdm
+
+from r900ssl.eval.metrics import prediction_error
+from r900ssl.policies.dataset import DemoDataset
+
+
+def pe_dataset(policy, episodes, camera: str = "top", image_size: int | None = None) -> DemoDataset:
+    """Windows aligned so that window ``i``'s actions ``[o-1:]`` are what the policy predicts."""
+    o, a = int(policy.n_obs_steps), int(policy.n_action_steps)
+    return DemoDataset(episodes, n_obs_steps=o, horizon=o - 1 + a, camera=camera, image_size=image_size,
+                       pad_after=a - 1)
+
+
+def _has_batched(policy) -> bool:
+    from r900ssl.policies.base import Policy
+
+    return type(policy).predict_action_batch is not Policy.predict_action_batch
+
+
+@torch.no_grad()
+def evaluate_pe(policy, dataset: DemoDataset, batch_size: int = 256, seed: int = 0) -> dict[str, Any]:
+    """PE (env units, per dimension, and normalised) of ``policy`` over every window of ``dataset``."""
+    policy.eval()
+    policy.reset(seed=seed)
+    o = int(policy.n_obs_steps)
+    preds, targets = [], []
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
+    for batch in tqdm(loader, desc="PE", unit="batch", disable=None):
+        target = batch["action"][:, o - 1 :]
+        if _has_batched(policy):
+            pred = policy.predict_action_batch(batch["obs"]).cpu()
+        else:  # one observation at a time through the public interface
+            rows = []
+            for i in range(target.shape[0]):
+                policy.reset(seed=seed)
+                rows.append(torch.as_tensor(policy.predict_action({k: v[i].numpy() for k, v in batch["obs"].items()})))
+            pred = torch.stack(rows)
+        preds.append(pred.reshape(-1, 5).numpy())
+        targets.append(target.reshape(-1, 5).numpy())
+    scale = policy.normalizer["action"].scale.detach().cpu().numpy()
+    return prediction_error(np.concatenate(preds), np.concatenate(targets), scale=scale)

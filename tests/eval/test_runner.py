@@ -1,0 +1,67 @@
+"""Success evaluation: seeded starts, metrics, crashing workers, results files."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from r900ssl.errors import ConfigError
+from r900ssl.eval.results import write_results
+from r900ssl.eval.runner import SimRunner, rollout_starts
+from r900ssl.policies import build_policy
+
+FAKE = "_fake_env:make_env"
+
+
+@pytest.fixture
+def fake_env_path(monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))  # spawned workers inherit sys.path
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, hidden_dims=[8], eval_sampling="mode")
+
+
+def test_starts_are_deterministic_and_distinct():
+    a, b = rollout_starts(20, seed=3), rollout_starts(20, seed=3)
+    assert a == b and len({s["seed"] for s in a}) == 20
+    assert rollout_starts(20, seed=4) != a
+    fixed = rollout_starts(3, seed=0, positions=[{"green_start": (0.01, 0.02), "red_start": (-0.03, 0.0)}])
+    assert fixed[0]["green_start"] == [0.01, 0.02] and "green_start" not in fixed[1]
+    with pytest.raises(ConfigError, match="n_rollouts must be >= 1; found 0"):
+        rollout_starts(0)
+
+
+def test_inline_run_counts_metrics_from_flags(fake_env_path, policy):
+    out = SimRunner("stack_two_layer", n_rollouts=6, seed=0, workers=0, image_size=16, env_factory=FAKE).run(policy)
+    expected = sum(r["green_start"][0] > 0 for r in out["rollouts"])
+    assert out["metrics"]["grasp"]["successes"] == expected and out["metrics"]["grasp"]["trials"] == 6
+    assert out["metrics"]["stack"]["successes"] == 0
+    assert all(r["steps"] == 3 for r in out["rollouts"])
+
+
+def test_crashing_worker_is_reported_with_its_seed_and_the_rest_completes(fake_env_path, policy, monkeypatch, tmp_path):
+    starts = rollout_starts(5, seed=1)
+    monkeypatch.setenv("R900_TEST_CRASH_SEED", str(starts[1]["seed"]))
+    monkeypatch.setenv("R900_TEST_RAISE_SEED", str(starts[3]["seed"]))
+    runner = SimRunner("stack_two_layer", n_rollouts=5, seed=1, workers=2, image_size=16, env_factory=FAKE,
+                       work_dir=tmp_path)
+    out = runner.run(policy)
+    assert out["n_completed"] == 3 and out["n_crashed"] == 2
+    crashed = {c["seed"]: c["error"] for c in out["crashed"]}
+    assert "worker process died (exit code 7)" in crashed[starts[1]["seed"]]
+    assert "simulator exploded" in crashed[starts[3]["seed"]]
+    assert [r["seed"] for r in out["rollouts"]] == [starts[i]["seed"] for i in (0, 2, 4)]
+    assert out["metrics"]["grasp"]["trials"] == 3
+
+    paths = write_results(tmp_path / "run", {"policy": "test", "success": out})
+    saved = json.loads(paths["json"].read_text())
+    assert saved["success"]["n_crashed"] == 2 and paths["success_map"].stat().st_size > 0
+    md = paths["markdown"].read_text()
+    assert f"seed {starts[1]['seed']}: worker process died" in md and "| grasp | stack |" in md
+
+
+def test_unknown_task_is_one_line():
+    with pytest.raises(ConfigError, match="unknown task 'stack' for success evaluation; choices: stack_two_layer, stack_extended"):
+        SimRunner("stack")
