@@ -115,3 +115,26 @@ def test_bare_encoder_and_cli(demo_file, tmp_path):
     assert saved["task_area_share"] is None and "feature vector" in saved["explained"]
     with pytest.raises(ConfigError, match=r"episode index 5 out of range; the set has 1 episodes \(0..0\)"):
         run_saliency({"encoder_only": "resnet_tiny", "demos": str(demo_file), "episode": 5})
+
+
+def test_bc_gmm_target_is_the_low_noise_mode_action(demo_file):
+    from r900ssl.eval.saliency_run import read_episode
+    from r900ssl.eval.saliency_targets import bc_gmm_setup
+    from r900ssl.policies import build_policy
+    from r900ssl.policies.dataset import DemoDataset
+    from r900ssl.policies.gmm import gmm_mode
+
+    torch.manual_seed(0)
+    policy = build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, hidden_dims=[32]).eval()
+    policy.set_normalizer(DemoDataset(demo_file).get_normalizer())
+    _, frames, proprio, _, _ = read_episode(demo_file, 0, "top")
+    obs = {"top_rgb": frames[5:6], "proprio": proprio[5:6]}
+    setup = bc_gmm_setup(policy, obs)
+    with torch.no_grad():
+        means, _, logits = policy.mixture({k: torch.as_tensor(v)[None] for k, v in obs.items()})
+        expected = gmm_mode(means, logits)[0]
+        got = torch.stack([setup.model_for(k)(setup.pixels)[0] for k in range(5)])
+    torch.testing.assert_close(got, expected)
+    # The map is over the frame, and the encoder's bias layers (not the head's) are drawn.
+    assert setup.to_frame(torch.ones(1, 64, 64)).shape == (1, SIZE, SIZE)
+    assert setup.layers_from is policy.encoder.encoder
