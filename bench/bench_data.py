@@ -185,11 +185,13 @@ def bench_baseline(folder: Path, samples: int, batch_size: int) -> dict[str, flo
     return {"samples": n, "per_core": n / (time.process_time() - c0), "wall": n / (time.perf_counter() - t0)}
 
 
-def bench_ours(shards: str, samples: int, batch_size: int) -> tuple[dict[str, float], dict[str, float], list]:
+def bench_ours(
+    shards: str, samples: int, batch_size: int, photometric: str = "batch"
+) -> tuple[dict[str, float], dict[str, float], list]:
     from r900ssl.data.loader import make_frame_loader
     from r900ssl.data.views import build_views
 
-    cpu, batch_aug = build_views("moco_v3", image_size=224, seed=0)
+    cpu, batch_aug = build_views("moco_v3", image_size=224, seed=0, photometric=photometric)
     loader = make_frame_loader(
         shards, cpu, batch_size=batch_size, shuffle=1000, resampled=True, num_workers=0
     )
@@ -246,6 +248,7 @@ def main() -> None:
     h, w = cv2.imdecode(np.frombuffer(jpegs[0], np.uint8), cv2.IMREAD_COLOR).shape[:2]
     decoders = bench_decoders(jpegs[:200], repeat=3)
     ours_cpu, ours_batch, _ = bench_ours(f"{shards_dir}", args.samples, args.batch_size)
+    all_cpu, all_norm, _ = bench_ours(f"{shards_dir}", args.samples // 2, args.batch_size, photometric="cpu")
     base = bench_baseline(tmp / "imagefolder", args.baseline_samples, args.batch_size)
 
     print(
@@ -282,6 +285,14 @@ def main() -> None:
     )
     both = 1 / (1 / ours_cpu["per_core"] + 1 / ours_batch["per_core"])
     print(f"| r900ssl both parts on CPU | {both:.0f} | - | {both / b:.1f} |")
+    print(
+        f"| r900ssl photometric=cpu: CPU part (decode + crop + OpenCV uint8 photometric) | "
+        f"{all_cpu['per_core']:.0f} | {all_cpu['wall']:.0f} | {all_cpu['per_core'] / b:.1f} |"
+    )
+    whole = 1 / (1 / all_cpu["per_core"] + 1 / all_norm["per_core"])
+    print(
+        f"| r900ssl photometric=cpu: + batch normalisation, all on CPU | {whole:.0f} | - | {whole / b:.1f} |"
+    )
     print(
         "\nOn a GPU the batch part runs on the accelerator, leaving the CPU part as the CPU cost per sample."
     )

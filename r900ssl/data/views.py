@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from r900ssl.errors import ConfigError, DataError
+from r900ssl.errors import ConfigError, DataError, unknown_choice
 from r900ssl.registry import Registry
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -110,10 +110,18 @@ class MultiView:
     (a single tensor when there is one view). ``seed(s)`` resets the random stream; the loader calls
     it in each worker with a seed derived from (seed, rank, worker, epoch)."""
 
-    def __init__(self, views: Sequence[CropView], seed: int | None = None):
+    def __init__(
+        self,
+        views: Sequence[CropView],
+        seed: int | None = None,
+        photometric: Sequence[ColorAugment] | None = None,
+    ):
         if not views:
             raise ConfigError("a view transform needs at least one view")
         self.views = tuple(views)
+        # With ``photometric`` (one entry per view; the last repeats) the colour augmentations run
+        # here, per image in uint8 with OpenCV, instead of in BatchAugment: the fast all-CPU path.
+        self.photometric = tuple(photometric) if photometric else None
         self.rng = np.random.default_rng(seed)
 
     def seed(self, seed: int | Sequence[int]) -> None:
@@ -127,7 +135,13 @@ class MultiView:
                 "expected (H, W, 3) uint8 RGB"
             )
         # (3, S, S) views of the HWC arrays, without a copy: the loader's torch.stack makes the one copy.
-        out = tuple(torch.from_numpy(v(img, self.rng)).permute(2, 0, 1) for v in self.views)
+        crops = [v(img, self.rng) for v in self.views]
+        if self.photometric is not None:
+            last = len(self.photometric) - 1
+            crops = [
+                photometric_uint8(c, self.photometric[min(i, last)], self.rng) for i, c in enumerate(crops)
+            ]
+        out = tuple(torch.from_numpy(c).permute(2, 0, 1) for c in crops)
         return out[0] if len(out) == 1 else out
 
     def __repr__(self) -> str:
@@ -151,6 +165,62 @@ class ColorAugment:
     blur_p: float = 1.0
     blur_sigma: tuple[float, float] = (0.1, 2.0)
     solarize_p: float = 0.0
+
+
+def _solarize_lut() -> np.ndarray:
+    lut = np.arange(256, dtype=np.uint8)
+    return np.where(lut >= 128, 255 - lut, lut).astype(np.uint8)
+
+
+_SOLARIZE = _solarize_lut()
+
+
+_JITTER_OPS = ("brightness", "contrast", "saturation", "hue")
+
+
+def adjust_uint8(img: np.ndarray, op: str, f: float) -> np.ndarray:
+    """One colour-jitter operation on a uint8 RGB image, as torchvision's PIL functions
+    (``adjust_brightness`` / ``_contrast`` / ``_saturation`` / ``_hue``) compute it."""
+    if op == "brightness":  # blend with black
+        return cv2.addWeighted(img, f, img, 0.0, 0.0)
+    if op == "contrast":  # blend with the mean grey level
+        mean = float(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).mean())
+        return cv2.addWeighted(img, f, img, 0.0, (1.0 - f) * mean)
+    if op == "saturation":  # blend with the grey image
+        gray = cv2.cvtColor(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), cv2.COLOR_GRAY2RGB)
+        return cv2.addWeighted(img, f, gray, 1.0 - f, 0.0)
+    if op == "hue":  # rotate H in HSV (full 0..255 range, wrapping as uint8)
+        if f == 0.0:
+            return img
+        hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV_FULL)
+        hsv[..., 0] += np.uint8(round(f * 255) % 256)
+        return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB_FULL)
+    raise unknown_choice("colour jitter operation", op, _JITTER_OPS)
+
+
+def photometric_uint8(img: np.ndarray, aug: ColorAugment, rng: np.random.Generator) -> np.ndarray:
+    """The photometric part on one (H, W, 3) uint8 RGB image with OpenCV, in uint8 as PIL does
+    (the reference recipes run in PIL): colour jitter in a random order, grayscale, Gaussian blur,
+    solarize. Same probabilities and ranges as :class:`BatchAugment`."""
+    out = img
+    if rng.random() < aug.jitter_p:
+        factors = (
+            rng.uniform(max(0.0, 1 - aug.brightness), 1 + aug.brightness),
+            rng.uniform(max(0.0, 1 - aug.contrast), 1 + aug.contrast),
+            rng.uniform(max(0.0, 1 - aug.saturation), 1 + aug.saturation),
+            rng.uniform(-aug.hue, aug.hue),
+        )
+        for op in rng.permutation(4):
+            out = adjust_uint8(out, _JITTER_OPS[op], factors[op])
+    if rng.random() < aug.grayscale_p:
+        out = cv2.cvtColor(cv2.cvtColor(out, cv2.COLOR_RGB2GRAY), cv2.COLOR_GRAY2RGB)
+    if rng.random() < aug.blur_p:
+        sigma = rng.uniform(*aug.blur_sigma)
+        k = 2 * math.ceil(3 * sigma) + 1
+        out = cv2.GaussianBlur(out, (k, k), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT_101)
+    if rng.random() < aug.solarize_p:
+        out = cv2.LUT(out, _SOLARIZE)
+    return out
 
 
 def _gray(x: torch.Tensor) -> torch.Tensor:
@@ -245,8 +315,13 @@ class BatchAugment(nn.Module):
     def augment_view(self, x: torch.Tensor, aug: ColorAugment) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 3:
             raise DataError(f"batch view has shape {tuple(x.shape)}, expected (B, 3, H, W)")
+        scale = 1.0 / 255.0 if x.dtype == torch.uint8 else 1.0
+        if aug.jitter_p == aug.grayscale_p == aug.blur_p == aug.solarize_p == 0.0:
+            # Normalisation only (MAE, or photometric="cpu"): one fused pass after the float copy.
+            # torch.mul promotes uint8 to float in the same pass and never writes to ``x``.
+            return torch.mul(x, scale / self.std).sub_(self.mean / self.std)
         # A copy either way: the views are changed in place below.
-        x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float().clone()
+        x = x.float().mul_(scale) if scale != 1.0 else x.float().clone()
         n, dev = x.shape[0], x.device
         # Every random number is drawn on the CPU generator in a fixed order, then moved.
         jit = self._coin(n, aug.jitter_p)
@@ -295,7 +370,7 @@ class BatchAugment(nn.Module):
             xs = x[s]
             # PIL's solarize inverts pixels >= 128 (of 255).
             x[s] = torch.where(xs >= 128 / 255, 1.0 - xs, xs)
-        return (x - self.mean) / self.std
+        return x.sub_(self.mean).div_(self.std)
 
     def forward(self, views):
         if isinstance(views, dict):
@@ -314,15 +389,37 @@ class BatchAugment(nn.Module):
 # recipes
 
 
+PHOTOMETRIC = ("batch", "cpu")
+_NORMALISE_ONLY = ColorAugment(jitter_p=0.0, grayscale_p=0.0, blur_p=0.0, solarize_p=0.0)
+
+
+def _split(
+    crops: list[CropView], augments: list[ColorAugment], seed: int | None, photometric: str
+) -> tuple[MultiView, BatchAugment]:
+    """Place the photometric augmentations in the batch part (``batch``: any device, GPU) or in
+    the CPU part (``cpu``: per image in uint8 with OpenCV; the batch part then only normalises)."""
+    if photometric not in PHOTOMETRIC:
+        raise unknown_choice("photometric placement", photometric, PHOTOMETRIC)
+    batch_seed = None if seed is None else seed + 1
+    if photometric == "cpu":
+        return MultiView(crops, seed=seed, photometric=augments), BatchAugment(
+            [_NORMALISE_ONLY], seed=batch_seed
+        )
+    return MultiView(crops, seed=seed), BatchAugment(augments, seed=batch_seed)
+
+
 @VIEWS.register("moco_v3")
-def moco_v3_views(image_size: int = 224, seed: int | None = None, scale: tuple[float, float] = (0.08, 1.0)):
+def moco_v3_views(
+    image_size: int = 224,
+    seed: int | None = None,
+    scale: tuple[float, float] = (0.08, 1.0),
+    photometric: str = "batch",
+):
     """MoCo v3's asymmetric two-view recipe (``moco-v3/main_moco.py``, augmentation1/2)."""
     crop = CropView(image_size, tuple(scale))
     view1 = ColorAugment(blur_p=1.0, solarize_p=0.0)
     view2 = replace(view1, blur_p=0.1, solarize_p=0.2)
-    return MultiView([crop, crop], seed=seed), BatchAugment(
-        [view1, view2], seed=None if seed is None else seed + 1
-    )
+    return _split([crop, crop], [view1, view2], seed, photometric)
 
 
 @VIEWS.register("dino")
@@ -333,6 +430,7 @@ def dino_views(
     local_size: int = 96,
     global_scale: tuple[float, float] = (0.4, 1.0),
     local_scale: tuple[float, float] = (0.05, 0.4),
+    photometric: str = "batch",
 ):
     """DINO's multi-crop (``dino/main_dino.py`` DataAugmentationDINO, ViT defaults)."""
     if isinstance(n_local, bool) or not isinstance(n_local, int) or n_local < 0:
@@ -343,17 +441,14 @@ def dino_views(
     g2 = replace(g1, blur_p=0.1, solarize_p=0.2)
     loc = replace(g1, blur_p=0.5, solarize_p=0.0)
     augments = [g1, g2] + ([loc] if n_local else [])
-    return MultiView([glob, glob] + [local] * n_local, seed=seed), BatchAugment(
-        augments, seed=None if seed is None else seed + 1
-    )
+    return _split([glob, glob] + [local] * n_local, augments, seed, photometric)
 
 
 @VIEWS.register("mae")
 def mae_views(image_size: int = 224, seed: int | None = None, scale: tuple[float, float] = (0.2, 1.0)):
     """MAE's single view: random-resized crop (0.2, 1), flip, normalise (``mae/main_pretrain.py``)."""
-    plain = ColorAugment(jitter_p=0.0, grayscale_p=0.0, blur_p=0.0, solarize_p=0.0)
     return MultiView([CropView(image_size, tuple(scale))], seed=seed), BatchAugment(
-        [plain], seed=None if seed is None else seed + 1
+        [_NORMALISE_ONLY], seed=None if seed is None else seed + 1
     )
 
 

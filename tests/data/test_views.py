@@ -161,3 +161,58 @@ def test_batch_dict_and_float_input_are_accepted():
     out = batch({"views": [x], "key": ["a", "b"]})
     assert out["key"] == ["a", "b"] and out["views"][0].shape == (2, 3, 8, 8)
     assert torch.equal(x, keep)  # the caller's tensor is not changed in place
+
+
+@pytest.mark.parametrize(
+    "op, factor",
+    [
+        ("brightness", 1.3),
+        ("brightness", 0.7),
+        ("contrast", 1.4),
+        ("contrast", 0.6),
+        ("saturation", 1.2),
+        ("saturation", 0.5),
+        ("hue", 0.08),
+        ("hue", -0.1),
+    ],
+)
+def test_uint8_jitter_matches_torchvision_on_pil(op, factor):
+    from PIL import Image
+
+    from r900ssl.data.views import adjust_uint8
+
+    img = cv2_smooth(frame(3, (32, 40)))
+    ours = adjust_uint8(img, op, factor).astype(int)
+    ref = np.asarray(getattr(TF, f"adjust_{op}")(Image.fromarray(img), factor)).astype(int)
+    diff = np.abs(ours - ref)
+    # PIL rounds differently (and keeps the hue in 8 bits with its own HSV); a few levels at most.
+    assert diff.mean() < (1.5 if op != "hue" else 3.0) and np.percentile(diff, 99) <= (
+        3 if op != "hue" else 12
+    )
+
+
+def cv2_smooth(img):
+    import cv2
+
+    return cv2.GaussianBlur(img, (7, 7), 2)
+
+
+def test_cpu_photometric_placement_gives_augmented_uint8_views():
+    cpu, batch = build_views("moco_v3", image_size=32, seed=0, photometric="cpu")
+    assert cpu.photometric is not None and [a.blur_p for a in cpu.photometric] == [1.0, 0.1]
+    assert batch.augments[0].jitter_p == 0.0  # the batch part only normalises
+    img = frame(4)
+    plain, _ = build_views("moco_v3", image_size=32, seed=0)
+    a, b = cpu(img), plain(img)  # same seed, same crops; the photometric part changes the pixels
+    assert a[0].shape == (3, 32, 32) and a[0].dtype == torch.uint8 and not torch.equal(a[0], b[0])
+    again, _ = build_views("moco_v3", image_size=32, seed=0, photometric="cpu")
+    assert all(torch.equal(x, y) for x, y in zip(a, again(img)))
+    with pytest.raises(ConfigError, match="unknown photometric placement 'gpu'; choices: batch, cpu"):
+        build_views("dino", photometric="gpu")
+    solar = ColorAugment(**{**OFF.__dict__, "solarize_p": 1.0})
+    from r900ssl.data.views import photometric_uint8
+
+    x = frame(5, (8, 8))
+    np.testing.assert_array_equal(
+        photometric_uint8(x, solar, np.random.default_rng(0)), np.where(x >= 128, 255 - x, x)
+    )
