@@ -32,30 +32,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch
-from torch import nn
 
+from r900ssl.engine.trainer import TrainModule
 from r900ssl.errors import DataError, R900Error
 from r900ssl.policies.normalize import Normalizer
 from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
-
-try:  # the one trainer's module base class (r900ssl/engine/trainer.py)
-    from r900ssl.engine.trainer import TrainModule
-except ImportError:  # pragma: no cover - only while the engine has not landed
-
-    class TrainModule(nn.Module):  # type: ignore[no-redef]
-        def training_step(self, batch, step: int) -> dict[str, torch.Tensor]:
-            raise NotImplementedError
-
-        def param_groups(self, weight_decay: float) -> list[dict]:
-            decay, no_decay = [], []
-            for name, p in self.named_parameters():
-                if p.requires_grad:
-                    (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
-            return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
-
-        def on_step_end(self, step: int, max_steps: int) -> None:
-            pass
-
 
 CHECKPOINT_FORMAT = "r900ssl.policy/1"
 

@@ -76,7 +76,14 @@ class BCGMMPolicy(Policy):
         feature_dim: int | None = None,
         normalizer_mode: str = "minmax",
         use_proprio: bool = True,
+        n_obs_steps: int = 1,
+        n_action_steps: int = 1,
     ):
+        if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
+            raise ConfigError(
+                f"BC-GMM observes 1 step and predicts 1 action; found n_obs_steps={n_obs_steps}, "
+                f"n_action_steps={n_action_steps} (use policy=diffusion for histories and chunks)"
+            )
         if eval_sampling not in EVAL_SAMPLING:
             raise ConfigError(f"unknown eval_sampling {eval_sampling!r}; choices: {', '.join(EVAL_SAMPLING)}")
         if int(num_modes) < 1:
@@ -109,6 +116,11 @@ class BCGMMPolicy(Policy):
         in_dim = self.feature_dim + (PROPRIO_DIM if use_proprio else 0)
         self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"])
         self._generator = torch.Generator().manual_seed(0)
+
+    @property
+    def supports_cached_features(self) -> bool:
+        """A frozen encoder's features can be computed once (``features.py``) and fed as ``obs["feature"]``."""
+        return self.encoder.frozen
 
     # --- forward --------------------------------------------------------------------------------
     def features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -110,6 +110,37 @@ def _describe(episodes: Any) -> str:
     return "[]" if not items else repr([str(i) for i in items][:3])
 
 
+class RandomBatches:
+    """Endless random batches for the trainer: ``RandomBatches(ds, 100, seed)(position)`` -> iterator.
+
+    The sampling stream is seeded from ``seed`` and the trainer's ``position`` (batches consumed so far),
+    so a resumed run draws the batches an uninterrupted run would have drawn next. Cached-feature
+    datasets are stacked into tensors once (fast indexing); image datasets go through a DataLoader.
+    """
+
+    def __init__(self, dataset: DemoDataset, batch_size: int, seed: int = 0, num_workers: int = 0):
+        if len(dataset) == 0:
+            raise DataError("the training set has 0 windows; expected at least 1")
+        self.dataset, self.batch_size, self.seed, self.num_workers = dataset, int(batch_size), int(seed), int(num_workers)
+        self._tensors = dataset.window_tensors() if dataset.feature_dim is not None else None
+
+    def __call__(self, position: int):
+        g = torch.Generator().manual_seed(self.seed * 1_000_003 + int(position))
+        if self._tensors is not None:
+            return self._from_tensors(g)
+        sampler = torch.utils.data.RandomSampler(self.dataset, replacement=True, num_samples=10**9, generator=g)
+        return iter(torch.utils.data.DataLoader(
+            self.dataset, batch_size=self.batch_size, sampler=sampler, num_workers=self.num_workers,
+            persistent_workers=False, drop_last=True))
+
+    def _from_tensors(self, g: torch.Generator):
+        t = self._tensors
+        n = t["action"].shape[0]
+        while True:
+            idx = torch.randint(0, n, (self.batch_size,), generator=g)
+            yield {"obs": {k: v[idx] for k, v in t["obs"].items()}, "action": t["action"][idx]}
+
+
 def _resize(frames: np.ndarray, size: int | None) -> np.ndarray:
     if size is None or (frames.shape[1] == size and frames.shape[2] == size):
         return frames
@@ -281,6 +312,19 @@ class DemoDataset(Dataset):
             "proprio": np.concatenate([ep.proprio for ep in self.episodes]),
             "actions": np.concatenate([ep.actions for ep in self.episodes]),
         }
+
+    def window_tensors(self) -> dict[str, Any]:
+        """Every window stacked into tensors (cached-feature datasets only: images would not fit)."""
+        if self._features is None:
+            raise DataError("window_tensors() needs attached features (attach_features); image windows are loaded lazily")
+        feats, props, acts = [], [], []
+        for i in range(len(self)):
+            e, steps = self.window(i)
+            obs_steps = torch.from_numpy(steps[: self.n_obs_steps])
+            feats.append(self._features[e][obs_steps])
+            props.append(torch.from_numpy(self.episodes[e].proprio[steps[: self.n_obs_steps]]))
+            acts.append(torch.from_numpy(self.episodes[e].actions[steps]))
+        return {"obs": {"feature": torch.stack(feats), "proprio": torch.stack(props)}, "action": torch.stack(acts)}
 
     def __repr__(self) -> str:
         return (

@@ -1,0 +1,27 @@
+# BC-GMM (robomimic BC with a Gaussian-mixture head) on a frozen encoder: R900 Sec. IV-B/IV-C, "five kernels,
+# a learning rate of 1e-4, L2 weight decay of 1e-4 and 50,000 iterations" (docs/policies.md#bc-gmm).
+name: bc_gmm  # registry key in r900ssl.policies.POLICIES
+encoder:  # the image encoder under the head; `encoder=<name>` and encoder.* on the command line replace it
+  name: resnet18  # r900ssl.encoders name (resnet_tiny / vit_tiny for CPU runs)
+  checkpoint: null  # pre-trained weights (local file); null = random init
+  freeze: true  # frozen = requires_grad False + eval mode (the paper's protocol); false = end-to-end "BC"
+  kwargs: {}  # extra build_encoder arguments (image_size, norm, num_heads, ...)
+num_modes: 5  # mixture components ("five kernels")
+hidden_dims: [1024, 1024]  # MLP widths (robomimic actor_layer_dims default)
+min_std: 1.0e-4  # added to the softplus scales (robomimic min_std)
+low_noise_eval: true  # at evaluation every std becomes min_std (robomimic low_noise_eval)
+eval_sampling: sample  # sample: draw a component by its weight, take its mean (+1e-4 noise), as robomimic | mode: mean of the most probable component
+feature_dim: null  # expected encoder feature size; null = take the encoder's (set it to catch a wrong encoder)
+normalizer_mode: minmax  # action/proprio normalisation fitted on the training set: minmax ([-1, 1]) | gaussian | identity
+use_proprio: true  # concatenate the normalised 5-D proprio to the image feature (R900: "visual and proprioceptive")
+n_obs_steps: 1  # observation steps (BC-GMM: the current step only)
+n_action_steps: 1  # actions executed per prediction (BC-GMM: one)
+train:  # optimisation (R900 / robomimic BC)
+  optimizer: adam  # Adam with coupled L2 weight decay (robomimic: optim.Adam(weight_decay=l2))
+  lr: 1.0e-4  # learning rate
+  betas: [0.9, 0.999]  # Adam betas
+  weight_decay: 1.0e-4  # L2 weight decay (on every trainable parameter, as robomimic)
+  warmup_steps: 0  # no warm-up
+  schedule: constant  # constant learning rate (robomimic BC default)
+  batch_size: 100  # windows per step (robomimic default)
+  max_steps: 50000  # iterations (R900)

@@ -1,0 +1,60 @@
+# python -m r900ssl.train_policy policy=bc_gmm encoder=<name> encoder.checkpoint=<file> data.episodes=<dir>
+# A policy head on a (frozen) encoder, trained on demonstrations with the one trainer (docs/policies.md).
+# Smoke run on a CPU: policy=bc_gmm_tiny. Sweep encoders: -m encoder=resnet_tiny,vit_tiny.
+defaults:
+  - _self_
+  - policy: bc_gmm  # configs/policy/<name>.yaml: bc_gmm | bc_gmm_tiny | bc_gmm_e2e | diffusion | diffusion_tiny
+  - encoder: null  # configs/encoder/<name>.yaml; null = the policy's own encoder node (policy.encoder)
+  - override hydra/job_logging: stdout  # log to the console; the run folder keeps metrics and config
+
+encoder:  # merged into policy.encoder; with `encoder=<name>` its name and build arguments replace the policy's
+  checkpoint: null  # pre-trained encoder weights (local file, any format build_encoder reads); null = the policy's
+  freeze: null  # true = frozen (R900), false = fine-tune end-to-end; null = the policy's default
+
+data:
+  episodes: ???  # demonstrations: an .hdf5 episode file, a directory of them, or a list
+  only_success: true  # train on successful episodes only
+  max_episodes: null  # use the first N episodes (R900 Paradigm II: 200 demonstrations); null = all
+  val_fraction: 0.1  # share of episodes held out for PE (split by episode)
+  split_seed: 0  # seed of the train/validation split
+  camera: top  # the policy's camera (R900: top)
+  image_size: null  # resize frames on loading (px); null = as stored (encoders resize to their input)
+  num_workers: 0  # DataLoader workers for image windows (cached features need none)
+
+features:
+  cache: true  # frozen encoder: encode every frame once and train on cached features
+  cache_dir: runs/feature_cache  # where cached features live (keyed by encoder weights + data + preprocessing)
+  batch_size: 64  # frames per encoder forward while caching
+
+trainer:  # r900ssl.engine.trainer.TrainerConfig; defaults come from the policy's `train` block
+  max_steps: ${policy.train.max_steps}  # optimisation steps (BC-GMM: 50,000)
+  batch_size: ${policy.train.batch_size}  # windows per step
+  optimizer: ${oc.select:policy.train.optimizer,adamw}  # adam (BC-GMM) | adamw (Diffusion Policy)
+  lr: ${policy.train.lr}  # learning rate
+  betas: ${oc.select:policy.train.betas,[0.9,0.999]}  # Adam(W) betas
+  weight_decay: ${policy.train.weight_decay}  # weight decay / L2
+  warmup_steps: ${oc.select:policy.train.warmup_steps,0}  # linear warm-up steps
+  schedule: ${oc.select:policy.train.schedule,cosine}  # constant (BC-GMM) | cosine (Diffusion Policy)
+  grad_clip: null  # max gradient norm; null = none
+  precision: fp32  # fp32 | bf16 autocast (GPU)
+  ckpt_every: 5000  # steps between checkpoints (resume from run_dir/checkpoints/last.pt)
+  log_every: 100  # steps averaged per log row (metrics.csv: loss = nll, pe in env units)
+  seed: ${seed}  # global seed
+  device: ${device}  # auto | cpu | cuda
+  progress: true  # tqdm bar
+
+eval:
+  val_every: 0  # steps between validation-PE evaluations during training; 0 = only at the end
+  val_batch_size: 256  # windows per PE batch
+
+name: ${policy.name}_${oc.select:encoder.name,${policy.encoder.name}}  # run name
+run_dir: runs/policy/${name}  # checkpoints, logs, policy.pt; rerunning the same command resumes here
+seed: 0  # global seed (weights, batches)
+device: auto  # auto | cpu | cuda
+
+hydra:
+  run:
+    dir: ${run_dir}  # Hydra's own files (.hydra/) go to the run folder
+  sweep:
+    dir: runs/policy/multirun  # -m: one sub-folder per job
+    subdir: ${hydra:job.num}_${name}  # e.g. 0_bc_gmm_resnet_tiny
