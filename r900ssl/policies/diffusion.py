@@ -384,26 +384,42 @@ class DiffusionPolicy(Policy):
             )
         super().set_normalizer(normalizer)
 
-    def _frames_at_input_size(self, frames: np.ndarray) -> np.ndarray:
-        """Resize frames to ``image_size`` as :class:`DemoDataset` does for training (cv2 INTER_AREA)."""
+    def _frames_at_input_size(self, frames: Tensor) -> Tensor:
+        """``(B, To, H, W, 3)`` uint8 frames resized to ``image_size`` as :class:`DemoDataset` does for
+        training (cv2 INTER_AREA)."""
         size = self.obs_encoder.image_size
-        if frames.shape[1:3] == (size, size):
+        if tuple(frames.shape[2:4]) == (size, size):
             return frames
         import cv2
 
-        return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in frames])
+        flat = frames.reshape(-1, *frames.shape[2:]).cpu().numpy()
+        resized = np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in flat])
+        return torch.from_numpy(resized).reshape(*frames.shape[:2], size, size, 3)
 
-    def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        self.check_obs(obs)
+    @torch.no_grad()
+    def predict_action_batch(self, obs: dict[str, Tensor]) -> Tensor:
+        """Batched :meth:`predict_action`: ``top_rgb (B, To, H, W, 3)`` uint8, ``proprio (B, To, 5)`` ->
+        the executed ``(B, n_action_steps, 5)`` actions in env units (EMA nets, the episode's noise)."""
         device = next(self.parameters()).device
-        frames = self._frames_at_input_size(np.ascontiguousarray(obs["top_rgb"]))
-        images = torch.as_tensor(frames, device=device)[None]
-        proprio = torch.as_tensor(np.asarray(obs["proprio"], dtype=np.float32), device=device)[None]
+        if "top_rgb" not in obs:
+            raise DataError(
+                f"Diffusion Policy needs 'top_rgb' frames (it trains its encoder); found keys {sorted(obs)}"
+            )
+        images = self._frames_at_input_size(torch.as_tensor(obs["top_rgb"])).to(device)
+        proprio = torch.as_tensor(obs["proprio"], dtype=torch.float32).to(device)
         was_training = self.training
         self.eval()
         try:
-            generator = self._episode_generator(device)
-            actions = self.sample_actions(images, proprio, generator)[0, self.executed_slice()]
+            actions = self.sample_actions(images, proprio, self._episode_generator(device))
         finally:
             self.train(was_training)
+        return actions[:, self.executed_slice()]
+
+    def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        self.check_obs(obs)
+        batch = {
+            "top_rgb": torch.as_tensor(np.ascontiguousarray(obs["top_rgb"]))[None],
+            "proprio": torch.as_tensor(np.asarray(obs["proprio"], dtype=np.float32))[None],
+        }
+        actions = self.predict_action_batch(batch)[0]
         return actions.cpu().numpy().astype(np.float32)

@@ -223,3 +223,21 @@ def test_bad_configuration_names_the_value():
         tiny_policy(horizn=16)
     with pytest.raises(ConfigError, match="unknown sampler 'dpm'"):
         tiny_policy(sampler="dpm")
+
+
+def test_pe_evaluation_uses_the_batched_chunks():
+    from r900ssl.eval.pe import evaluate_pe, pe_dataset
+    from r900ssl.policies.dataset import DemoEpisode
+
+    g = np.random.default_rng(0)
+    n = 12
+    episode = DemoEpisode(path="memory", name="e0", proprio=g.random((n, 5), np.float32),
+                          actions=g.random((n, 5), np.float32),
+                          frames=g.integers(0, 256, (n, 64, 64, 3), dtype=np.uint8))  # fmt: skip
+    policy = tiny_policy(sampler="ddim", num_inference_steps=2).eval()
+    dataset = pe_dataset(policy, [episode])
+    policy.set_normalizer(dataset.get_normalizer())
+    batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=3)))
+    assert policy.predict_action_batch(batch["obs"]).shape == (3, 8, 5)
+    result = evaluate_pe(policy, dataset, batch_size=6)
+    assert np.isfinite(result["pe"]) and result["pe"] > 0
