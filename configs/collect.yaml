@@ -25,6 +25,7 @@ sim:
   offsamples: 0  # MSAA samples of the off-screen renderer (0 renders ~1.7x faster)
   green_region: null  # [cx, cy, half] (m): green starts uniformly in this square; null: anywhere (paper)
   red_start: null  # [x, y] (m): fixed red start; null: random (paper)
+  random_sample_half: null  # m: S1's random pick-ups are uniform in |x|, |y| <= this; null: the cube start square
   drop_region: near_red  # S4 random drop-off region: near_red | workspace
   drop_radius: 0.02  # m, radius of the near_red drop-off disc
 

@@ -25,9 +25,17 @@ class PolicyActor:
     """A trained policy as an actor: asks for an action chunk, executes it, asks again.
 
     ``n_obs_steps > 1`` policies get a history of the last observations (the first one repeated at
-    the start, as in training's edge padding)."""
+    the start, as in training's edge padding). The commanded target moves at most ``max_step``
+    (x, y, z in m, yaw in rad) per 10 Hz step from the previous command, as the real arm's position
+    controller moves at bounded speed; the default is the speed of the simulated actors that made the
+    training data (``r900ssl.sim.actors.Speeds``), so a policy's jump never leaves the data's pace."""
 
-    def __init__(self, policy, seed: int = 0):
+    def __init__(self, policy, seed: int = 0, max_step: tuple[float, float, float] | None = None):
+        from r900ssl.sim.actors import Speeds
+
+        sp = Speeds()
+        self.max_step = tuple(max_step) if max_step is not None else (sp.xy, sp.z, sp.yaw)
+        self._last: np.ndarray | None = None
         self.policy = policy
         self.seed = int(seed)
         self.done = False
@@ -38,6 +46,7 @@ class PolicyActor:
         self.done = False
         self._queue.clear()
         self._history.clear()
+        self._last = None
         self.policy.reset(seed=self.seed if seed is None else int(seed))
 
     def act(self, obs, info=None) -> np.ndarray:
@@ -51,7 +60,24 @@ class PolicyActor:
             }
             chunk = np.asarray(self.policy.predict_action(stacked), np.float32).reshape(-1, spec.ACTION_DIM)
             self._queue.extend(chunk)
-        return np.clip(self._queue.popleft(), spec.ACTION_LOW, spec.ACTION_HIGH).astype(np.float32)
+        target = np.clip(self._queue.popleft(), spec.ACTION_LOW, spec.ACTION_HIGH).astype(np.float64)
+        last = np.asarray(obs["proprio"], np.float64) if self._last is None else self._last
+        target = _rate_limit(last, target, *self.max_step)
+        self._last = target
+        return target.astype(np.float32)
+
+
+def _rate_limit(last: np.ndarray, target: np.ndarray, xy: float, z: float, yaw: float) -> np.ndarray:
+    """Move from ``last`` towards ``target`` by at most ``xy`` (horizontal distance), ``z`` and ``yaw``;
+    the gripper command passes unchanged."""
+    out = target.copy()
+    d = target[:2] - last[:2]
+    dist = float(np.hypot(*d))
+    if dist > xy:
+        out[:2] = last[:2] + d * (xy / dist)
+    out[2] = last[2] + np.clip(target[2] - last[2], -z, z)
+    out[3] = last[3] + np.clip(target[3] - last[3], -yaw, yaw)
+    return out
 
 
 class PolicyGrasper:
@@ -89,7 +115,12 @@ class PolicyGrasper:
 
 
 def build_actor(
-    collector: str, seed: int, policy=None, drop_region: str = "near_red", drop_radius: float = 0.02
+    collector: str,
+    seed: int,
+    policy=None,
+    drop_region: str = "near_red",
+    drop_radius: float = 0.02,
+    sample_half: float | None = None,
 ):
     """The actor for a stage's ``collector``; ``seed`` fixes its random choices (episode k: base + k)."""
     from r900ssl.sim.actors import RandomGraspActor, RandomStackActor
@@ -98,7 +129,11 @@ def build_actor(
     # a random actor sharing it would "sample" the cube's own position (a 100 % random grasp rate).
     rng = np.random.default_rng([int(seed), ACTOR_STREAM])
     if collector == "random_grasp":
-        return RandomGraspActor(rng=rng)
+        return (
+            RandomGraspActor(rng=rng)
+            if sample_half is None
+            else RandomGraspActor(rng=rng, sample_half=sample_half)
+        )
     if collector == "policy":
         return PolicyActor(policy, seed=seed)
     if collector == "policy_then_random_drop":

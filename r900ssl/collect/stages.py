@@ -405,6 +405,7 @@ class StageRunner:
                             policy,
                             drop_region=str(sim.get("drop_region", "near_red")),
                             drop_radius=float(sim.get("drop_radius", 0.02)),
+                            sample_half=sim.get("random_sample_half"),
                         )
                         rec = runner.run(
                             f"{self.spec.name}/{k}",

@@ -5,7 +5,10 @@ verification against pre-defined success patterns (e.g., object tracked in the c
 Patterns (each must hold for ``settle_frames`` consecutive frames before its flag latches, so a
 transient detection never labels an episode):
 
-- *grasped*: the green cube is tracked in the closed gripper (the tracker's ``green_in_gripper``);
+- *grasped*: the green cube is tracked in the closed gripper (the tracker's ``green_in_gripper``) and
+  the fingertips are above ``grasp_min_z``, where a cube resting on the plate cannot be between the
+  fingers (cube height + finger length below the tip + 3 mm): a gripper hovering half-closed just
+  above a resting cube looks "held" to the bottom camera and the finger gap, but is not;
 - *stacked*: the green cube is tracked on top of the red cube, released (``green_on_red``);
 - *missed grasp* (a failure pattern, not latched): the gripper is closed on nothing (opening below
   ``empty_opening``) and lifted above ``lift_z``.
@@ -20,6 +23,7 @@ from typing import Any
 from r900ssl.collect.services.protocol import STATE, TRACK, EpisodeSequence
 from r900ssl.collect.services.runtime import ServiceLogic
 from r900ssl.sim import spec
+from r900ssl.sim.cell import FINGER_BELOW
 
 
 class TaskVerifierLogic(ServiceLogic):
@@ -31,7 +35,9 @@ class TaskVerifierLogic(ServiceLogic):
         settle_frames: int = spec.SETTLE_STEPS,
         empty_opening: float = 0.05,
         lift_z: float = spec.GRASP_Z + 0.01,
+        grasp_min_z: float = spec.CUBE_SIZE + FINGER_BELOW + 0.003,
     ):
+        self.grasp_min_z = float(grasp_min_z)
         self.settle_frames = int(settle_frames)
         self.empty_opening = float(empty_opening)
         self.lift_z = float(lift_z)
@@ -46,7 +52,9 @@ class TaskVerifierLogic(ServiceLogic):
         }
         streak = dict(prev["streak"])
         now = {
-            "grasped": bool(track.get("green_in_gripper")) and i > 0,
+            "grasped": bool(track.get("green_in_gripper"))
+            and i > 0
+            and float(track["proprio"][2]) >= self.grasp_min_z,
             "placed": bool(track.get("placed")) and i > 0,
             "stacked": bool(track.get("green_on_red")) and i > 0,
         }

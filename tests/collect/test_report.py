@@ -1,0 +1,60 @@
+"""Reports: Tab. I/II/VI numbers from episode files, Markdown + PNG figures, collection.json for the study."""
+
+import json
+
+import numpy as np
+import pytest
+from test_stages import _fake_episode
+
+from r900ssl.collect import balance
+from r900ssl.collect.report import gather, main, write_report
+from r900ssl.collect.stages import dataset_record, resolve_parts
+from r900ssl.collect.store import StageStore, write_json_atomic
+
+
+def _run(tmp_path):
+    rng = np.random.default_rng(0)
+    for k in range(10):  # S1: 4 of 10 succeed, 55 s each
+        _fake_episode(tmp_path, "S1", k, rng.uniform(-0.05, 0.05, 2), success=k % 3 == 0)
+    for k in range(5):
+        _fake_episode(tmp_path, "S3_12", k, rng.uniform(-0.05, 0.05, 2), success=k < 2)
+    train = resolve_parts(tmp_path, "S3_12", [{"from": "S1"}])
+    write_json_atomic(
+        StageStore(tmp_path, "S3_12").root / "train_set.json", dataset_record(train, "estimated")
+    )
+    return train
+
+
+def test_numbers_follow_the_episode_files(tmp_path):
+    train = _run(tmp_path)
+    st = gather(tmp_path)["stages"]
+    assert (st["S1"]["successes"], st["S1"]["episodes"]) == (4, 10)
+    assert st["S1"]["hours_per_100"] == pytest.approx(10 * 55.0 / 4 * 100 / 3600)
+    assert st["S1"]["label_agreement"] == [10, 10]
+    lo, hi = st["S1"]["wilson"]
+    assert lo < 0.4 < hi
+    l1 = balance.l1_avg([e["green_start_est"] for e in train])
+    assert st["S3_12"]["train_l1_avg"] == pytest.approx(l1) and st["S3_12"]["train_count"] == 4
+
+
+def test_report_writes_markdown_figures_and_collection_json(tmp_path, capsys):
+    _run(tmp_path)
+    main([f"run_dir={tmp_path}"])
+    md = (tmp_path / "report" / "collect.md").read_text()
+    assert "| S1 | 4 / 10 | 0.400" in md and "| S3_12 | 2 / 5 |" in md
+    assert "| Human (paper's 3.8 h) | 3.8 | 0.23 | 0.00 | 95.00 | 95.23 |" in md
+    for png in ("fig5_S1.png", "fig5_S3_12.png", "fig6_composition.png"):
+        assert (tmp_path / "report" / png).stat().st_size > 1000
+    coll = json.loads((tmp_path / "collection.json").read_text())
+    assert coll["table_ii"]["S1"] == [4, 10]
+    assert coll["table_vi"]["pi3_12"]["success"] == [2, 5]
+    assert "collect.md" in capsys.readouterr().out
+
+
+def test_report_errors_are_one_line(tmp_path):
+    from r900ssl.errors import R900Error
+
+    with pytest.raises(R900Error, match="is not a collection run folder"):
+        write_report(tmp_path / "nothing")
+    with pytest.raises(SystemExit):
+        main(["runs/x"])
