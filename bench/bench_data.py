@@ -293,8 +293,9 @@ def main() -> None:
     print(
         f"| r900ssl photometric=cpu: + batch normalisation, all on CPU | {whole:.0f} | - | {whole / b:.1f} |"
     )
+    print("\nWith photometric=batch (the default) the batch part runs on the training device: on a GPU")
     print(
-        "\nOn a GPU the batch part runs on the accelerator, leaving the CPU part as the CPU cost per sample."
+        "the CPU cost per sample is the CPU-part row. Without a GPU, photometric=cpu is the fast all-CPU choice."
     )
 
 
