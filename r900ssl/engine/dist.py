@@ -36,7 +36,11 @@ def local_rank() -> int:
 
 def _export_slurm_env() -> None:
     """Under ``srun``/submitit with several tasks (and no torchrun), derive torchrun's env:// variables."""
-    if "RANK" in os.environ or int(os.environ.get("SLURM_NTASKS", "1")) <= 1 or "SLURM_PROCID" not in os.environ:
+    if (
+        "RANK" in os.environ
+        or int(os.environ.get("SLURM_NTASKS", "1")) <= 1
+        or "SLURM_PROCID" not in os.environ
+    ):
         return
     try:
         from submitit.helpers import TorchDistributedEnvironment

@@ -46,7 +46,6 @@ class RunLogger:
         wandb: WandbConfig | Mapping[str, Any] | None = None,
     ):
         self.run_dir = Path(run_dir)
-        self.enabled = dist.is_main()
         self.csv_path = self.run_dir / "metrics.csv"
         self.jsonl_path = self.run_dir / "metrics.jsonl"
         self.config = dict(config or {})
@@ -56,11 +55,21 @@ class RunLogger:
         self._wandb_run = None
         self._columns: list[str] = []
         self.rows: list[dict[str, Any]] = []
-        if self.enabled:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            self.rows = self._read_rows()
-            for row in self.rows:
-                self._extend_columns(row)
+        self._opened = False
+
+    @property
+    def enabled(self) -> bool:
+        # Asked at use, not at construction: the logger may be built before torch.distributed is set up.
+        return dist.is_main()
+
+    def _open(self) -> None:
+        if self._opened or not self.enabled:
+            return
+        self._opened = True
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.rows = self._read_rows()
+        for row in self.rows:
+            self._extend_columns(row)
 
     def _read_rows(self) -> list[dict[str, Any]]:
         if not self.jsonl_path.exists():
@@ -82,6 +91,7 @@ class RunLogger:
         """Forget rows after ``step`` (they were logged by a run that died before its next checkpoint)."""
         if not self.enabled:
             return
+        self._open()
         kept = [r for r in self.rows if r.get("step", 0) <= step]
         if len(kept) != len(self.rows) or not self.csv_path.exists():
             self.rows = kept
@@ -92,6 +102,7 @@ class RunLogger:
             return
         import wandb
 
+        self._open()
         id_file = self.run_dir / "wandb_id.txt"
         run_id = id_file.read_text().strip() if id_file.exists() else wandb.util.generate_id()
         id_file.write_text(run_id + "\n")
@@ -111,6 +122,7 @@ class RunLogger:
     def log(self, step: int, metrics: Mapping[str, float]) -> None:
         if not self.enabled:
             return
+        self._open()
         row = {"step": int(step), **{k: _scalar(v) for k, v in metrics.items()}}
         self.rows.append(row)
         with self.jsonl_path.open("a") as f:

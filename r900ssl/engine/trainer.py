@@ -411,7 +411,7 @@ class Trainer:
     # ----------------------------------------------------------- checkpoints
     def save_checkpoint(self) -> Path:
         """Write the whole run state to ``checkpoints/last.pt`` atomically (temp file + ``os.replace``)."""
-        rngs = dist.all_gather_object(rng_state())
+        rngs = dist.all_gather_object(self._rng_state())
         if dist.is_main():
             state = {
                 "format": CHECKPOINT_FORMAT,
@@ -452,9 +452,33 @@ class Trainer:
         self._last_good_step = self.step
         rngs = state["rng"]
         if len(rngs) == dist.world_size():
-            set_rng_state(rngs[dist.rank()])
+            self._set_rng_state(rngs[dist.rank()])
         else:  # another number of processes: fresh but still deterministic streams
             seed_everything(self.cfg.seed + dist.rank() + 1_000_003 * self.step)
+
+    def _generators(self) -> dict[str, torch.Generator]:
+        """Private generators of the module and the batch transform (e.g. augmentation RNGs): run state too."""
+        found = {}
+        for owner_name, owner in (("module", self.module), ("batch_transform", self.batch_transform)):
+            if not isinstance(owner, nn.Module):
+                continue
+            for name, sub in owner.named_modules():
+                gen = getattr(sub, "generator", None)
+                if isinstance(gen, torch.Generator) and gen.device.type == "cpu":
+                    found[f"{owner_name}.{name}".rstrip(".")] = gen
+        return found
+
+    def _rng_state(self) -> dict[str, Any]:
+        state = rng_state()
+        state["generators"] = {k: g.get_state() for k, g in self._generators().items()}
+        return state
+
+    def _set_rng_state(self, state: Mapping[str, Any]) -> None:
+        set_rng_state(state)
+        saved = state.get("generators", {})
+        for key, gen in self._generators().items():
+            if key in saved:
+                gen.set_state(saved[key])
 
     # ----------------------------------------------------------------- signals
     @contextlib.contextmanager
@@ -563,7 +587,8 @@ class Trainer:
                         self._check_finite(window["loss"], first_step=self.step - len(window["loss"]))
                     if log_now:
                         elapsed = max(time.perf_counter() - t_window, 1e-9)
-                        metrics = {k: torch.stack(v).mean().item() for k, v in window.items()}
+                        keys = ["loss", *(k for k in window if k != "loss")]  # loss is the first column
+                        metrics = {k: torch.stack(window[k]).mean().item() for k in keys}
                         metrics.update(
                             lr=lr,
                             weight_decay=wd,

@@ -34,4 +34,5 @@ def test_two_gloo_processes_equal_one_process_on_the_full_batch(tmp_path):
 
     state = torch.load(tmp_path / "ddp/checkpoints/last.pt", weights_only=True)
     assert state["world_size"] == 2 and len(state["rng"]) == 2 and state["step"] == 6
-    assert (tmp_path / "ddp/metrics.csv").exists()  # written by rank 0 only, no clash
+    rows = (tmp_path / "ddp/metrics.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["2", "4", "6"]  # rank 0 alone logs

@@ -171,3 +171,47 @@ def test_missing_loss_and_empty_data_are_explained(tmp_path):
         Trainer(NoLoss(), _cfg(), tmp_path / "a", [batch_at(0)]).fit()
     with pytest.raises(DataError, match="yields no batches"):
         Trainer(Toy(), _cfg(), tmp_path / "b", []).fit()
+
+
+class Chained(Exception):
+    pass
+
+
+def test_a_previous_handler_runs_after_the_save(tmp_path):
+    """submitit installs its own SIGUSR2 handler (it requeues the job): ours saves first, then calls it."""
+    seen = {}
+
+    def submitit_like(signum, frame):
+        seen["step"] = torch.load(tmp_path / "checkpoints/last.pt", weights_only=True)["step"]
+        raise Chained
+
+    previous = signal.signal(signal.SIGUSR2, submitit_like)
+    try:
+        with pytest.raises(Chained):
+            _fit(tmp_path, Source(hook=lambda p: p == 2 and os.kill(os.getpid(), signal.SIGUSR2)))
+    finally:
+        signal.signal(signal.SIGUSR2, previous)
+    assert seen["step"] == 3
+
+
+class Augment(torch.nn.Module):
+    """A batch transform with its own generator, like r900ssl.data.views.BatchAugment."""
+
+    def __init__(self):
+        super().__init__()
+        self.generator = torch.Generator().manual_seed(5)
+
+    def forward(self, batch):
+        noise = torch.randn(batch["x"].shape, generator=self.generator)
+        return {**batch, "x": batch["x"] + 0.5 * noise}
+
+
+def test_batch_transform_generators_are_part_of_the_run_state(tmp_path):
+    def fit(run_dir, max_steps):
+        torch.manual_seed(0)
+        Trainer(Toy(), _cfg(max_steps=max_steps), run_dir, Source(), batch_transform=Augment()).fit()
+
+    fit(tmp_path / "ref", 8)
+    fit(tmp_path / "run", 4)
+    fit(tmp_path / "run", 8)
+    assert _losses(tmp_path / "run") == _losses(tmp_path / "ref")

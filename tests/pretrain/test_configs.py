@@ -1,0 +1,99 @@
+import pytest
+from hydra.errors import MissingConfigException
+
+from r900ssl.errors import ConfigError
+from r900ssl.pretrain import effective_config, run
+
+FRAMES = {"vitb": 1_280_000, "vits": 700_000, "r50": 700_000, "r18": 300_000}  # R900 Sec. IV-C
+ENCODER = {"vitb": "vit_base", "vits": "vit_small", "r50": "resnet50", "r18": "resnet18"}
+OBJECTIVE = {"mae": "mae", "moco": "moco_v3", "dino": "dino"}
+# The original papers' recipes: (optimizer, global batch, epochs)
+RECIPE = {
+    ("moco", "vit"): ("adamw", 4096, 300),
+    ("moco", "r"): ("lars", 4096, 100),
+    ("dino", "vit"): ("adamw", 1024, 100),
+    ("dino", "r"): ("sgd", 1024, 100),
+    ("mae", "vit"): ("adamw", 4096, 800),
+    ("mae", "r"): ("adamw", 4096, 800),
+}
+CELLS = [f"{o}_{a}" for o in OBJECTIVE for a in FRAMES]
+
+
+@pytest.mark.parametrize("cell", CELLS)
+def test_each_cell_has_the_paper_data_size_lr_and_original_recipe(compose_pretrain, tmp_path, cell):
+    cfg = effective_config(compose_pretrain(f"+experiment={cell}", f"run_dir={tmp_path}"))
+    obj, arch = cell.split("_")
+    optimizer, batch, epochs = RECIPE[(obj, "vit" if arch.startswith("vit") else "r")]
+    assert cfg.name == cell and cfg.encoder.name == ENCODER[arch] and cfg.objective.name == OBJECTIVE[obj]
+    assert cfg.frames.num_frames == FRAMES[arch]
+    assert cfg.trainer.lr == 1e-5
+    assert (cfg.trainer.optimizer, cfg.trainer.batch_size, cfg.recipe.epochs) == (optimizer, batch, epochs)
+    assert cfg.trainer.max_steps == epochs * (FRAMES[arch] // batch)
+    assert cfg.trainer.precision == "bf16" and cfg.export == f"{tmp_path}/encoder.pt"
+    if obj == "mae":
+        assert tuple(cfg.trainer.betas) == (0.9, 0.95) and cfg.trainer.weight_decay == 0.05
+    if obj == "dino":
+        assert cfg.trainer.grad_clip == 3.0 and cfg.objective.freeze_last_layer_steps == FRAMES[arch] // 1024
+        if arch.startswith("vit"):
+            assert (cfg.trainer.weight_decay, cfg.trainer.weight_decay_end) == (0.04, 0.4)
+
+
+def test_which_vit_small_each_cell_builds(compose_pretrain, tmp_path):
+    heads = {
+        c: effective_config(compose_pretrain(f"+experiment={c}", f"run_dir={tmp_path}")).encoder.num_heads
+        for c in ("moco_vits", "dino_vits", "mae_vits")
+    }
+    assert heads == {"moco_vits": 12, "dino_vits": 6, "mae_vits": 6}
+
+
+def test_cpu_smoke_swaps_in_tiny_parts_and_command_line_wins(compose_pretrain, tmp_path):
+    cfg = effective_config(
+        compose_pretrain("+experiment=dino_vitb", "trainer=cpu_smoke", f"run_dir={tmp_path}")
+    )
+    assert cfg.encoder.name == "vit_tiny" and cfg.encoder.image_size == 64
+    assert cfg.objective.out_dim == 64  # configs/objective/dino_smoke.yaml
+    assert cfg.views.local_size == 32 and cfg.views.n_local == 2  # the experiment's smoke_overrides
+    assert cfg.frames.synthetic and cfg.trainer.max_steps == 40 and cfg.trainer.precision == "fp32"
+    assert cfg.trainer.optimizer == "adamw" and cfg.trainer.weight_decay_end == 0.4  # the cell's optimiser
+    r18 = effective_config(
+        compose_pretrain(
+            "+experiment=moco_r18", "trainer=cpu_smoke", "trainer.max_steps=7", f"run_dir={tmp_path}"
+        )
+    )
+    assert (
+        r18.encoder.name == "resnet_tiny" and r18.trainer.optimizer == "lars" and r18.trainer.max_steps == 7
+    )
+    # an encoder chosen on the command line is kept (the study passes encoder=vit_tiny)
+    chosen = effective_config(
+        compose_pretrain(
+            "+experiment=moco_vits", "trainer=cpu_smoke", "encoder=resnet_tiny", f"run_dir={tmp_path}"
+        )
+    )
+    assert chosen.encoder.name == "resnet_tiny"
+
+
+@pytest.mark.parametrize(
+    "override,listed",
+    [
+        ("+experiment=moco_vitz", "moco_vits"),
+        ("encoder=vit_smal", "vit_small"),
+        ("trainer=gpu_smoke", "cpu_smoke"),
+    ],
+)
+def test_unknown_config_names_list_the_choices(compose_pretrain, override, listed):
+    with pytest.raises(MissingConfigException) as info:
+        compose_pretrain(override)
+    assert "Available options" in str(info.value) and listed in str(info.value)
+
+
+def test_unknown_trainer_option_and_missing_frames_are_one_line_errors(compose_pretrain, tmp_path):
+    with pytest.raises(ConfigError, match=r"unknown trainer option\(s\) lr_max; choices: .*max_steps"):
+        run(compose_pretrain("+experiment=moco_vits", "+trainer.lr_max=1", f"run_dir={tmp_path}"))
+    with pytest.raises(ConfigError, match="unknown optimizer 'lamb'"):
+        run(compose_pretrain("+experiment=moco_vits", "trainer.optimizer=lamb", f"run_dir={tmp_path}"))
+    with pytest.raises(ConfigError, match="set frames.shards=.* or frames.synthetic=true"):
+        run(
+            compose_pretrain(
+                "+experiment=moco_r18", "trainer=cpu_smoke", "frames.synthetic=false", f"run_dir={tmp_path}"
+            )
+        )
