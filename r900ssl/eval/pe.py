@@ -41,7 +41,7 @@ def evaluate_pe(policy, dataset: DemoDataset, batch_size: int = 256, seed: int =
     preds, targets = [], []
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
     for batch in tqdm(loader, desc="PE", unit="batch", disable=None):
-        target = batch["action"][:, o - 1 :]
+        target = batch["action"][:, o - 1 : o - 1 + int(policy.n_action_steps)]  # longer windows: the executed part
         if _has_batched(policy):
             pred = policy.predict_action_batch(batch["obs"]).cpu()
         else:  # one observation at a time through the public interface
