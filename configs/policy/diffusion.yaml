@@ -6,7 +6,7 @@ encoder:  # the vision net, trained end-to-end from scratch as in the original
   checkpoint: null  # optional pre-trained weights (local file); null = random init as the original
   freeze: false  # true keeps a pre-trained encoder fixed (then set group_norm=false)
   kwargs: {}  # extra build_encoder arguments (image_size is set from the crop)
-image_size: 128  # frames are resized to this square side (the simulator renders 128 px)
+image_size: 128  # the policy's input side; other frame sizes are area-resized (data.image_size=128 does it once on loading)
 crop_ratio: 0.9048  # random-crop side / frame side in training, centre crop at inference (76/84 originally)
 group_norm: true  # replace every BatchNorm2d by GroupNorm(C // 16, C) (EMA and BatchNorm do not mix)
 pool: spatial_softmax  # spatial_softmax (robomimic VisualCore, the hybrid's choice) | avg (global pool)
@@ -31,6 +31,8 @@ ema_min_value: 0.0  # EMAModel min decay
 ema_update_after_step: 0  # EMAModel update_after_step
 sample_seed: null  # seed of the sampling noise at each reset(); null = the global torch RNG
 train:  # optimisation (the original: AdamW lr 1e-4, betas (0.95, 0.999), wd 1e-6, cosine, 500 warm-up, batch 64)
+  optimizer: adamw  # AdamW (decoupled weight decay)
+  schedule: cosine  # cosine decay after the warm-up
   lr: 1.0e-4  # peak learning rate
   betas: [0.95, 0.999]  # AdamW betas
   weight_decay: 1.0e-6  # AdamW weight decay

@@ -312,7 +312,12 @@ class DiffusionPolicy(Policy):
     def training_step(self, batch: dict[str, Any], step: int) -> dict[str, Tensor]:
         device = next(self.unet.parameters()).device
         obs = batch["obs"]
-        images, proprio = obs["top_rgb"].to(device), obs["proprio"].to(device)
+        if "top_rgb" not in obs:
+            raise DataError(
+                f"Diffusion Policy trains its encoder end-to-end and needs 'top_rgb' frames; found {sorted(obs)}"
+            )
+        images = self._frames_at_input_size(obs["top_rgb"].to(device))
+        proprio = obs["proprio"].to(device)
         action = batch["action"].to(device)
         if action.shape[1:] != (self.horizon, ACTION_DIM):
             raise DataError(
@@ -385,16 +390,16 @@ class DiffusionPolicy(Policy):
         super().set_normalizer(normalizer)
 
     def _frames_at_input_size(self, frames: Tensor) -> Tensor:
-        """``(B, To, H, W, 3)`` uint8 frames resized to ``image_size`` as :class:`DemoDataset` does for
-        training (cv2 INTER_AREA)."""
+        """``(B, To, H, W, 3)`` uint8 frames resized to ``image_size`` (area interpolation, on the
+        frames' device); a no-op when the demonstrations were loaded at ``image_size`` already.
+        Training and inference resize the same way."""
         size = self.obs_encoder.image_size
         if tuple(frames.shape[2:4]) == (size, size):
             return frames
-        import cv2
-
-        flat = frames.reshape(-1, *frames.shape[2:]).cpu().numpy()
-        resized = np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in flat])
-        return torch.from_numpy(resized).reshape(*frames.shape[:2], size, size, 3)
+        b, to, h, w, c = frames.shape
+        x = frames.reshape(b * to, h, w, c).permute(0, 3, 1, 2).float()
+        x = F.interpolate(x, size=(size, size), mode="area").round().clamp(0, 255).to(torch.uint8)
+        return x.permute(0, 2, 3, 1).reshape(b, to, size, size, c)
 
     @torch.no_grad()
     def predict_action_batch(self, obs: dict[str, Tensor]) -> Tensor:
@@ -405,7 +410,7 @@ class DiffusionPolicy(Policy):
             raise DataError(
                 f"Diffusion Policy needs 'top_rgb' frames (it trains its encoder); found keys {sorted(obs)}"
             )
-        images = self._frames_at_input_size(torch.as_tensor(obs["top_rgb"])).to(device)
+        images = self._frames_at_input_size(torch.as_tensor(obs["top_rgb"]).to(device))
         proprio = torch.as_tensor(obs["proprio"], dtype=torch.float32).to(device)
         was_training = self.training
         self.eval()
