@@ -139,7 +139,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                  {k: round(v, 4) for k, v in summary["val_pe"]["per_dim"].items()})
     meta = {"run_dir": str(run_dir), "steps": summary["steps"], "data_image_size": info["frame_size"],
             "episodes": str(cfg.data.episodes), "val_pe": summary.get("val_pe", {}).get("pe"),
-            "camera": cfg.data.camera, "split_seed": int(cfg.data.split_seed),
+            "camera": cfg.data.camera, "split_seed": int(cfg.data.split_seed), "only_success": bool(cfg.data.only_success),
             "val_fraction": float(cfg.data.val_fraction)}
     summary["policy_path"] = str(policy.save(run_dir / "policy.pt", meta=meta))
     (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")

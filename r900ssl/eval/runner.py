@@ -170,6 +170,8 @@ class SimRunner:
         return rollouts, crashes
 
     def _run_workers(self, policy) -> tuple[list[dict], list[dict]]:
+        if self.work_dir is not None:
+            self.work_dir.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=self.work_dir, prefix="eval-policy-") as tmp:
             if isinstance(policy, (str, os.PathLike)):
                 policy_path = str(policy)

@@ -1,0 +1,41 @@
+# python -m r900ssl.evaluate policy_checkpoint=<run>/policy.pt task=stack_two_layer n_rollouts=20 workers=2
+# PE on held-out demonstrations and success rates over seeded rollouts (R900 Sec. IV-C; docs/policies.md).
+defaults:
+  - _self_
+  - override hydra/job_logging: stdout  # log to the console; results go to run_dir
+
+policy_checkpoint: ???  # a policy.pt written by python -m r900ssl.train_policy
+task: stack_two_layer  # stack_two_layer (grasp, stack) | stack_extended (S_grasping, S_one, S_two)
+n_rollouts: 20  # rollouts from varied starts (R900: 20 per policy)
+workers: 2  # rollout worker processes; 0 = in this process
+seed: 0  # draws the rollout seeds, hence the cube start positions (same seed = same starts)
+image_size: null  # simulator render size (px); null = the demonstrations' frame size recorded in the checkpoint
+max_steps: null  # control steps per rollout; null = the task's default
+rollouts: true  # run the success evaluation (false: PE only)
+start_method: forkserver  # worker start: forkserver (torch imported once) | spawn | fork
+env_factory: r900ssl.sim:make_env  # module:function building the simulator (bring your own environment)
+video:
+  save: false  # write mp4 videos of rollouts to run_dir/videos
+  n: 3  # how many rollouts (the first n) get a video
+pe:
+  enabled: true  # compute PE on held-out demonstrations
+  episodes: null  # held-out demonstrations; null = the validation split recorded in the checkpoint
+  batch_size: 256  # windows per batch
+run_dir: null  # results.json, results.md, success_map.png, videos/; null = <policy folder>/eval_<task>_seed<seed>
+
+hydra:
+  run:
+    dir: outputs/hydra/evaluate/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's own logs (results go to run_dir)
+  help:
+    template: |-
+      python -m r900ssl.evaluate policy_checkpoint=PATH [key=value ...]
+
+      Evaluate a trained policy (R900 Sec. IV-C): PE on held-out demonstrations (mean |predicted - demonstrated
+      action|, env units: metres, radians, gripper opening) and success rates over N seeded rollouts in the
+      simulator, each with a 95 % Wilson interval, plus a map of success over the start positions.
+      Writes results.json, results.md and success_map.png into run_dir.
+
+      Example: python -m r900ssl.evaluate policy_checkpoint=runs/policy/bc_gmm_resnet_tiny/policy.pt task=stack_two_layer n_rollouts=20 workers=2
+
+      Options (defaults):
+      $CONFIG
