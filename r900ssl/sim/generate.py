@@ -299,7 +299,9 @@ def generate(cfg: dict) -> dict:
                 results.append(_run_job(job))
                 bar.update(job.count)
         else:
-            # spawn: each worker opens its own OpenGL context; forked contexts are not safe.
+            # spawn: each worker opens its own OpenGL context; forked contexts are not safe. One llvmpipe
+            # render thread per worker: N single-threaded processes beat one multi-threaded renderer.
+            os.environ.setdefault("LP_NUM_THREADS", "1")
             with mp.get_context("spawn").Pool(workers) as pool:
                 for res in pool.imap_unordered(_run_job, jobs):
                     results.append(res)

@@ -49,12 +49,12 @@ def test_expert_demonstrations_vary_and_are_reproducible():
     assert abs(((grasp[3] - 0.1) + math.pi / 4) % (math.pi / 2) - math.pi / 4) < 1e-6
 
 
-# Measured on 3000 seeds (docs/sim.md): random grasp 3.9 %. An actor must never share the env's seed:
+# Measured (docs/sim.md): random grasp 3.9 % (117/3000), random stack 1.8 % (22/1200). An actor must never share the env's seed:
 # the same stream would draw the pick-up exactly at the cube's start (the generator uses [seed, 1] too). 300 episodes: expected ~10; the bounds are the
 # binomial 99.9 % range around the measured rate, far from both the 0.1 % of a 5 x 5 mm capture region
 # over the whole plate and from a rigged rate.
 RANDOM_GRASP_RATE = 0.039
-RANDOM_STACK_RATE = 0.02
+RANDOM_STACK_RATE = 0.018
 
 
 def binomial_range(n, p, z=3.29):
