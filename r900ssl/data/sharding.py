@@ -478,6 +478,9 @@ class ShardingRun:
                     for res in [r for r in results if r.ready()]:
                         job = results.pop(res)
                         yield job, res.get()  # get() re-raises a worker's DataError here
+                with contextlib.suppress(queue.Empty):
+                    while True:  # the last progress messages
+                        bar.update(progress.get(timeout=0.1))
             except BaseException:
                 pool.terminate()
                 raise
