@@ -259,13 +259,14 @@ def adjust_hue(x: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
     return torch.stack(out, 1).clamp_(0, 1)
 
 
-def gaussian_blur(x: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+def gaussian_blur(x: torch.Tensor, sigma: torch.Tensor, radius: int | None = None) -> torch.Tensor:
     """Separable Gaussian blur of (B, C, H, W) with one ``sigma`` (B,) per image (reflect padding).
 
-    The kernel spans +-3 sigma_max (99.7 % of the mass) instead of torchvision's fixed 23 px, which
-    gives the same images at half the cost for sigma <= 2."""
+    The kernel spans +-``radius`` px (default 3 sigma_max: 99.7 % of the mass) instead of
+    torchvision's fixed 23 px, which gives the same images at half the cost for sigma <= 2."""
     bsz, ch, hgt, wid = x.shape
-    radius = max(1, math.ceil(3.0 * float(sigma.max())))
+    if radius is None:
+        radius = max(1, math.ceil(3.0 * float(sigma.max())))
     t = torch.arange(-radius, radius + 1, device=x.device, dtype=x.dtype)
     k = torch.exp(-0.5 * (t.view(1, -1) / sigma.view(-1, 1).to(x.dtype)) ** 2)
     k = (k / k.sum(1, keepdim=True)).repeat_interleave(ch, 0)  # (B*C, 2r+1)
@@ -312,6 +313,28 @@ class BatchAugment(nn.Module):
     def _coin(self, n: int, p: float) -> torch.Tensor:
         return torch.rand(n, generator=self.generator) < p
 
+    # On the CPU the batch is processed in chunks: the many full-size temporaries of a whole batch
+    # do not stay in cache and each costs fresh pages; chunks of a few images do.
+    cpu_chunk = 8
+
+    def draw(self, n: int, aug: ColorAugment) -> dict[str, torch.Tensor]:
+        """The per-sample random parameters of ``n`` images, drawn on the CPU generator in a fixed
+        order (so the same seed gives the same views on every device)."""
+        jit = self._coin(n, aug.jitter_p)
+        b, c, s = aug.brightness, aug.contrast, aug.saturation
+        return {
+            "jitter": jit,
+            "brightness": torch.where(jit, self._uniform(n, max(0, 1 - b), 1 + b), 1.0),
+            "contrast": torch.where(jit, self._uniform(n, max(0, 1 - c), 1 + c), 1.0),
+            "saturation": torch.where(jit, self._uniform(n, max(0, 1 - s), 1 + s), 1.0),
+            "hue": torch.where(jit, self._uniform(n, -aug.hue, aug.hue), 0.0),
+            "order": torch.argsort(torch.rand(n, 4, generator=self.generator), dim=1),  # per-sample order
+            "gray": self._coin(n, aug.grayscale_p),
+            "blur": self._coin(n, aug.blur_p),
+            "sigma": self._uniform(n, *aug.blur_sigma),
+            "solarize": self._coin(n, aug.solarize_p),
+        }
+
     def augment_view(self, x: torch.Tensor, aug: ColorAugment) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 3:
             raise DataError(f"batch view has shape {tuple(x.shape)}, expected (B, 3, H, W)")
@@ -320,36 +343,31 @@ class BatchAugment(nn.Module):
             # Normalisation only (MAE, or photometric="cpu"): one fused pass after the float copy.
             # torch.mul promotes uint8 to float in the same pass and never writes to ``x``.
             return torch.mul(x, scale / self.std).sub_(self.mean / self.std)
+        params = self.draw(x.shape[0], aug)
+        if x.device.type != "cpu" or x.shape[0] <= self.cpu_chunk:
+            return self._apply(x, params, scale, aug)
+        out = torch.empty(x.shape, dtype=torch.float32)
+        for lo in range(0, x.shape[0], self.cpu_chunk):
+            hi = lo + self.cpu_chunk
+            out[lo:hi] = self._apply(x[lo:hi], {k: v[lo:hi] for k, v in params.items()}, scale, aug)
+        return out
+
+    def _apply(
+        self, x: torch.Tensor, p: dict[str, torch.Tensor], scale: float, aug: ColorAugment
+    ) -> torch.Tensor:
         # A copy either way: the views are changed in place below.
         x = x.float().mul_(scale) if scale != 1.0 else x.float().clone()
-        n, dev = x.shape[0], x.device
-        # Every random number is drawn on the CPU generator in a fixed order, then moved.
-        jit = self._coin(n, aug.jitter_p)
-        factors = {
-            "brightness": torch.where(
-                jit, self._uniform(n, max(0, 1 - aug.brightness), 1 + aug.brightness), 1.0
-            ),
-            "contrast": torch.where(jit, self._uniform(n, max(0, 1 - aug.contrast), 1 + aug.contrast), 1.0),
-            "saturation": torch.where(
-                jit, self._uniform(n, max(0, 1 - aug.saturation), 1 + aug.saturation), 1.0
-            ),
-            "hue": torch.where(jit, self._uniform(n, -aug.hue, aug.hue), 0.0),
-        }
-        order = torch.argsort(torch.rand(n, 4, generator=self.generator), dim=1)  # a random order per sample
-        gray = self._coin(n, aug.grayscale_p)
-        blur = self._coin(n, aug.blur_p)
-        sigma = self._uniform(n, *aug.blur_sigma)
-        solar = self._coin(n, aug.solarize_p)
-        f = {k: v.to(dev).view(-1, 1, 1, 1) for k, v in factors.items()}
-        order = order.to(dev)
-        if bool(jit.any()):
+        dev = x.device
+        jit = p["jitter"].to(dev)
+        order = p["order"].to(dev)
+        if bool(p["jitter"].any()):
             ops = ("brightness", "contrast", "saturation", "hue")
             for step in range(4):
                 for op_index, op in enumerate(ops):
-                    sel = (order[:, step] == op_index) & jit.to(dev)
+                    sel = (order[:, step] == op_index) & jit
                     if not bool(sel.any()):
                         continue
-                    xs, fs = x[sel], f[op][sel]
+                    xs, fs = x[sel], p[op].to(dev)[sel].view(-1, 1, 1, 1)
                     if op == "brightness":
                         xs = (xs * fs).clamp_(0, 1)
                     elif op == "contrast":
@@ -359,14 +377,17 @@ class BatchAugment(nn.Module):
                     else:
                         xs = adjust_hue(xs, fs.view(-1))
                     x[sel] = xs
-        if bool(gray.any()):
-            g = gray.to(dev)
+        if bool(p["gray"].any()):
+            g = p["gray"].to(dev)
             x[g] = _gray(x[g]).expand(-1, 3, -1, -1)
-        if bool(blur.any()):
-            b = blur.to(dev)
-            x[b] = gaussian_blur(x[b], sigma[blur].to(dev))
-        if bool(solar.any()):
-            s = solar.to(dev)
+        if bool(p["blur"].any()):
+            b = p["blur"].to(dev)
+            # One kernel size for the recipe (3 x its largest sigma), whatever sigmas a batch drew:
+            # the result of an image must not depend on the other images in its batch or chunk.
+            radius = max(1, math.ceil(3.0 * aug.blur_sigma[1]))
+            x[b] = gaussian_blur(x[b], p["sigma"][p["blur"]].to(dev), radius)
+        if bool(p["solarize"].any()):
+            s = p["solarize"].to(dev)
             xs = x[s]
             # PIL's solarize inverts pixels >= 128 (of 255).
             x[s] = torch.where(xs >= 128 / 255, 1.0 - xs, xs)

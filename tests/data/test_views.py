@@ -216,3 +216,14 @@ def test_cpu_photometric_placement_gives_augmented_uint8_views():
     np.testing.assert_array_equal(
         photometric_uint8(x, solar, np.random.default_rng(0)), np.where(x >= 128, 255 - x, x)
     )
+
+
+def test_batch_part_result_does_not_depend_on_chunking_or_batch_mates():
+    _, batch = build_views("dino", image_size=16, n_local=1, local_size=8, seed=0)
+    x = torch.randint(0, 256, (20, 3, 16, 16), dtype=torch.uint8)
+    outs = []
+    for chunk in (8, 1000):  # the CPU path works in chunks; a GPU takes the whole batch
+        batch.cpu_chunk = chunk
+        batch.seed(5)
+        outs.append(batch([x, x]))
+    assert all(torch.equal(a, b) for a, b in zip(*outs))
