@@ -23,6 +23,7 @@ demos:
 policies:
   moco_vit_tiny_bc_gmm:
     policy: bc_gmm  # BC-GMM head
+    config: bc_gmm_tiny  # configs/policy/bc_gmm_tiny.yaml: small MLP
     encoder: moco_vit_tiny  # frozen encoder
     steps: 5  # BC iterations
     overrides: []  # none

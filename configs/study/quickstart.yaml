@@ -23,6 +23,7 @@ demos:
 policies:
   moco_vit_tiny_bc_gmm:
     policy: bc_gmm  # the paper's BC with a 5-mode Gaussian mixture
+    config: bc_gmm_tiny  # configs/policy/bc_gmm_tiny.yaml: 256-256 MLP, lr 1e-3 (a CPU-sized BC-GMM)
     encoder: moco_vit_tiny  # frozen, features cached once
     steps: 3000  # BC iterations (paper: 50,000)
     overrides: []  # extra r900ssl.train_policy overrides

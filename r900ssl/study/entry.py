@@ -90,11 +90,10 @@ def run_module(
 
 
 def _error_line(tail: bytes) -> str:
-    """The child's one-line ``error: ...`` if it printed one, else its last non-empty line."""
-    lines = [
-        ln.strip() for ln in tail.decode(errors="replace").replace("\r", "\n").splitlines() if ln.strip()
-    ]
+    """The child's one-line ``error: ...`` if it printed one, else its last meaningful lines."""
+    text = tail.decode(errors="replace").replace("\r", "\n")
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and "HYDRA_FULL_ERROR" not in ln]
     for ln in reversed(lines):
-        if ln.startswith("error:") or "Error" in ln.split(":")[0]:
+        if ln.startswith("error:"):
             return ln
-    return lines[-1] if lines else "(no output)"
+    return " | ".join(lines[-3:]) if lines else "(no output)"

@@ -169,10 +169,21 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
             continue
         else:
             raise unknown_choice(f"encoder of policy {name!r}:", enc_name, [*encoders, END_TO_END])
-        pcfg = {**common, "policy": head, "encoder": enc_name, "arch": enc["arch"], "steps": p.get("steps"),
+        config_name = p.get("config") or (
+            "bc_gmm_e2e" if head == "bc_gmm" and enc_name == END_TO_END else head
+        )
+        pcfg = {**common, "policy": head, "config": config_name, "encoder": enc_name, "arch": enc["arch"],
+                "steps": p.get("steps"),
                 "overrides": p.get("overrides", []), "global_overrides": c["policy_train"]["overrides"],
                 "device": device}  # fmt: skip
-        add(f"policy_{name}", steps.train_policy, deps=deps, config=pcfg, outputs=("policy.pt",), heavy=True)
+        add(
+            f"policy_{name}",
+            steps.train_policy,
+            deps=deps,
+            config=pcfg,
+            outputs=("train/policy.pt",),
+            heavy=True,
+        )
         add(f"eval_{name}", steps.evaluate, deps=(f"policy_{name}", "demos"),
             config={**common, "eval": c["eval"], "workers": c["workers"], "policy": head},
             outputs=("results.json",))  # fmt: skip
@@ -195,7 +206,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
             report_inputs[name]["saliency_step"] = f"saliency_{name}"
 
     if c["collect"]["enabled"]:
-        add("collect", steps.collect, config={**common, "collect": c["collect"], "workers": c["workers"]},
+        add("collect", steps.collect, config={**common, "collect": c["collect"], "cost": c["cost"]},
             outputs=("collection.json",))  # fmt: skip
 
     report_cfg = {

@@ -203,36 +203,63 @@ def demos(ctx: StepContext, rt) -> dict:
 
 
 # ---- policies ---------------------------------------------------------------------------------------
+def _override_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_override_value(x) for x in v) + "]"
+    return "null" if v is None else _q(v)
+
+
 def train_policy(ctx: StepContext, rt) -> dict:
+    """Train one policy head with ``python -m r900ssl.train_policy`` on the training demonstrations."""
     c = ctx.config
-    demo_dir = ctx.input("demos") / "train"
-    overrides = [f"policy={c['policy']}", f"demos={_q(demo_dir)}", f"run_dir={_q(ctx.out / 'train')}",
-                 f"output={_q(ctx.out / 'policy.pt')}", f"seed={c['seed']}", f"device={c['device']}",
-                 f"image_size={c['image_size']}"]  # fmt: skip
+    overrides = [
+        f"policy={c['config']}", f"data.episodes={_q(ctx.input('demos') / 'train')}", "data.val_fraction=0.0",
+        f"run_dir={_q(ctx.out / 'train')}", f"seed={c['seed']}", f"device={c['device']}",
+        f"features.cache_dir={_q(ctx.run_dir / 'feature_cache')}",
+    ]  # fmt: skip
     enc_steps = [d for d in ctx.inputs if d.startswith(("pretrain_", "import_"))]
     if enc_steps:
-        overrides.append(f"encoder.path={_q(ctx.input(enc_steps[0]) / 'encoder.pt')}")
-    else:
-        overrides.append(f"encoder.name={c['arch']}")
+        export = ctx.input(enc_steps[0]) / "encoder.pt"
+        meta = json.loads((ctx.input(enc_steps[0]) / "encoder.pt.json").read_text())
+        overrides += [f"encoder={meta['encoder']}", f"encoder.checkpoint={_q(export)}"]
+        # The export's build arguments (e.g. MoCo v3's 12 heads) must be rebuilt exactly: same weights,
+        # other head count would load without error and compute something else.
+        overrides += [
+            f"++encoder.{k}={_override_value(v)}" for k, v in (meta.get("encoder_kwargs") or {}).items()
+        ]
+    elif c["policy"] == "bc_gmm" and c.get("arch"):
+        overrides.append(f"encoder={c['arch']}")
     if c.get("steps"):
         overrides.append(f"trainer.max_steps={c['steps']}")
     overrides += [*c.get("global_overrides", []), *c.get("overrides", [])]
     _run(ctx, rt, "r900ssl.train_policy", overrides)
-    out = {"policy": "policy.pt"}
+    summary = json.loads((ctx.out / "train" / "train_summary.json").read_text())
+    out = {"policy": "train/policy.pt", "steps": summary.get("steps"), "train_s": summary.get("train_s")}
     if (ctx.out / "train" / "metrics.csv").exists():
         out["metrics_csv"] = "train/metrics.csv"
     return out
 
 
+def _policy_file(ctx: StepContext) -> Path:
+    step = next(d for d in ctx.inputs if d.startswith("policy_"))
+    return ctx.input(step) / ctx.result(step)["policy"]
+
+
 def evaluate(ctx: StepContext, rt) -> dict:
+    """PE on the held-out demonstrations and success over seeded rollouts (``python -m r900ssl.evaluate``)."""
     c = ctx.config
-    policy_step = next(d for d in ctx.inputs if d.startswith("policy_"))
     overrides = [
-        f"policy_path={_q(ctx.input(policy_step) / 'policy.pt')}", f"demos={_q(ctx.input('demos') / 'heldout')}",
-        f"task={c['task']}", f"rollouts={c['eval']['rollouts']}", f"workers={c['workers']}",
-        f"seed={c['seed'] + 2_000_000}", f"image_size={c['image_size']}", f"output={_q(ctx.out)}",
-        *c["eval"].get("overrides", []),
+        f"policy_checkpoint={_q(_policy_file(ctx))}", f"n_rollouts={c['eval']['rollouts']}",
+        f"workers={c['workers']}", f"seed={c['seed'] + 2_000_000}", f"run_dir={_q(ctx.out)}",
+        f"pe.episodes={_q(ctx.input('demos') / 'heldout')}",
     ]  # fmt: skip
+    # evaluate.yaml's `task` key shares its name with the configs/task/ group, so Hydra refuses `task=...`
+    # on the command line; stack_two_layer is its default, so pass the task only when it differs.
+    if c["task"] != "stack_two_layer":
+        overrides.append(f"task={c['task']}")
+    overrides += c["eval"].get("overrides", [])
     _run(ctx, rt, "r900ssl.evaluate", overrides)
     raw = json.loads((ctx.out / "results.json").read_text())
     out = summarise_eval(raw)
@@ -274,26 +301,35 @@ def summarise_eval(raw: dict) -> dict:
 
 
 def saliency(ctx: StepContext, rt) -> dict:
+    """FullGrad saliency grid of the policy on a held-out demonstration (``python -m r900ssl.saliency``)."""
     c = ctx.config
-    policy_step = next(d for d in ctx.inputs if d.startswith("policy_"))
     _run(ctx, rt, "r900ssl.saliency", [
-        f"policy_path={_q(ctx.input(policy_step) / 'policy.pt')}", f"demos={_q(ctx.input('demos') / 'heldout')}",
+        f"policy_path={_q(_policy_file(ctx))}", f"demos={_q(ctx.input('demos') / 'heldout')}",
         f"frames={c['saliency']['frames']}", f"output={_q(ctx.out / 'saliency.png')}",
         *c["saliency"].get("overrides", []),
     ])  # fmt: skip
     out = {"grid": "saliency.png"}
     share = ctx.out / "saliency.json"
     if share.exists():
-        out.update(json.loads(share.read_text()))
+        data = json.loads(share.read_text())
+        for key in ("task_area_share", "area_fraction"):
+            if isinstance(data.get(key), (int, float)):
+                out[key] = data[key]
     return out
 
 
 def collect(ctx: StepContext, rt) -> dict:
+    """Paradigm I: staged random-action bootstrapping (``python -m r900ssl.collect``), Tab. I / II / VI."""
     c = ctx.config
+    rates = [f"cost.{k}={v}" for k, v in c["cost"].items()]
     _run(
-        ctx, rt, "r900ssl.collect", [f"output={_q(ctx.out)}", f"seed={c['seed']}", *c["collect"]["overrides"]]
+        ctx,
+        rt,
+        "r900ssl.collect",
+        [f"output={_q(ctx.out)}", f"seed={c['seed']}", *rates, *c["collect"]["overrides"]],
     )
-    return {"collection": "collection.json"}
+    figures = sorted(str(p.relative_to(ctx.out)) for p in (ctx.out / "report").glob("*.png"))
+    return {"collection": "collection.json", "figures": figures}
 
 
 # ---- report ---------------------------------------------------------------------------------------
@@ -386,7 +422,12 @@ def report(ctx: StepContext, rt) -> dict:
             sal = ctx.result(p["saliency_step"])
             caption = "FullGrad saliency of the frozen encoder on held-out frames."
             if sal.get("task_area_share") is not None:
-                caption += f" Share of saliency on the task area: {sal['task_area_share']:.2f}."
+                caption += (
+                    f" Share of saliency on the task area (cubes + gripper): {sal['task_area_share']:.3f}"
+                )
+                if sal.get("area_fraction") is not None:
+                    caption += f" (a uniform map would give {sal['area_fraction']:.3f})"
+                caption += "."
             figures.append(Figure(f"Saliency: {name}", ctx.input(p["saliency_step"]) / sal["grid"], caption))
     for label, curves, title in (
         ("pretrain", curves_pre, "Pre-training loss"),
@@ -399,6 +440,8 @@ def report(ctx: StepContext, rt) -> dict:
     collection = None
     if "collect" in ctx.inputs:
         collection = json.loads((ctx.input("collect") / "collection.json").read_text())
+        for fig in ctx.result("collect").get("figures", []):
+            figures.append(Figure(f"Paradigm I: {Path(fig).stem}", ctx.input("collect") / fig))
 
     compute = [_compute(ctx, step, prices) for step in ctx.inputs]
     wall = sum(_record(ctx, s)["elapsed_s"] for s in ctx.inputs)
