@@ -1,6 +1,8 @@
 """Simulator benchmark: control steps/s with cameras rendered, expert episodes per minute (one core).
 
     MUJOCO_GL=egl OMP_NUM_THREADS=1 python bench/bench_sim.py [--steps 300] [--episodes 10]
+        [--rates 3000]      # also measure the random actors' success rates on that many seeds
+        [--detector 200]    # also measure detector / simulator label agreement on that many episodes
 
 Target (issue 3): >= 100 control steps/s at 128 x 128 with both cameras. Each figure is given per
 wall-clock second and per CPU second of this process (all its threads; llvmpipe is limited to one
@@ -19,7 +21,8 @@ os.environ.setdefault("LP_NUM_THREADS", "1")  # one llvmpipe render thread: the 
 
 import numpy as np
 
-from r900ssl.sim.actors import ScriptedExpert
+from r900ssl.sim.actors import RandomGraspActor, RandomStackActor, ScriptedExpert
+from r900ssl.sim.detect import SuccessDetector
 from r900ssl.sim.envs import StackExtendedEnv, StackTwoLayerEnv
 
 
@@ -60,10 +63,75 @@ def expert_episodes_per_min(
     return (episodes / dt * 60, episodes / dc * 60), ok / episodes, steps / episodes
 
 
+def _play(env, actor, seed, detector=None):
+    obs, info = env.reset(seed=seed)
+    actor.reset(env)
+    if detector is not None:
+        detector.update(obs["bottom_rgb"], obs["top_rgb"], obs["proprio"])
+    for _ in range(env.max_steps):
+        obs, _, term, trunc, info = env.step(actor.act(obs, info))
+        if detector is not None:
+            detector.update(obs["bottom_rgb"], obs["top_rgb"], obs["proprio"])
+        if term or trunc or actor.done:
+            break
+    return info
+
+
+def random_rates(n: int) -> list[tuple[str, int, int]]:
+    """Successes of the default random actors on seeds 0..n-1 (actor stream [seed, 1], never the env's)."""
+    out = []
+    for subtask, make in (("grasp", RandomGraspActor), ("stack", RandomStackActor)):
+        env = StackTwoLayerEnv(cameras=(), subtask=subtask)
+        wins = sum(bool(_play(env, make(rng=np.random.default_rng([s, 1])), s)["success"]) for s in range(n))
+        out.append((f"random {subtask} (default settings)", wins, n))
+    return out
+
+
+def detector_agreement(n: int, image_size: int = 128) -> dict:
+    """Episode-label agreement of the camera detector with the simulator, and start-position error."""
+    kw = {"image_size": image_size, "terminate_on_success": False}
+    envs = {
+        "expert": StackTwoLayerEnv(**kw),
+        "extended": StackExtendedEnv(**kw),
+        "grasp": StackTwoLayerEnv(subtask="grasp", **kw),
+        "stack": StackTwoLayerEnv(subtask="stack", **kw),
+    }
+    agree, errors = [], []
+    for seed in range(n):
+        kind = list(envs)[seed % 4]
+        env, rng = envs[kind], np.random.default_rng([seed, 1])
+        if kind == "expert":
+            actor = ScriptedExpert("stack_two_layer", rng=rng, noise=0.002)
+        elif kind == "extended":
+            actor = ScriptedExpert("stack_extended", rng=rng)
+        elif kind == "grasp":  # a narrower pick-up square / drop-off disc: successes and failures both occur
+            actor = RandomGraspActor(rng=rng, sample_half=0.03)
+        else:
+            actor = RandomStackActor(rng=rng, radius=0.01)
+        det = SuccessDetector(env.task, env.subtask, image_size=image_size, max_gap=env.cell.gripper_max_gap)
+        info = _play(env, actor, seed, det)
+        label = det.label()
+        agree.append([label[k] == info[k] for k in ("grasped", "placed", "stacked", "success")])
+        for c in ("green", "red"):
+            est = label[f"{c}_start"]
+            errors.append(np.inf if est is None else float(np.abs(est[:2] - info[f"{c}_start"][:2]).max()))
+    a, e = np.array(agree), np.array(errors)
+    return {
+        "episodes": n,
+        "per_flag": a.mean(0),
+        "all": a.all(1).mean(),
+        "err_mm": (e.mean() * 1e3, np.percentile(e, 95) * 1e3, e.max() * 1e3),
+    }
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=300, help="control steps per rendering measurement")
     p.add_argument("--episodes", type=int, default=10, help="expert episodes per measurement")
+    p.add_argument(
+        "--rates", type=int, default=0, help="seeds for the random actors' success rates (0: skip)"
+    )
+    p.add_argument("--detector", type=int, default=0, help="episodes for detector agreement (0: skip)")
     args = p.parse_args()
     rows = []
     for cams, size, ms in [
@@ -86,6 +154,18 @@ def main() -> None:
     print("-" * (w + 27))
     for name, wall, cpu in rows:
         print(f"{name:<{w}} | {wall:10.1f} | {cpu:10.1f}")
+    if args.rates:
+        print()
+        for name, wins, n in random_rates(args.rates):
+            print(f"{name}: {wins} / {n} = {wins / n:.2%}")
+    if args.detector:
+        r = detector_agreement(args.detector)
+        g, pl, st, su = r["per_flag"]
+        print(
+            f"\ndetector: {r['all']:.1%} of {r['episodes']} episodes agree on every label "
+            f"(grasped {g:.1%}, placed {pl:.1%}, stacked {st:.1%}, success {su:.1%}); start error mm "
+            "mean {:.2f} / p95 {:.2f} / max {:.2f}".format(*r["err_mm"])
+        )
 
 
 if __name__ == "__main__":

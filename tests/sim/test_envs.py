@@ -11,6 +11,7 @@ from r900ssl.sim import spec
 from r900ssl.sim.envs import PlanarPushEnv, StackExtendedEnv, StackTwoLayerEnv
 
 
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized")  # our actions are metres and radians
 @pytest.mark.parametrize("env_id", sorted(r900ssl.sim.ENV_IDS.values()))
 def test_env_checker_passes(env_id):
     env = gym.make(env_id, image_size=32)
