@@ -15,7 +15,7 @@ device: auto  # cpu | cuda | auto: where pre-training and policy training run
 devices: 1  # GPUs (or CPU processes) a training step uses; multiplies its measured hours for cost
 workers: 2  # parallel worker processes for simulation (frames, demonstrations, rollouts)
 seed: 0  # base seed; every step derives its own seeds from it
-task: stack_extended  # target task: stack_extended (paper Tab. IV/V/VII) or stack_two_layer
+target_task: stack_extended  # task the policies learn: stack_extended (paper Tab. IV/V/VII) or stack_two_layer (not `task`: that name is the simulator's config group)
 image_size: 128  # px, both cameras, for demonstrations, policies and rollouts
 python: null  # interpreter for the entry points the steps call; null = the one running the study
 cpu_core_usd_per_h: 0.05  # price of one CPU core-hour, for steps that ran on CPU (≈ a cloud vCPU)

@@ -1,7 +1,7 @@
 # @package _global_
 # The smallest study that exercises every step (the wiring test; its numbers mean nothing).
 name: micro
-task: stack_two_layer  # short episodes
+target_task: stack_two_layer  # short episodes
 image_size: 64  # px
 workers: 1  # one simulation process
 frames:

@@ -4,7 +4,7 @@
 # cluster: python -m r900ssl.study +study=paper_table4 hydra/launcher=slurm --multirun (docs/study.md).
 # ImageNet columns run only with local weights: imagenet_weights.{mae,moco,dino}=/path/to/checkpoint.
 name: paper_table4
-task: stack_extended  # the paper's Paradigm II target task
+target_task: stack_extended  # the paper's Paradigm II target task
 image_size: 224  # px, both cameras (ViT-S/16 input)
 device: auto  # cuda when a GPU is visible
 workers: 16  # simulation processes

@@ -2,7 +2,7 @@
 # Paper Tab. V at full scale: MoCo v3 on random-exploration frames with ResNet18 / ResNet50 / ViT-S / ViT-B
 # (300K / 700K / 700K / 1.28M frames, lr 1e-5), BC-GMM, 20 rollouts. For a GPU cluster (docs/study.md).
 name: paper_table5
-task: stack_extended  # the paper's Paradigm II target task
+target_task: stack_extended  # the paper's Paradigm II target task
 image_size: 224  # px, both cameras
 device: auto  # cuda when a GPU is visible
 workers: 16  # simulation processes

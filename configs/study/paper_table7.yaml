@@ -3,7 +3,7 @@
 # Diffusion Policy (CNN hybrid, 2 obs steps, horizon 16, 8 executed), with measured GPU-hours priced at
 # cost.gpu_usd_per_h ($3 default). For a GPU cluster (docs/study.md).
 name: paper_table7
-task: stack_extended  # the paper's Paradigm II target task
+target_task: stack_extended  # the paper's Paradigm II target task
 image_size: 224  # px, both cameras
 device: auto  # cuda when a GPU is visible
 workers: 16  # simulation processes

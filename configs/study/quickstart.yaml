@@ -2,7 +2,7 @@
 # The whole study in minutes on 2 CPU cores: tiny encoders, a few hundred steps, a few dozen demos.
 # Tuned so that a trained policy still succeeds sometimes (docs/study.md lists what it measured).
 name: quickstart
-task: stack_two_layer  # the two-layer task (paper Paradigm I), short enough to learn from ~40 demos
+target_task: stack_two_layer  # the two-layer task (paper Paradigm I), short enough to learn from ~40 demos
 image_size: 64  # px, both cameras: vit_tiny / resnet_tiny work at 64 px
 frames:
   episodes: 16  # planar-pushing episodes (x max_steps frames)

@@ -86,12 +86,12 @@ def source_signature(source: str) -> dict[str, Any]:
 def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
     """The study's step graph from its (Hydra) config."""
     c = _plain(cfg)
-    if c.get("task") not in TASKS:
-        raise unknown_choice("task", c.get("task"), TASKS)
+    if c.get("target_task") not in TASKS:
+        raise unknown_choice("target_task", c.get("target_task"), TASKS)
     kind = _device_kind(c["device"])
     device = "cuda" if kind == "gpu" else "cpu"
     rt = Runtime(python=c.get("python"), echo=echo, device_kind=kind, devices=int(c["devices"]))
-    common = {"task": c["task"], "image_size": int(c["image_size"]), "seed": int(c["seed"])}
+    common = {"task": c["target_task"], "image_size": int(c["image_size"]), "seed": int(c["seed"])}
     graph = StepGraph(c["run_dir"], stream=stream)
     plan = StudyPlan(graph)
 
@@ -194,7 +194,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
             "objective": enc["objective"],
             "data": enc["data"],
             "end_to_end": enc_name == END_TO_END,
-            "task": c["task"],
+            "task": c["target_task"],
             "encoder_step": deps[1] if len(deps) > 1 else None,
             "policy_step": f"policy_{name}",
             "eval_step": f"eval_{name}",
@@ -216,7 +216,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
         "not_run": plan.not_run,
         "prices": {"gpu_usd_per_h": c["cost"]["gpu_usd_per_h"], "cpu_core_usd_per_h": c["cpu_core_usd_per_h"]},
         "scale": {"frames": c["frames"], "demos": c["demos"], "rollouts": c["eval"]["rollouts"],
-                  "image_size": c["image_size"], "task": c["task"]},
+                  "image_size": c["image_size"], "task": c["target_task"]},
     }  # fmt: skip
     add("report", steps.report, deps=[n for n in graph.steps], config=report_cfg,
         outputs=("report.md", "report.html"))  # fmt: skip
