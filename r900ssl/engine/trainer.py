@@ -390,7 +390,9 @@ class Trainer:
             caller = torch.compile(caller)
         self._caller = caller
         if isinstance(self.batch_transform, nn.Module):
-            self.batch_transform.to(self.device)
+            tensors = [*self.batch_transform.parameters(), *self.batch_transform.buffers()]
+            if any(t.device != self.device for t in tensors):
+                self.batch_transform.to(self.device)
 
     def _set_schedules(self, step: int) -> tuple[float, float]:
         cfg = self.cfg
