@@ -315,7 +315,13 @@ class ShardingRun:
                     f"(plan {old.get('plan_id')} != {plan.plan_id}); use a new output directory"
                 )
         else:
-            stray = sorted(p.name for p in self.output.glob("frames-*.tar"))
+            # Shards with a completion record belong to a part of this plan running at the same time
+            # (it writes plan.json first, but may have got there between our check and this glob).
+            stray = sorted(
+                p.name
+                for p in self.output.glob("frames-*.tar")
+                if not (self.done_dir / f"{p.name}.json").exists()
+            )
             if stray:
                 raise DataError(
                     f"output {str(self.output)!r} already holds {stray[0]} not written by this tool's plan; use a new output directory"

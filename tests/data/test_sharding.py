@@ -254,3 +254,19 @@ def test_resize_short_side_sizes_and_quality(hw, short, expect):
     # The fast two-step shrink stays close to a direct box filter.
     ref = cv2.resize(img, expect[::-1], interpolation=cv2.INTER_AREA if short < min(hw) else cv2.INTER_LINEAR)
     assert np.abs(out.astype(int) - ref.astype(int)).mean() < 2.0
+
+
+def test_parts_running_at_the_same_time(inputs, tmp_path):
+    shard(inputs, tmp_path / "ref")
+    script = (
+        "import sys; from r900ssl.data.sharding import ShardingRun, ShardSettings\n"
+        "ShardingRun(sys.argv[1], sys.argv[2], ShardSettings(frames_per_shard=10, resize=24), part=sys.argv[3],"
+        " progress=False).run()\n"
+    )
+    procs = [
+        subprocess.Popen([sys.executable, "-c", script, str(inputs), str(tmp_path / "out"), f"{i}/3"])
+        for i in range(3)
+    ]
+    assert [p.wait() for p in procs] == [0, 0, 0]
+    assert shard_bytes(tmp_path / "out") == shard_bytes(tmp_path / "ref")
+    assert read_index(tmp_path / "out")["shards"] == read_index(tmp_path / "ref")["shards"]
