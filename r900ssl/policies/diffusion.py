@@ -113,14 +113,17 @@ def diffusion_encoder_spec(spec: dict[str, Any] | str | None) -> dict[str, Any]:
     return encoder_spec(spec)
 
 
-def _vision_encoder(spec: dict[str, Any], input_size: int) -> nn.Module:
-    """Build the image backbone of an encoder spec for frames of side ``input_size`` (the crop;
-    ViTs are built for it, ResNets record it)."""
+def _vision_encoder(spec: dict[str, Any], image_size: int, crop_ratio: float) -> nn.Module:
+    """Build the image backbone of an encoder spec for the crops it will see (side
+    ``crop_size(image_size, crop_ratio)``; for a ViT rounded down to a multiple of its patch size, and
+    the ViT is built for that size; ResNets only record it)."""
     from r900ssl.encoders import build_encoder
 
-    return build_encoder(
-        spec["name"], pretrained=spec["checkpoint"], **{**spec["kwargs"], "image_size": input_size}
-    )
+    kwargs = dict(spec["kwargs"])
+    kwargs.pop("image_size", None)
+    probe = build_encoder(spec["name"], **kwargs)  # random init, only to learn the patch size
+    crop = crop_size(image_size, crop_ratio, int(probe.patch_size or 1))
+    return build_encoder(spec["name"], pretrained=spec["checkpoint"], **kwargs, image_size=crop)
 
 
 @POLICIES.register("diffusion")
@@ -195,7 +198,7 @@ class DiffusionPolicy(Policy):
         self.sample_seed = sample_seed
 
         self.obs_encoder = DiffusionObsEncoder(
-            _vision_encoder(encoder, crop_size(image_size, crop_ratio)),
+            _vision_encoder(encoder, image_size, crop_ratio),
             image_size=image_size,
             crop_ratio=crop_ratio,
             pool=pool,

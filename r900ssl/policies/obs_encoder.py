@@ -80,11 +80,18 @@ class SpatialSoftmax(nn.Module):
         return (attention @ grid).reshape(b, 2 * k)
 
 
-def crop_size(image_size: int, crop_ratio: float) -> int:
-    """Side of the random crop: ``round(image_size * crop_ratio)`` (the original: 76 of 84 px)."""
+def crop_size(image_size: int, crop_ratio: float, multiple: int = 1) -> int:
+    """Side of the random crop: ``round(image_size * crop_ratio)`` (the original: 76 of 84 px), rounded
+    down to a ``multiple`` (a ViT's patch size)."""
     if not 0 < crop_ratio <= 1:
         raise ConfigError(f"crop_ratio must be in (0, 1], got {crop_ratio}")
-    return max(1, round(image_size * crop_ratio))
+    crop = max(1, round(image_size * crop_ratio))
+    crop -= crop % multiple
+    if crop < 1:
+        raise ConfigError(
+            f"a {image_size}px frame with crop_ratio {crop_ratio} is smaller than one {multiple}px patch"
+        )
+    return crop
 
 
 class CropRandomizer(nn.Module):
@@ -165,7 +172,7 @@ class DiffusionObsEncoder(nn.Module):
             ),
             persistent=False,
         )
-        crop = crop_size(image_size, crop_ratio)
+        crop = crop_size(image_size, crop_ratio, int(getattr(encoder, "patch_size", None) or 1))
         self.crop = CropRandomizer(crop) if crop < image_size else nn.Identity()
         self.image_size = image_size
         self.num_prefix_tokens = int(getattr(self.backbone, "num_prefix_tokens", 0))

@@ -78,6 +78,17 @@ def test_spatial_softmax_needs_more_than_one_position():
     assert tiny_policy(image_size=32, pool="avg").obs_encoder.feature_grid == (1, 1)
 
 
+def test_vit_vision_net_crops_to_whole_patches():
+    policy = tiny_policy(encoder={"name": "vit_tiny"}, sampler="ddim", num_inference_steps=2)
+    # 64 px * 76/84 = 58 px, rounded down to 7 patches of 8 px; the tokens form a 7 x 7 map.
+    assert policy.obs_encoder.crop.crop == 56 and policy.obs_encoder.feature_grid == (7, 7)
+    obs = fixed_batch(1)["obs"]
+    chunk = policy.eval().predict_action(
+        {"top_rgb": obs["top_rgb"][0].numpy(), "proprio": obs["proprio"][0].numpy()}
+    )
+    assert chunk.shape == (8, 5)
+
+
 def test_spatial_softmax_finds_the_peak():
     ss = SpatialSoftmax(1, num_kp=1, temperature=0.01)
     ss.keypoints.weight.data.fill_(1.0)
