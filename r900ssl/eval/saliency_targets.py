@@ -99,10 +99,11 @@ def bc_gmm_setup(policy: Any, obs: dict[str, np.ndarray]) -> SaliencySetup:
     proprio = torch.as_tensor(np.asarray(obs["proprio"][-1], np.float32))[None].to(pixels.device)
 
     def action(px: Tensor) -> Tensor:
-        x = enc(px)
-        if policy.use_proprio:
-            x = torch.cat([x, policy.normalizer["proprio"].normalize(proprio).expand(x.shape[0], -1)], -1)
-        means, _, logits = policy.head(x)
+        # The policy's own head path from a feature (its feature/proprio normalisation included).
+        feats = enc(px)[:, None]
+        means, _, logits = policy.mixture(
+            {"feature": feats, "proprio": proprio[:, None].expand(feats.shape[0], -1, -1)}
+        )
         return gmm_mode(means, logits)
 
     return SaliencySetup(
