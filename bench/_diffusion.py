@@ -1,7 +1,7 @@
 """Diffusion Policy benchmarks: training steps/s (through the one Trainer) and per-chunk inference latency.
 
 ``bench_diffusion() -> list[dict]`` rows are printed by ``bench/bench_policy.py``; run this file alone
-for just these rows (``python bench/_diffusion.py [--sizes tiny default] [--device cpu]``).
+for just these rows (``python bench/_diffusion.py [--sizes tiny default] [--device cpu|cuda]``).
 
 Sizes: ``tiny`` = configs/policy/diffusion_tiny.yaml (resnet_tiny, 64 px, down_dims [32, 64, 128]);
 ``default`` = configs/policy/diffusion.yaml (ResNet18-GN, 128 px, down_dims [512, 1024, 2048], the
@@ -97,8 +97,15 @@ def chunk_latency_s(size: str, sampler: str, steps: int, repeats: int, device: s
     return float(np.median(times))
 
 
-def bench_diffusion(sizes: tuple[str, ...] = ("tiny", "default"), device: str = "cpu") -> list[dict]:
-    """Rows ``{"benchmark", "config", "value", "unit", "note"}`` for bench/bench_policy.py's table."""
+def bench_diffusion(sizes: tuple[str, ...] | None = None, device: str | None = None) -> list[dict]:
+    """Rows ``{"benchmark", "config", "value", "unit", "note"}`` for bench/bench_policy.py's table.
+
+    ``sizes`` default: ``tiny`` and ``default`` on a GPU, ``tiny`` only on a CPU (the default size takes
+    about 20 minutes there; ask for it with ``sizes=("tiny", "default")``).
+    """
+    device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    if sizes is None:
+        sizes = ("tiny", "default") if device.startswith("cuda") else ("tiny",)
     plan = {  # size -> (train batch, train steps, latency repeats)
         "tiny": (16, 12, 5),
         "default": (8 if device == "cpu" else 64, 4 if device == "cpu" else 20, 1 if device == "cpu" else 5),
@@ -123,10 +130,16 @@ def bench_diffusion(sizes: tuple[str, ...] = ("tiny", "default"), device: str = 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", nargs="+", default=["tiny", "default"], choices=["tiny", "default"])
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument(
+        "--sizes",
+        nargs="+",
+        default=None,
+        choices=["tiny", "default"],
+        help="default: tiny and default on a GPU, tiny on a CPU",
+    )
+    parser.add_argument("--device", default=None, help="cpu | cuda (default: cuda when available)")
     args = parser.parse_args()
-    rows = bench_diffusion(tuple(args.sizes), args.device)
+    rows = bench_diffusion(tuple(args.sizes) if args.sizes else None, args.device)
     print(f"{'benchmark':48s} {'config':18s} {'value':>10s}  unit      note")
     for r in rows:
         print(f"{r['benchmark']:48s} {r['config']:18s} {r['value']:>10}  {r['unit']:9s} {r['note']}")
