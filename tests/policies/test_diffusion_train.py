@@ -63,3 +63,17 @@ def test_default_config_is_the_original_hybrid():
     )
     t = cfg.trainer
     assert (t.lr, t.weight_decay, t.warmup_steps, t.batch_size) == (1e-4, 1e-6, 500, 64)
+
+
+def test_encoder_group_swaps_the_vision_net(tmp_path):
+    from r900ssl.train_policy import build_from_config
+
+    demos = _episodes(tmp_path / "demos.hdf5")
+    with initialize_config_dir(CONFIG_DIR, version_base=None):
+        cfg = compose(
+            "train_policy", overrides=["policy=diffusion_tiny", "encoder=vit_tiny", f"data.episodes={demos}"]
+        )
+    policy, train_set, _, _ = build_from_config(cfg)
+    assert policy.config["encoder"]["name"] == "vit_tiny" and policy.config["encoder"]["freeze"] is False
+    assert policy.obs_encoder.crop.crop == 56  # whole 8-px patches
+    assert train_set.horizon == 16 and train_set.n_obs_steps == 2
