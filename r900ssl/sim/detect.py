@@ -27,6 +27,7 @@ import numpy as np
 
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.sim import spec
+from r900ssl.sim.cell import CellConfig
 
 COLOURS = ("red", "green")
 # A cube pixel's own channel exceeds both others by this much. The bottom view is washed out by the
@@ -98,7 +99,7 @@ class PlaneCamera:
 
 @lru_cache(maxsize=4)
 def _cell_camera(camera: str):
-    from r900ssl.sim.cell import CellConfig, cell_xml
+    from r900ssl.sim.cell import cell_xml
 
     model = mujoco.MjModel.from_xml_string(cell_xml(CellConfig()))
     data = mujoco.MjData(model)
@@ -258,7 +259,7 @@ class SuccessDetector:
     task: str = "stack_two_layer"
     subtask: str = "full"
     image_size: int = spec.DEFAULT_IMAGE_SIZE
-    max_gap: float = 0.05
+    max_gap: float = CellConfig.gripper_max_gap  # m: the cell's open finger gap (proprio opening * this)
     tracker: CubeTracker | None = None
     history: list = field(default_factory=list)
 
