@@ -148,14 +148,14 @@ class FullGrad:
     def terms(self, images: Tensor) -> FullGradTerms:
         """One forward and backward pass; returns the signed terms (see :class:`FullGradTerms`)."""
         images = images.detach().clone().requires_grad_(True)
-        outputs: dict[str, list[Tensor]] = {}
+        outputs: dict[str, list[torch.Size]] = {}
         grads: dict[str, list[Tensor]] = {}
 
         def capture(name: str) -> Callable:
             def hook(_module: nn.Module, _inputs: tuple, out: Tensor) -> None:
                 if isinstance(out, Tensor) and out.requires_grad:
                     index = len(outputs.setdefault(name, []))
-                    outputs[name].append(out.detach())
+                    outputs[name].append(out.shape)  # only the layout is needed, not the values
                     grads.setdefault(name, []).append(torch.zeros(()))
 
                     # A tensor hook (not autograd.grad on the tensor): it receives the gradient of
@@ -184,11 +184,11 @@ class FullGrad:
             if name not in outputs:
                 continue
             bias = effective_bias(layer)
-            for i, (z, g) in enumerate(zip(outputs[name], grads[name])):
+            for i, (shape, g) in enumerate(zip(outputs[name], grads[name])):
                 key = name if len(outputs[name]) == 1 else f"{name}#{i}"
                 if g.dim() == 0:  # the output did not reach f
                     continue
-                kind, term = self._bias_term(g, bias, z.shape)
+                kind, term = self._bias_term(g, bias, shape)
                 if kind == "spatial":
                     spatial_channels[key] = term
                     spatial[key] = term.sum(1)
