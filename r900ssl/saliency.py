@@ -23,10 +23,9 @@ def main(cfg: DictConfig) -> None:
     share = result["task_area_share"]
     print(f"saliency grid: {cfg.output}  ({result['explained']})")
     if share is not None:
-        print(
-            f"task-area share {share:.3f} (area fraction {result['area_fraction']:.3f}, "
-            f"{result['share_over_area']:.2f}x chance)"
-        )
+        ratio = result["share_over_area"]
+        chance = f", {ratio:.2f}x chance" if ratio is not None else ""
+        print(f"task-area share {share:.3f} (area fraction {result['area_fraction']:.3f}{chance})")
     elif result.get("replay"):
         print(f"no task-area share: {result['replay']['reason']}")
 
