@@ -354,6 +354,7 @@ class StageRunner:
         from r900ssl.collect.services.robot import EpisodeRunner, SimStreamSource
         from r900ssl.collect.services.supervisor import Supervisor
 
+        _preload_torch_stack()
         removed = self.store.clean()
         if removed:
             log.info("stage %s: removed %d half-written episode file(s)", self.spec.name, len(removed))
@@ -500,6 +501,14 @@ class StageRunner:
             dataset_count=record["count"],
             finished=time.time(),
         )
+
+
+def _preload_torch_stack() -> None:
+    """Import timm/torchvision (and with them triton) before the first MuJoCo EGL context exists:
+    importing triton after an EGL context was created segfaults (mujoco 4.0.1, torch 2.14, Mesa EGL),
+    which would kill a run whose next stage trains a policy in the same process."""
+    import timm  # noqa: F401
+    import torchvision.ops  # noqa: F401
 
 
 START_STREAM = 0x57A7  # SeedSequence word of the start-region draws (independent of env and actor)

@@ -28,6 +28,30 @@ def _plain(cfg) -> dict[str, Any]:
     return dict(cfg or {})
 
 
+def _in_memory_batches(dataset, batch_size: int, seed: int):
+    """Stage training sets are small (tens to hundreds of episodes): collate every window once and
+    draw shuffled batches by indexing, instead of a DataLoader re-collating per sample and step."""
+    from torch.utils.data import default_collate
+
+    everything = default_collate([dataset[i] for i in range(len(dataset))])
+    n = len(dataset)
+
+    def take(tree, idx):
+        if isinstance(tree, dict):
+            return {k: take(v, idx) for k, v in tree.items()}
+        return tree[idx]
+
+    def batches():
+        # An endless stream of shuffled epochs; the trainer restores its position on resume.
+        gen = torch.Generator().manual_seed(seed)
+        while True:
+            order = torch.randperm(n, generator=gen)
+            for start in range(0, n - min(batch_size, n) + 1, min(batch_size, n)):
+                yield take(everything, order[start : start + batch_size])
+
+    return batches
+
+
 def train_stage_policy(
     episodes: list[str], out_path: str | os.PathLike, train_dir: str | os.PathLike, cfg
 ) -> Path:
@@ -42,34 +66,23 @@ def train_stage_policy(
         raise ConfigError(
             f"unknown policy option {unknown[0]!r}; choices: kwargs, name, trainer, val_fraction"
         )
+    tcfg = TrainerConfig.from_dict({"num_workers": 0, **dict(cfg.get("trainer") or {})})
+    torch.manual_seed(tcfg.seed)  # the initial weights (and a random-init frozen encoder) are part of the run
     policy = build_policy(cfg.get("name", "bc_gmm"), **dict(cfg.get("kwargs") or {}))
     n_obs = int(getattr(policy, "n_obs_steps", 1))
     horizon = int(getattr(policy, "horizon", n_obs))
     dataset = DemoDataset(episodes, n_obs_steps=n_obs, horizon=horizon, image_size=policy.image_size)
     train_set, _ = dataset.split(float(cfg.get("val_fraction", 0.0)))
-    policy.set_normalizer(train_set.get_normalizer(policy.config.get("normalizer_mode", "minmax")))
     if getattr(getattr(policy, "encoder", None), "frozen", False):
         # A frozen encoder sees each frame once: train the head on cached features (paper protocol).
         from r900ssl.policies.features import compute_features
 
         train_set.attach_features(compute_features(policy.encoder, train_set))
-    tcfg = TrainerConfig.from_dict({"num_workers": 0, **dict(cfg.get("trainer") or {})})
+    # After the features: the normaliser then also standardises them (the policy package's protocol).
+    policy.set_normalizer(train_set.get_normalizer(policy.config.get("normalizer_mode", "minmax")))
     batch_size = int(tcfg.batch_size)
 
-    def batches():
-        # An endless shuffled stream; the trainer counts steps and restores its data position on resume.
-        gen = torch.Generator().manual_seed(tcfg.seed)
-        while True:
-            loader = torch.utils.data.DataLoader(
-                train_set,
-                batch_size=batch_size,
-                shuffle=True,
-                generator=gen,
-                drop_last=len(train_set) > batch_size,
-                num_workers=0,
-            )
-            yield from loader
-
+    batches = _in_memory_batches(train_set, batch_size, tcfg.seed)
     Trainer(policy, tcfg, train_dir, batches).fit()
     meta = {"episodes": [str(e) for e in episodes], "steps": tcfg.max_steps, "windows": len(train_set)}
     return policy.eval().save(out_path, meta=meta)
