@@ -76,12 +76,6 @@ def pick_steps(n: int, frames: int | None, steps: list[int] | None) -> list[int]
     return sorted(set(np.linspace(0, n - 1, min(int(frames), n)).round().astype(int).tolist()))
 
 
-def _resize_frames(frames: np.ndarray, size: int | None) -> np.ndarray:
-    if size is None or frames.shape[1:3] == (size, size):
-        return frames
-    return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in frames])
-
-
 def _resize_mask(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     if mask.shape == shape:
         return mask
@@ -112,6 +106,12 @@ class Explainer:
         )
         self.describe = ""
         self.num_layers = 0
+
+    def model_frames(self, frames: np.ndarray) -> np.ndarray:
+        """The frames as the model sees them (Diffusion Policy resizes to its ``image_size`` first)."""
+        if self.input_size is None:
+            return frames
+        return self.policy.frames_at_input_size(torch.as_tensor(frames)[None])[0].numpy()
 
     def explain(self, frames: np.ndarray, proprio: np.ndarray, t: int) -> np.ndarray:
         """Saliency map (H, W) in [0, 1] over ``frames[t]`` (frames at the policy's input size)."""
@@ -167,7 +167,7 @@ def run_saliency(cfg: dict[str, Any]) -> dict[str, Any]:
             cfg.get("camera", "top"),
             float(cfg.get("replay_tolerance", 3.0)),
         )
-    inputs = _resize_frames(frames, explainer.input_size)
+    inputs = explainer.model_frames(frames)
     records, grid_frames, grid_maps, grid_masks, labels = [], [], [], [], []
     for t in tqdm(steps, desc="saliency", disable=None):
         sal = explainer.explain(inputs, proprio, t)

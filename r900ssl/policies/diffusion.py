@@ -319,7 +319,7 @@ class DiffusionPolicy(Policy):
             raise DataError(
                 f"Diffusion Policy trains its encoder end-to-end and needs 'top_rgb' frames; found {sorted(obs)}"
             )
-        images = self._frames_at_input_size(obs["top_rgb"].to(device))
+        images = self.frames_at_input_size(obs["top_rgb"].to(device))
         proprio = obs["proprio"].to(device)
         action = batch["action"].to(device)
         if action.shape[1:] != (self.horizon, ACTION_DIM):
@@ -392,7 +392,7 @@ class DiffusionPolicy(Policy):
             )
         super().set_normalizer(normalizer)
 
-    def _frames_at_input_size(self, frames: Tensor) -> Tensor:
+    def frames_at_input_size(self, frames: Tensor) -> Tensor:
         """``(B, To, H, W, 3)`` uint8 frames resized to ``image_size`` (area interpolation, on the
         frames' device); a no-op when the demonstrations were loaded at ``image_size`` already.
         Training and inference resize the same way."""
@@ -413,7 +413,7 @@ class DiffusionPolicy(Policy):
             raise DataError(
                 f"Diffusion Policy needs 'top_rgb' frames (it trains its encoder); found keys {sorted(obs)}"
             )
-        images = self._frames_at_input_size(torch.as_tensor(obs["top_rgb"]).to(device))
+        images = self.frames_at_input_size(torch.as_tensor(obs["top_rgb"]).to(device))
         proprio = torch.as_tensor(obs["proprio"], dtype=torch.float32).to(device)
         was_training = self.training
         self.eval()
