@@ -45,7 +45,7 @@ frames:
 
 views: {}  # extra keyword arguments of r900ssl.data.views.build_views for the objective's recipe
 
-knn:  # after training: k-NN accuracy of the exported encoder vs a random one on frames with known cube bins
+knn:  # after training: k-NN accuracy of the exported encoder vs a random one (BatchNorm stats re-estimated) on frames with known cube bins
   enabled: false  # run it (adds a few seconds with squares, ~1 min with sim frames on a CPU)
   source: squares  # squares (synthetic) | sim (r900ssl/StackTwoLayer-v0 renders)
   grid: 3  # grid x grid position bins = classes

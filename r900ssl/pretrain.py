@@ -159,9 +159,12 @@ def build_data(cfg: DictConfig, cpu_transform, batch_size: int):
 
 
 def knn_report(cfg: DictConfig, encoder) -> dict[str, float]:
-    """k-NN accuracy of the trained encoder and of a randomly initialised twin (``knn.*`` options)."""
+    """k-NN accuracy of the trained encoder and of a randomly initialised twin (``knn.*`` options).
+
+    The twin's BatchNorm statistics are re-estimated on the k-NN training frames (``calibrate_batchnorm``).
+    """
     from r900ssl.encoders import build_encoder
-    from r900ssl.eval.knn import knn_accuracy, labelled_frames
+    from r900ssl.eval.knn import calibrate_batchnorm, knn_accuracy, labelled_frames
 
     k = cfg.knn
     size = encoder.image_size
@@ -173,11 +176,12 @@ def knn_report(cfg: DictConfig, encoder) -> dict[str, float]:
         for kk, v in OmegaConf.to_container(cfg.encoder).items()
         if kk not in ("name", "smoke", "pretrained")
     }
-    random_encoder = build_encoder(cfg.encoder.name, **enc_cfg)
     device = next(encoder.parameters()).device
+    # The baseline gets BatchNorm statistics of these frames too: only learned weights may make a difference.
+    random_encoder = calibrate_batchnorm(build_encoder(cfg.encoder.name, **enc_cfg).to(device), train[0])
     return {
         "knn_trained": knn_accuracy(encoder, *train, *test, k=int(k.k)),
-        "knn_random": knn_accuracy(random_encoder.to(device), *train, *test, k=int(k.k)),
+        "knn_random": knn_accuracy(random_encoder, *train, *test, k=int(k.k)),
         "knn_chance": 1.0 / int(k.grid) ** 2,
     }
 

@@ -623,7 +623,16 @@ class Trainer:
     def _check_finite(self, losses: list[torch.Tensor], first_step: int) -> None:
         values = torch.stack(losses)
         finite = torch.isfinite(values)
-        if bool(finite.all()):
+        local_ok = bool(finite.all())
+        if dist.world_size() > 1:  # all ranks stop together, or the healthy ones would wait forever
+            flag = torch.tensor([0.0 if local_ok else 1.0], device=values.device)
+            torch.distributed.all_reduce(flag)
+            if local_ok and flag.item() > 0:
+                raise TrainingDiverged(
+                    f"training diverged on another rank between steps {first_step} and {self.step}; "
+                    f"last good checkpoint: {self.ckpt_path} (step {self._last_good_step})"
+                )
+        if local_ok:
             return
         bad = int((~finite).nonzero()[0, 0])
         kept = (

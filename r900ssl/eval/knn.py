@@ -116,6 +116,32 @@ def sim_frames(
 
 
 @torch.no_grad()
+def calibrate_batchnorm(
+    encoder: torch.nn.Module, images: np.ndarray, batch_size: int = 64
+) -> torch.nn.Module:
+    """Re-estimate BatchNorm running statistics on ``images`` (cumulative average), then eval mode.
+
+    A random ResNet's BatchNorm statistics (mean 0, variance 1) do not match any real frames, which alone
+    makes its features look worse than they are; calibrating them gives pre-training a fair baseline.
+    No-op for encoders without BatchNorm (ViTs). Returns the encoder.
+    """
+    norms = [m for m in encoder.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    if not norms:
+        return encoder
+    saved = [m.momentum for m in norms]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None
+    encoder.train()
+    images = torch.as_tensor(images)
+    for i in range(0, len(images), batch_size):
+        encoder(encoder.preprocess(images[i : i + batch_size]))
+    for m, momentum in zip(norms, saved):
+        m.momentum = momentum
+    return encoder.eval()
+
+
+@torch.no_grad()
 def extract_features(
     encoder: torch.nn.Module, images: np.ndarray | torch.Tensor, batch_size: int = 64
 ) -> torch.Tensor:

@@ -67,3 +67,18 @@ def test_an_encoder_that_sees_the_position_scores_high_and_mode_is_restored():
     assert oracle.training
     feats = extract_features(oracle, test[0][:4])
     assert torch.allclose(feats.norm(dim=1), torch.ones(4))
+
+
+def test_calibrate_batchnorm_estimates_statistics_of_the_given_frames():
+    from r900ssl.encoders import build_encoder
+    from r900ssl.eval.knn import calibrate_batchnorm
+
+    enc = build_encoder("resnet_tiny", image_size=32)
+    frames, _ = square_frames(48, size=32, seed=3)
+    calibrate_batchnorm(enc, frames, batch_size=16)
+    x = enc.preprocess(frames)
+    assert not enc.training and enc.backbone.bn1.momentum == 0.1
+    with torch.no_grad():
+        first = enc.backbone.bn1.running_mean
+        expected = enc.backbone.conv1(x).mean((0, 2, 3))  # cumulative average over equal-sized batches
+    assert torch.allclose(first, expected, atol=1e-4)
