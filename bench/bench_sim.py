@@ -96,7 +96,7 @@ def detector_agreement(n: int, image_size: int = 128) -> dict:
         "grasp": StackTwoLayerEnv(subtask="grasp", **kw),
         "stack": StackTwoLayerEnv(subtask="stack", **kw),
     }
-    agree, errors = [], []
+    agree, errors, disagree = [], [], []
     for seed in range(n):
         kind = list(envs)[seed % 4]
         env, rng = envs[kind], np.random.default_rng([seed, 1])
@@ -112,6 +112,15 @@ def detector_agreement(n: int, image_size: int = 128) -> dict:
         info = _play(env, actor, seed, det)
         label = det.label()
         agree.append([label[k] == info[k] for k in ("grasped", "placed", "stacked", "success")])
+        if not all(agree[-1]):
+            disagree.append(
+                f"seed {seed} ({kind}): "
+                + ", ".join(
+                    f"{k} camera {label[k]} sim {info[k]}"
+                    for k in ("grasped", "placed", "stacked")
+                    if label[k] != info[k]
+                )
+            )
         for c in ("green", "red"):
             est = label[f"{c}_start"]
             errors.append(np.inf if est is None else float(np.abs(est[:2] - info[f"{c}_start"][:2]).max()))
@@ -121,6 +130,7 @@ def detector_agreement(n: int, image_size: int = 128) -> dict:
         "per_flag": a.mean(0),
         "all": a.all(1).mean(),
         "err_mm": (e.mean() * 1e3, np.percentile(e, 95) * 1e3, e.max() * 1e3),
+        "disagree": disagree,
     }
 
 
@@ -166,6 +176,8 @@ def main() -> None:
             f"(grasped {g:.1%}, placed {pl:.1%}, stacked {st:.1%}, success {su:.1%}); start error mm "
             "mean {:.2f} / p95 {:.2f} / max {:.2f}".format(*r["err_mm"])
         )
+        for line in r["disagree"]:
+            print(f"  disagreement: {line}")
 
 
 if __name__ == "__main__":
