@@ -42,6 +42,7 @@ trainer:  # r900ssl.engine.trainer.TrainerConfig; defaults come from the policy'
   seed: ${seed}  # global seed
   device: ${device}  # auto | cpu | cuda
   progress: true  # tqdm bar
+  resume: true  # continue from run_dir/checkpoints/last.pt when it exists
 
 eval:
   val_every: 0  # steps between validation-PE evaluations during training; 0 = only at the end

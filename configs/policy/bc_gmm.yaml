@@ -13,6 +13,7 @@ low_noise_eval: true  # at evaluation every std becomes min_std (robomimic low_n
 eval_sampling: sample  # sample: draw a component by its weight, take its mean (+1e-4 noise), as robomimic | mode: mean of the most probable component
 feature_dim: null  # expected encoder feature size; null = take the encoder's (set it to catch a wrong encoder)
 normalizer_mode: minmax  # action/proprio normalisation fitted on the training set: minmax ([-1, 1]) | gaussian | identity
+feature_norm: false  # true: standardise frozen features per dimension (statistics fitted on the training set's cached features)
 use_proprio: true  # concatenate the normalised 5-D proprio to the image feature (R900: "visual and proprioceptive")
 n_obs_steps: 1  # observation steps (BC-GMM: the current step only)
 n_action_steps: 1  # actions executed per prediction (BC-GMM: one)

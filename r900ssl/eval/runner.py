@@ -98,6 +98,8 @@ class SimRunner:
         positions: optional explicit cube starts for the first rollouts.
         video_dir / n_videos: write mp4s of the first ``n_videos`` rollouts there.
         env_factory: ``"module:function"`` building ``env = f(task, image_size=, cameras=, max_steps=)``.
+        starts: explicit start list (``[{"seed": s, "green_start"?: .., "red_start"?: ..}]``), replacing the
+            seeded draw; e.g. a demonstration's ``seed`` attribute reproduces its start exactly.
         start_method: multiprocessing start method; ``forkserver`` (default) imports torch once in a
             clean server process and forks workers from it, ``spawn`` starts each from scratch.
     """
@@ -116,6 +118,7 @@ class SimRunner:
         env_factory: str = DEFAULT_ENV_FACTORY,
         work_dir: str | os.PathLike | None = None,
         start_method: str = "forkserver",
+        starts: list[dict] | None = None,
     ):
         self.metrics = task_metrics(task)
         if start_method not in mp.get_all_start_methods():
@@ -126,7 +129,7 @@ class SimRunner:
         if int(workers) < 0:
             raise ConfigError(f"workers must be >= 0; found {workers}")
         self.task = task
-        self.starts = rollout_starts(n_rollouts, seed, positions)
+        self.starts = [dict(s) for s in starts] if starts else rollout_starts(n_rollouts, seed, positions)
         self.seed = int(seed)
         self.workers = min(int(workers), len(self.starts))
         self.env_kwargs = {"image_size": int(image_size), "cameras": ("top",), "max_steps": max_steps}

@@ -89,8 +89,9 @@ class Policy(TrainModule):
 
     # --- normaliser -----------------------------------------------------------------------------
     def set_normalizer(self, normalizer: Normalizer) -> None:
-        """Install the statistics fitted on the training set (``DemoDataset.get_normalizer()``)."""
-        self.normalizer.load_from(normalizer)
+        """Install the statistics fitted on the training set (``DemoDataset.get_normalizer()``); fields
+        this policy does not normalise (e.g. cached ``feature`` for a head that encodes images) are ignored."""
+        self.normalizer.load_from(normalizer, fields=list(self.normalizer.fields))
 
     # --- checkpoints ----------------------------------------------------------------------------
     def checkpoint(self, meta: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -4,6 +4,9 @@ R900 Sec. IV-B/IV-C: "behavior cloning with Gaussian mixtures ... five kernels, 
 L2 weight decay of 1e-4 and 50,000 iterations", following robomimic's BC-GMM (Mandlekar et al. 2021):
 
 - input: the encoder's feature of the current top frame, concatenated with the normalised 5-D proprio;
+  with ``feature_norm`` (default) frozen features are first standardised per dimension with statistics
+  fitted on the training set (a fixed affine map, like the affine-free BatchNorm of MAE's linear probe:
+  differences between frames in a random or pre-trained feature space are often tiny next to its offsets);
 - an MLP (ReLU) to ``num_modes`` mixture logits, means and raw scales over the normalised 5-D action;
   scales are ``softplus(raw) + min_std`` (min_std 1e-4), means are not squashed by tanh (robomimic's
   BC-GMM default ``use_tanh=False``);
@@ -76,6 +79,7 @@ class BCGMMPolicy(Policy):
         feature_dim: int | None = None,
         normalizer_mode: str = "minmax",
         use_proprio: bool = True,
+        feature_norm: bool = False,
         n_obs_steps: int = 1,
         n_action_steps: int = 1,
     ):
@@ -104,6 +108,7 @@ class BCGMMPolicy(Policy):
             "feature_dim": self_encoder.feature_dim,
             "normalizer_mode": normalizer_mode,
             "use_proprio": bool(use_proprio),
+            "feature_norm": bool(feature_norm),
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -113,6 +118,9 @@ class BCGMMPolicy(Policy):
         self.low_noise_eval = bool(low_noise_eval)
         self.eval_sampling = eval_sampling
         self.use_proprio = bool(use_proprio)
+        self.feature_norm = bool(feature_norm)
+        # Standardised frozen features (fitted with the cached features; identity until fitted).
+        self.normalizer.add_field("feature", self.feature_dim, "gaussian")
         in_dim = self.feature_dim + (PROPRIO_DIM if use_proprio else 0)
         self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"])
         self._generator = torch.Generator().manual_seed(0)
@@ -140,6 +148,8 @@ class BCGMMPolicy(Policy):
     def mixture(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Mixture parameters in normalised action units: means, stds (B, K, 5), logits (B, K)."""
         x = self.features(obs)
+        if self.feature_norm:
+            x = self.normalizer["feature"].normalize(x)
         if self.use_proprio:
             prop = torch.as_tensor(obs["proprio"])[:, -1].to(x.device, torch.float32)
             x = torch.cat([x, self.normalizer["proprio"].normalize(prop)], dim=-1)

@@ -29,7 +29,7 @@ import torch
 from torch.utils.data import Dataset
 
 from r900ssl.errors import ConfigError, DataError
-from r900ssl.policies.normalize import Normalizer
+from r900ssl.policies.normalize import FieldNormalizer, Normalizer
 from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
 
 CAMERAS = ("top", "bottom")
@@ -274,14 +274,22 @@ class DemoDataset(Dataset):
 
     # --- statistics and splits -------------------------------------------------------------------
     def get_normalizer(self, mode: str = "minmax") -> Normalizer:
-        """Action and proprio normaliser fitted on every step of this dataset's episodes."""
-        return Normalizer.fit(
+        """Action and proprio normaliser (``mode``) fitted on every step of this dataset's episodes; with
+        attached features also a per-dimension ``gaussian`` ``feature`` normaliser (as MAE's linear probe
+        standardises frozen features with an affine-free BatchNorm)."""
+        norm = Normalizer.fit(
             {
                 "action": torch.from_numpy(np.concatenate([ep.actions for ep in self.episodes])),
                 "proprio": torch.from_numpy(np.concatenate([ep.proprio for ep in self.episodes])),
             },
             mode=mode,
         )
+        if self._features is not None:
+            feats = torch.cat(self._features)
+            # Floor at a tenth of the median std: near-constant dimensions stay near-constant.
+            floor = 0.1 * float(feats.std(0, unbiased=False).median())
+            norm.fields["feature"] = FieldNormalizer.fit(feats, mode="gaussian", min_std=floor)
+        return norm
 
     def subset(self, episode_indices: Sequence[int]) -> DemoDataset:
         """A dataset over some of this one's episodes (shares loaded frames; features follow)."""

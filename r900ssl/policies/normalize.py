@@ -41,7 +41,9 @@ class FieldNormalizer(nn.Module):
         self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
 
     @classmethod
-    def fit(cls, data: torch.Tensor, mode: str = "minmax") -> FieldNormalizer:
+    def fit(cls, data: torch.Tensor, mode: str = "minmax", min_std: float = 0.0) -> FieldNormalizer:
+        """Fit on ``(..., dim)`` samples. ``min_std`` (gaussian mode) floors each dimension's std so that
+        a nearly constant dimension is not blown up into noise."""
         data = torch.as_tensor(data, dtype=torch.float32).reshape(-1, data.shape[-1])
         if data.shape[0] == 0:
             raise DataError("cannot fit a normalizer on 0 samples; expected at least 1")
@@ -54,6 +56,7 @@ class FieldNormalizer(nn.Module):
         elif mode == "gaussian":
             offset = data.mean(0)
             std = data.std(0, unbiased=False)
+            std = torch.where(std > _DEGENERATE, std.clamp_min(float(min_std)), std)
             scale = torch.where(std > _DEGENERATE, 1.0 / std.clamp_min(_DEGENERATE), torch.ones_like(std))
         else:
             offset, scale = torch.zeros(data.shape[-1]), torch.ones(data.shape[-1])
@@ -101,9 +104,17 @@ class Normalizer(nn.Module):
     def is_fitted(self) -> bool:
         return all(bool(f.fitted) for f in self.fields.values())
 
-    def load_from(self, other: Normalizer) -> None:
-        """Copy another normaliser's statistics into this one (keeps this module's identity)."""
+    def add_field(self, field: str, dim: int, mode: str = "gaussian") -> None:
+        """Register another field (unfitted: identity until fitted statistics are loaded)."""
+        self.fields[field] = FieldNormalizer(dim, mode)
+
+    def load_from(self, other: Normalizer, fields=None) -> None:
+        """Copy another normaliser's statistics into this one (keeps this module's identity).
+
+        ``fields``: which fields to copy (default: all of ``other``'s)."""
         for k, f in other.fields.items():
+            if fields is not None and k not in fields:
+                continue
             if k not in self.fields or self.fields[k].dim != f.dim:
                 found = self.fields[k].dim if k in self.fields else "missing"
                 raise DataError(f"normalizer field {k!r}: expected size {found}, found {f.dim}")

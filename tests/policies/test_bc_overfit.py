@@ -1,0 +1,103 @@
+"""End to end: expert demonstrations -> train_policy (one Trainer, cached features) -> closed-loop rollouts.
+
+Three expert demonstrations of stack_two_layer from one fixed start (the expert's pace and waypoint
+noise differ per demonstration), a frozen *random* resnet_tiny at 64 px, BC-GMM tiny for 1000 steps.
+What is asserted: the head fits the demonstrations (PE in env units), and in the simulator the policy,
+started where the demonstrations started, tracks them closely in closed loop. What is *not* asserted:
+task success. With a random (not pre-trained) encoder, the measured rollouts from this start do not
+grasp (docs/policies.md, "Measured"); the test records the rates it got so a regression is visible.
+"""
+
+import numpy as np
+import pytest
+
+import r900ssl.encoders  # noqa: F401 - timm/torchvision (triton) must load before any MuJoCo EGL context
+from r900ssl.sim.spec import GRASP_TOLERANCE
+
+ENV_SEED = 0  # every demonstration and rollout starts from env.reset(seed=0): same cubes, same yaws
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    from hydra import compose, initialize_config_dir
+
+    from r900ssl.cli import CONFIG_DIR
+    from r900ssl.data.episodes import Episode, EpisodeWriter
+    from r900ssl.sim import make_env
+    from r900ssl.sim.actors import ScriptedExpert
+    from r900ssl.train_policy import train
+
+    tmp = tmp_path_factory.mktemp("overfit")
+    env = make_env("stack_two_layer", image_size=64, cameras=("top",))
+    demos = []
+    with EpisodeWriter(tmp / "demos.hdf5") as w:
+        for k in range(3):
+            obs, info = env.reset(seed=ENV_SEED)
+            expert = ScriptedExpert(rng=np.random.default_rng([k, 1]))
+            expert.reset(env)
+            frames, proprio, actions = [], [], []
+            while True:
+                frames.append(obs["top_rgb"])
+                proprio.append(obs["proprio"])
+                actions.append(expert.act(obs, info))
+                obs, _, terminated, truncated, info = env.step(actions[-1])
+                if terminated or truncated or expert.done:
+                    break
+            assert info["success"], "the scripted expert should succeed from this start"
+            ep = Episode(name=f"demo_{k}", top_rgb=np.stack(frames), proprio=np.stack(proprio).astype(np.float32),
+                         actions=np.stack(actions).astype(np.float32),
+                         attrs={"success": True, "task": "stack_two_layer", "subtask": "full", "stage": "demo",
+                                "seed": ENV_SEED, "green_start": np.asarray(info["green_start"]),
+                                "red_start": np.asarray(info["red_start"])})
+            w.write(ep)
+            demos.append(ep)
+    env.close()
+    with initialize_config_dir(CONFIG_DIR, version_base=None):
+        cfg = compose("train_policy", overrides=[
+            "policy=bc_gmm_tiny", f"data.episodes={tmp / 'demos.hdf5'}", f"run_dir={tmp / 'run'}",
+            f"features.cache_dir={tmp / 'cache'}", "data.val_fraction=0", "trainer.max_steps=1000",
+            "trainer.schedule=cosine", "trainer.log_every=250", "trainer.progress=false", "trainer.device=cpu",
+            "policy.eval_sampling=mode",
+        ])
+    summary = train(cfg)
+    return summary, demos
+
+
+def test_head_fits_the_demonstrations(trained):
+    from r900ssl.eval.pe import evaluate_pe, pe_dataset
+    from r900ssl.policies.base import load_policy
+
+    summary, _ = trained
+    assert summary["steps"] == 1000 and summary["data"]["cached_features"]
+    assert summary["last_train_metrics"]["nll"] < 0  # a sharp density on the demonstrated actions
+    policy = load_policy(summary["policy_path"])
+    pe = evaluate_pe(policy, pe_dataset(policy, summary["data"]["episodes"]))
+    # metres: the mixture's best component reproduces the demonstrated targets to about a millimetre
+    assert max(pe["per_dim"][d] for d in ("x", "y", "z")) < 0.002, pe
+
+
+def test_policy_tracks_the_demonstrations_in_closed_loop_and_is_evaluated_from_their_start(trained):
+    from r900ssl.eval.runner import SimRunner
+    from r900ssl.policies.base import load_policy
+    from r900ssl.sim import make_env
+
+    summary, demos = trained
+    policy = load_policy(summary["policy_path"])
+    env = make_env("stack_two_layer", image_size=64, cameras=("top",))
+    obs, _ = env.reset(seed=ENV_SEED)
+    policy.reset(seed=ENV_SEED)
+    gaps = []
+    for t in range(8):
+        action = policy.predict_action({"top_rgb": obs["top_rgb"][None], "proprio": obs["proprio"][None]})[0]
+        obs, *_ = env.step(action)
+        # distance (xyz, metres) to the nearest demonstration's state at the same step
+        gaps.append(min(np.abs(obs["proprio"][:3] - d.proprio[t + 1][:3]).max() for d in demos))
+    env.close()
+    assert max(gaps) < GRASP_TOLERANCE[0], gaps  # within the 5 mm grasp tolerance of a demonstration
+
+    out = SimRunner("stack_two_layer", workers=0, image_size=64, max_steps=80,
+                    starts=[{"seed": ENV_SEED}]).run(summary["policy_path"])
+    assert out["n_completed"] == 1 and set(out["metrics"]) == {"grasp", "stack"}
+    rollout = out["rollouts"][0]
+    assert rollout["green_start"] == pytest.approx(list(demos[0].attrs["green_start"][:2]))
+    print("overfit rollout from the demonstrations' start:", {k: rollout[k] for k in ("grasp", "stack", "steps")})
