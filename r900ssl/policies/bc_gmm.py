@@ -4,7 +4,7 @@ R900 Sec. IV-B/IV-C: "behavior cloning with Gaussian mixtures ... five kernels, 
 L2 weight decay of 1e-4 and 50,000 iterations", following robomimic's BC-GMM (Mandlekar et al. 2021):
 
 - input: the encoder's feature of the current top frame, concatenated with the normalised 5-D proprio;
-  with ``feature_norm`` (default) frozen features are first standardised per dimension with statistics
+  with ``feature_norm`` (off by default, as robomimic) frozen features are first standardised per dimension with statistics
   fitted on the training set (a fixed affine map, like the affine-free BatchNorm of MAE's linear probe:
   differences between frames in a random or pre-trained feature space are often tiny next to its offsets);
 - an MLP (ReLU) to ``num_modes`` mixture logits, means and raw scales over the normalised 5-D action;
