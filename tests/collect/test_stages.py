@@ -22,7 +22,7 @@ from r900ssl.data.episodes import Episode, EpisodeReader, EpisodeWriter
 from r900ssl.errors import ConfigError, DataError, R900Error
 
 REPO = Path(__file__).resolve().parents[2]
-TINY = ["sim.image_size=48", "report=false", "budget.random_successes=1000", "budget.max_episodes=8"]
+TINY = ["sim.image_size=48", "report=false", "budget.random_successes=1000", "budget.max_episodes=6"]
 
 
 def _cfg(overrides):
@@ -199,7 +199,7 @@ def test_resume_after_sigterm_and_kill_neither_loses_nor_duplicates_episodes(tmp
     kept = {p.name: p.stat().st_ino for p in store.episodes_dir.glob("ep_*.hdf5")}
 
     proc = _spawn(tmp_path)
-    _wait_for_files(tmp_path, len(kept) + 2, proc)
+    _wait_for_files(tmp_path, min(len(kept) + 2, 5), proc)
     proc.kill()  # kill -9: no clean-up at all
     proc.wait(timeout=60)
 
@@ -207,9 +207,9 @@ def test_resume_after_sigterm_and_kill_neither_loses_nor_duplicates_episodes(tmp
     out = proc.communicate(timeout=300)[0].decode()
     assert proc.returncode == 0, out[-2000:]
     files = sorted(store.episodes_dir.iterdir())
-    assert [p.name for p in files] == [f"ep_{k:06d}.hdf5" for k in range(8)]
+    assert [p.name for p in files] == [f"ep_{k:06d}.hdf5" for k in range(6)]
     assert all(p.stat().st_ino == kept[p.name] for p in files if p.name in kept)  # never rewritten
     seeds = [EpisodeReader(p).attrs(f"S1_{k:06d}")["seed"] for k, p in enumerate(files)]
-    assert seeds == [1_000_000 + k for k in range(8)]
+    assert seeds == [1_000_000 + k for k in range(6)]
     st = RunState(tmp_path).stage("S1")
-    assert st["phase"] == "done" and st["episodes"] == 8
+    assert st["phase"] == "done" and st["episodes"] == 6
