@@ -83,7 +83,7 @@ def _rate_limit(last: np.ndarray, target: np.ndarray, xy: float, z: float, yaw: 
 class PolicyGrasper:
     """Subtask i by a policy inside :class:`RandomStackActor`: runs the policy until it has closed the
     gripper and lifted (``lift_z``) for ``hold_steps`` steps or ``max_steps`` are used; the grasp
-    counts as held when the fingers stopped on something (opening above ``empty_opening``)."""
+    counts as held when the fingers stopped on something cube-wide."""
 
     def __init__(
         self,
@@ -92,26 +92,31 @@ class PolicyGrasper:
         max_steps: int = 60,
         hold_steps: int = 2,
         lift_z: float = spec.GRASP_Z + 0.01,
-        empty_opening: float = 0.05,
     ):
         self.policy_actor, self.owner = policy_actor, owner
         self.max_steps, self.hold_steps = int(max_steps), int(hold_steps)
-        self.lift_z, self.empty_opening = float(lift_z), float(empty_opening)
+        self.lift_z = float(lift_z)
         self.env = self._cmd = self.speeds = None  # set by RandomStackActor before _pick
 
     def _pick(self, cube: str, neighbour: str | None) -> Iterator[np.ndarray]:
-        held_for = 0
+        held_for, closed_low = 0, False
         for _ in range(self.max_steps):
             obs = self.owner.last_obs
             a = self.policy_actor.act(obs)
             self._cmd = a.astype(float)
             yield a
-            prop = np.asarray(self.owner.last_obs["proprio"])
-            closed_and_lifted = a[4] < 0.5 and prop[2] >= self.lift_z
-            held_for = held_for + 1 if closed_and_lifted else 0
+            z = float(np.asarray(self.owner.last_obs["proprio"])[2])
+            closing = a[4] < 0.5
+            closed_low = closed_low or (closing and z < self.lift_z)  # closed down at the cube ...
+            held_for = held_for + 1 if (closed_low and closing and z >= self.lift_z) else 0  # ... then lifted
             if held_for >= self.hold_steps:
                 break
-        return bool(np.asarray(self.owner.last_obs["proprio"])[4] > self.empty_opening)
+        # Held when the fingers stopped on something cube-wide (the detectors' finger-gap test); the
+        # random drop-off only follows a grasp, as in the paper's S4.
+        from r900ssl.sim.detect import HOLD_MARGIN
+
+        gap = float(np.asarray(self.owner.last_obs["proprio"])[4]) * self.owner.env.cell.gripper_max_gap
+        return bool(self._cmd[4] < 0.5 and abs(gap - spec.CUBE_SIZE) <= HOLD_MARGIN)
 
 
 def build_actor(

@@ -196,7 +196,8 @@ def resolve_parts(run_dir: Path, owner: str, parts: list[dict], positions: str =
         if need is not None and len(pool) < int(need):
             raise R900Error(
                 f"stage {owner} needs {need} successful episodes of {label}; found {len(pool)} "
-                f"(collect more: +stage={str(label).lower()} stage.target_successes={need})"
+                f"(collect more: re-run +stage={str(label).lower()} with a higher target, e.g. "
+                f"budget.random_successes={need})"
             )
         take = len(pool) if part.get("take") is None else int(part["take"])
         method = part.get("select", "first")

@@ -125,7 +125,10 @@ def test_composition_follows_eq1_and_the_part_order(tmp_path):
     assert [c["k"] for c in chosen[3:]] == [pool[i] for i in expect]
     even = resolve_parts(tmp_path, "S3", [parts[0], {"from": "S1", "take": 4, "select": "even"}])
     assert [c["k"] for c in even[3:]] == [pool[i] for i in balance.select_even(s1[pool], s2[:3], 4)]
-    with pytest.raises(R900Error, match="stage S3 needs 20 successful episodes of S1; found 8"):
+    with pytest.raises(
+        R900Error,
+        match="stage S3 needs 20 successful episodes of S1; found 8 .collect more: re-run \\+stage=s1",
+    ):
         resolve_parts(tmp_path, "S3", [{"from": "S1", "require": 20}])
     with pytest.raises(R900Error, match="needs the composed dataset of stage S2; run \\+stage=s2 first"):
         resolve_parts(tmp_path, "S3", [{"dataset": "S2"}])
