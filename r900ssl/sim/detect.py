@@ -35,8 +35,11 @@ COLOURS = ("red", "green")
 CHROMA_THRESHOLD = {"bottom": 40, "top": 45}
 MIN_BLOB_FRACTION = 0.15  # a blob smaller than this share of a full cube face is noise or a sliver
 HOLD_MARGIN = 0.003  # m: a finger gap within cube size +- this means a cube is between the fingers
+TOP_CENTROID_DROP = 0.0045  # m: a cube's top-camera blob (top + front face) centres this far below its top
+# face (measured on resting cubes: mean error -2.9 mm in y when mapped to the top face, 0.1 mm with this)
 TOP_VISIBLE_MIN = 0.8  # share of a cube's top view that must show before the top camera's position counts
-STACKED_HIDDEN = 0.6  # green counts as on top of red when less than this share of its face shows below
+STACKED_HIDDEN = 0.8  # green may be on red when less than this share of its face shows below (a cube on
+# the plate shows >= 0.95 of a face, perspective adds its sides; green on red within tolerance <= 0.67)
 
 
 @dataclass(frozen=True)
@@ -290,7 +293,7 @@ class SuccessDetector:
         # The held cube's centre sits at about the fingertip height, so its bottom face is half a cube lower.
         xy = self.tracker.bottom_xy_at(view.bottom, float(p[2]) - spec.CUBE_SIZE / 2)
         dx, dy = np.abs(xy - p[:2])
-        return dx <= spec.GRASP_TOLERANCE[0] and dy <= spec.GRASP_TOLERANCE[1]
+        return bool(dx <= spec.GRASP_TOLERANCE[0] and dy <= spec.GRASP_TOLERANCE[1])
 
     def _released(self, st: TrackState) -> bool:
         gap = float(st.proprio[4]) * self.max_gap
@@ -307,7 +310,7 @@ class SuccessDetector:
         if red is None or not self._released(st):
             return False
         dx, dy = np.abs(red - np.asarray(spec.CENTRE))
-        return dx <= spec.PLACE_TOLERANCE[0] and dy <= spec.PLACE_TOLERANCE[1]
+        return bool(dx <= spec.PLACE_TOLERANCE[0] and dy <= spec.PLACE_TOLERANCE[1])
 
     def _stacked_now(self, st: TrackState) -> bool:
         red = self._red_on_plate(st)
@@ -323,20 +326,18 @@ class SuccessDetector:
             return bool(np.linalg.norm(green.plate_xy - red) < spec.CUBE_SIZE)
         if green.top is None or green.top.fraction < TOP_VISIBLE_MIN:
             return False  # the gripper hides green from the top camera: decide once it has moved away
-        # Green's top face sits one cube above red's top: z = 2 * CUBE_SIZE.
-        xy = self.tracker.top_xy_at(green.top, 2 * spec.CUBE_SIZE)
+        # Green's top face sits one cube above red's top (z = 2 * CUBE_SIZE); the oblique view's blob
+        # also covers the front face, so its centroid lies TOP_CENTROID_DROP lower.
+        xy = self.tracker.top_xy_at(green.top, 2 * spec.CUBE_SIZE - TOP_CENTROID_DROP)
         dx, dy = np.abs(xy - red)
-        return (
-            dx <= spec.STACK_TOLERANCE[0] + TOP_BIAS_MARGIN
-            and dy <= spec.STACK_TOLERANCE[1] + TOP_BIAS_MARGIN
-        )
+        return bool(dx <= spec.STACK_TOLERANCE[0] and dy <= spec.STACK_TOLERANCE[1])
 
     def frame_decisions(self, st: TrackState) -> dict[str, bool]:
         """This frame's own (unlatched) decisions, for services that keep their own history."""
         return {
-            "grasped": self._grasped_now(st),
-            "placed": self._placed_now(st),
-            "stacked": self._stacked_now(st),
+            "grasped": bool(self._grasped_now(st)),
+            "placed": bool(self._placed_now(st)),
+            "stacked": bool(self._stacked_now(st)),
         }
 
     def update(self, bottom_rgb, top_rgb=None, proprio=None) -> dict[str, bool]:
@@ -388,6 +389,3 @@ class SuccessDetector:
                 None if proprio is None else proprio[i],
             )
         return self.label()
-
-
-TOP_BIAS_MARGIN = 0.0  # m: extra slack on the top-camera stack check (the measured bias is below 1 mm)

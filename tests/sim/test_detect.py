@@ -104,3 +104,31 @@ def test_bottom_camera_alone_labels_an_expert_stack():
     assert label["grasped"] and label["stacked"] and label["success"]
     assert np.abs(label["green_start"][:2] - info["green_start"][:2]).max() < 0.002
     assert label["green_start"][2] == spec.CUBE_REST_Z
+
+
+@pytest.mark.parametrize(
+    "offset, z, stacked",
+    [
+        (
+            (0.0043, 0.0019),
+            0.015,
+            True,
+        ),  # on red, near the x tolerance (a case that once fooled the bottom check)
+        ((-0.002, 0.006), 0.015, True),
+        ((0.0, 0.0105), 0.005, False),  # on the plate touching red, behind it (top view would say "on red")
+        ((0.0105, 0.0), 0.005, False),  # on the plate touching red, beside it
+        ((0.009, 0.0), 0.015, False),  # posed over red's edge, beyond the 5.8 mm tolerance
+    ],
+)
+def test_stacked_decision_on_posed_scenes(offset, z, stacked):
+    import mujoco
+
+    env = StackTwoLayerEnv(image_size=128)
+    env.reset(seed=11, options={"red_start": (0.02, -0.01), "green_start": (-0.03, 0.03), "red_yaw": 0.0})
+    env._set_free_body("green_cube", np.array([0.02, -0.01]) + offset, 0.0, z)
+    mujoco.mj_forward(env.model, env.data)
+    top, bottom = env.render_camera("top"), env.render_camera("bottom")
+    det = SuccessDetector()
+    decision = det.frame_decisions(det.tracker.update(bottom, top, env.proprio()))
+    assert decision["stacked"] is stacked
+    env.close()
