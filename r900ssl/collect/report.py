@@ -42,6 +42,7 @@ COMPOSED = {
 TABLE_I_KEYS = {"S4": "pi4", "S5": "pi5", "S6_4": "pi6_4"}
 PAPER_HUMAN_HOURS = 3.8  # Tab. I: a proficient human with keyboard control, per 100 demonstrations
 POLICY_COLLECTORS = ("policy", "policy_then_random_drop")
+OFFSET_GAIN = 5.0  # Fig. 5 row 3: arrows from the true start show 5x the pick-up offset
 
 
 def _stages(run_dir: Path) -> list[str]:
@@ -245,9 +246,10 @@ def fig5(run_dir: Path, stage: str, out_png: Path, max_traj: int = 50) -> Path:
         if e.get("grasp_xy") is None:
             continue
         t, p = np.asarray(e["green_start"][:2]), np.asarray(e["grasp_xy"])
-        ax.annotate("", xy=p, xytext=t, arrowprops={"arrowstyle": "->", "lw": 0.8, "color": "tab:red"})
+        tip = t + OFFSET_GAIN * (p - t)  # millimetre offsets are invisible at workspace scale
+        ax.annotate("", xy=tip, xytext=t, arrowprops={"arrowstyle": "->", "lw": 0.8, "color": "tab:red"})
         ax.scatter(*t, s=6, c="k")
-    ax.set_title("pick-up minus true start (successful)")
+    ax.set_title(f"pick-up minus true start (x{OFFSET_GAIN:g}), successful", fontsize=9)
     for ax in axes:
         ax.set_xlim(lim)
         ax.set_ylim(lim)

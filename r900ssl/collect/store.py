@@ -121,6 +121,7 @@ class StageStore:
                     "n": int(attrs.get("num_samples", 0)),
                     "grasped": bool(meta.get("grasped", False)),
                     "truth_success": meta.get("truth", {}).get("success"),
+                    "grasp_xy": meta.get("grasp_xy"),
                     "seed": int(attrs["seed"]),
                 }
             )
