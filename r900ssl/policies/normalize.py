@@ -102,7 +102,8 @@ class Normalizer(nn.Module):
 
     @property
     def is_fitted(self) -> bool:
-        return all(bool(f.fitted) for f in self.fields.values())
+        """Whether the required fields (action, proprio) carry fitted statistics (optional ones may not)."""
+        return all(bool(self.fields[f].fitted) for f in self.FIELDS if f in self.fields)
 
     def add_field(self, field: str, dim: int, mode: str = "gaussian") -> None:
         """Register another field (unfitted: identity until fitted statistics are loaded)."""
