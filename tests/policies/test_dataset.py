@@ -127,3 +127,16 @@ def test_attached_features_replace_frames():
     item = ds[0]
     assert "top_rgb" not in item["obs"] and item["obs"]["feature"].shape == (2, 3)
     assert ds.feature_dim == 3
+
+
+def test_feature_normalizer_standardises_and_floors_near_constant_dimensions():
+    ds = DemoDataset([_episode("a", 50)])
+    g = torch.Generator().manual_seed(0)
+    feats = torch.randn(50, 3, generator=g)
+    feats[:, 2] = 5.0 + 1e-5 * torch.randn(50, generator=g)  # nearly constant: must not be blown up
+    ds.attach_features([feats])
+    norm = ds.get_normalizer()["feature"]
+    y = norm.normalize(feats)
+    assert torch.allclose(y[:, :2].mean(0), torch.zeros(2), atol=1e-5)
+    assert torch.allclose(y[:, :2].std(0, unbiased=False), torch.ones(2), atol=1e-4)
+    assert y[:, 2].abs().max() < 1e-3  # scale limited by a tenth of the median std
