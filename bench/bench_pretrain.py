@@ -307,7 +307,8 @@ def toolkit_rate(
     first = next(m for m in marks if m[2] == warmup)
     last = marks[-1]
     n = _batch_images(data) * steps
-    return n / (last[0] - first[0]), n / max(last[1] - first[1], 1e-9), objective
+    # the trainer's own data-wait fraction of the last log window (time blocked in next(data) / step time)
+    return n / (last[0] - first[0]), n / max(last[1] - first[1], 1e-9), trainer.last_metrics.get("data_wait")
 
 
 def _batch_images(data):
@@ -356,6 +357,7 @@ def forward_flops(backbone: nn.Module, size: int, device) -> float:
     from torch.utils.flop_counter import FlopCounterMode
 
     x = torch.zeros(1, 3, size, size, device=device)
+    backbone.eval()  # BatchNorm needs eval mode for a batch of one
     with torch.no_grad(), FlopCounterMode(display=False) as counter:
         backbone(x)
     return float(counter.get_total_flops())
@@ -388,7 +390,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--objectives", nargs="+", default=["moco_v3", "dino", "mae"])
     ap.add_argument("--batch-size", type=int, default=16)
-    ap.add_argument("--steps", type=int, default=6, help="timed steps per round")
+    ap.add_argument("--steps", type=int, default=4, help="timed steps per round")
     ap.add_argument("--warmup", type=int, default=2, help="untimed steps before each timing")
     ap.add_argument("--rounds", type=int, default=3, help="alternating reference/toolkit rounds (median)")
     ap.add_argument("--image-size", type=int, default=None, help="default: the encoder's")
@@ -518,7 +520,7 @@ def main(argv=None) -> int:
                 drop_last=True,
                 pin_memory=device.type == "cuda",
             )
-            shard_wall, _, _ = toolkit_rate(
+            shard_wall, _, wait = toolkit_rate(
                 objective,
                 args.encoder,
                 enc_kwargs,
@@ -531,7 +533,6 @@ def main(argv=None) -> int:
                 args.compile,
                 batch_transform=augment,
             )
-            wait = max(0.0, 1.0 - shard_wall / aug_wall) if aug_wall > 0 else float("nan")
         mfu = "n/a"
         if peak:
             mfu = f"{f_global * multiplier(objective, views_cfg, f_global, f_local) * tk_wall / peak:.1%}"
@@ -543,7 +544,7 @@ def main(argv=None) -> int:
     tmp.cleanup()
     print(
         "# images/s (wall). ratio = toolkit / reference; ratio(cpu) from process CPU time."
-        " data_wait ~ 1 - shards/augment (time the loader costs the step)."
+        " data_wait: the trainer's fraction of step time spent waiting for the shard loader."
     )
     return 0
 
