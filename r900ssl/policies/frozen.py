@@ -71,6 +71,8 @@ class PolicyEncoder(nn.Module):
         self.frozen = bool(spec["freeze"])
         if self.frozen:
             freeze_module(self.encoder)
+            if hasattr(self.encoder, "freeze"):  # r900ssl Encoder: its own train() then stays in eval too
+                self.encoder.freeze()
         self.spec = {**spec, "kwargs": dict(getattr(self.encoder, "build_kwargs", spec["kwargs"]))}
 
     @property
