@@ -243,6 +243,14 @@ def _sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, old)
 
 
+@contextmanager
+def _interrupt_as_keyboard():
+    try:
+        yield
+    except _Interrupted as err:
+        raise KeyboardInterrupt(str(err)) from None
+
+
 def best_policy_stage(run_dir: Path, candidates: list[str], state: RunState) -> str:
     """The finished stage among ``candidates`` whose policy collected with the highest success rate."""
     rates = {}
@@ -283,7 +291,7 @@ class StageRunner:
         phase = st.get("phase") or ("train" if self.spec.trains else "collect")
         if phase == "done" and not self._collection_complete():
             phase = "collect"  # the target was raised since: collect more, then compose again
-        with _sigterm_as_interrupt():
+        with _sigterm_as_interrupt(), _interrupt_as_keyboard():
             if phase == "train":
                 self._train()
                 phase = "collect"
