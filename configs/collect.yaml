@@ -59,7 +59,7 @@ policy:  # the data-collection policy pi_i (BC-GMM, paper Sec. V-A)
   kwargs:  # constructor arguments of the head
     encoder: {name: resnet_tiny, checkpoint: null, freeze: false, kwargs: {}}  # trained end to end: Paradigm I has no pre-trained encoder
     num_modes: 5  # GMM kernels (paper: 5)
-    hidden_dims: [256, 256]  # MLP widths of the GMM head
+    hidden_dims: [1024, 1024]  # MLP widths of the GMM head (robomimic BC-GMM)
   trainer:  # r900ssl.engine.TrainerConfig keys
     max_steps: 50000  # iterations (paper: 50,000)
     batch_size: 64  # samples per step
