@@ -32,8 +32,15 @@ def _demo_set(n_episodes: int, n_steps: int, feature_dim: int, seed: int = 0):
     from r900ssl.policies.dataset import DemoDataset, DemoEpisode
 
     rng = np.random.default_rng(seed)
-    eps = [DemoEpisode(path="mem", name=f"e{i}", proprio=rng.random((n_steps, 5), dtype=np.float32),
-                       actions=rng.random((n_steps, 5), dtype=np.float32)) for i in range(n_episodes)]
+    eps = [
+        DemoEpisode(
+            path="mem",
+            name=f"e{i}",
+            proprio=rng.random((n_steps, 5), dtype=np.float32),
+            actions=rng.random((n_steps, 5), dtype=np.float32),
+        )
+        for i in range(n_episodes)
+    ]
     ds = DemoDataset(eps)
     ds.attach_features([torch.randn(n_steps, feature_dim) for _ in range(n_episodes)])
     return ds
@@ -47,9 +54,19 @@ def bc_iterations_per_s(encoder: str, hidden: list[int], batch: int, steps: int,
     policy = build_policy("bc_gmm", encoder={"name": encoder}, hidden_dims=hidden)
     ds = _demo_set(200, 50, policy.feature_dim)
     policy.set_normalizer(ds.get_normalizer())
-    cfg = TrainerConfig(max_steps=steps, batch_size=batch, optimizer="adam", lr=1e-4, weight_decay=1e-4,
-                        schedule="constant", ckpt_every=10**9, log_every=max(1, steps // 2), progress=False,
-                        device=device, resume=False)
+    cfg = TrainerConfig(
+        max_steps=steps,
+        batch_size=batch,
+        optimizer="adam",
+        lr=1e-4,
+        weight_decay=1e-4,
+        schedule="constant",
+        ckpt_every=10**9,
+        log_every=max(1, steps // 2),
+        progress=False,
+        device=device,
+        resume=False,
+    )
     with tempfile.TemporaryDirectory() as tmp:
         warm = TrainerConfig(**{**cfg.to_dict(), "max_steps": 10, "betas": tuple(cfg.betas)})
         Trainer(policy, warm, Path(tmp) / "warm", RandomBatches(ds, batch)).fit()
@@ -65,9 +82,13 @@ def caching_frames_per_s(encoder: str, frames: int, size: int) -> float:
 
     enc = PolicyEncoder({"name": encoder})
     rng = np.random.default_rng(0)
-    ep = DemoEpisode(path="mem", name="e", proprio=np.zeros((frames, 5), np.float32),
-                     actions=np.zeros((frames, 5), np.float32),
-                     frames=rng.integers(0, 255, (frames, size, size, 3), dtype=np.uint8))
+    ep = DemoEpisode(
+        path="mem",
+        name="e",
+        proprio=np.zeros((frames, 5), np.float32),
+        actions=np.zeros((frames, 5), np.float32),
+        frames=rng.integers(0, 255, (frames, size, size, 3), dtype=np.uint8),
+    )
     ds = DemoDataset([ep])
     t0 = time.perf_counter()
     compute_features(enc, ds)
@@ -78,7 +99,9 @@ def rollouts_per_minute(n: int, workers: int) -> tuple[float, float]:
     """(episodes/min, mean steps/episode) of full stack_two_layer rollouts with a BC-GMM tiny policy."""
     from r900ssl.eval.runner import SimRunner
 
-    policy = build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, hidden_dims=[256, 256], eval_sampling="mode")
+    policy = build_policy(
+        "bc_gmm", encoder={"name": "resnet_tiny"}, hidden_dims=[256, 256], eval_sampling="mode"
+    )
     runner = SimRunner("stack_two_layer", n_rollouts=n, seed=0, workers=workers, image_size=64)
     t0 = time.perf_counter()
     out = runner.run(policy)
@@ -97,19 +120,39 @@ def main() -> None:
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
     where = f"{args.device}, {torch.get_num_threads()} thread(s)"
     rows = []
-    for encoder, hidden, batch, label in (("vit_small", [1024, 1024], 100, "bc_gmm, ViT-S 384-d"),
-                                          ("resnet_tiny", [256, 256], 64, "bc_gmm_tiny, 128-d")):
-        rows.append({"benchmark": "BC-GMM training on cached features", "config": f"{label}, batch {batch}",
-                     "value": round(bc_iterations_per_s(encoder, hidden, batch, args.bc_steps, args.device), 1),
-                     "unit": "it/s", "note": where})
-    rows.append({"benchmark": "feature caching (frozen encoder)", "config": "resnet_tiny, 64 px",
-                 "value": round(caching_frames_per_s("resnet_tiny", 512, 64), 1), "unit": "frames/s", "note": where})
+    for encoder, hidden, batch, label in (
+        ("vit_small", [1024, 1024], 100, "bc_gmm, ViT-S 384-d"),
+        ("resnet_tiny", [256, 256], 64, "bc_gmm_tiny, 128-d"),
+    ):
+        rows.append(
+            {
+                "benchmark": "BC-GMM training on cached features",
+                "config": f"{label}, batch {batch}",
+                "value": round(bc_iterations_per_s(encoder, hidden, batch, args.bc_steps, args.device), 1),
+                "unit": "it/s",
+                "note": where,
+            }
+        )
+    rows.append(
+        {
+            "benchmark": "feature caching (frozen encoder)",
+            "config": "resnet_tiny, 64 px",
+            "value": round(caching_frames_per_s("resnet_tiny", 512, 64), 1),
+            "unit": "frames/s",
+            "note": where,
+        }
+    )
     for workers in (0, 2):
         per_min, steps = rollouts_per_minute(args.rollouts, workers)
-        rows.append({"benchmark": "rollouts stack_two_layer (BC-GMM tiny)",
-                     "config": f"{args.rollouts} eps, {'inline' if workers == 0 else f'{workers} workers'}",
-                     "value": round(per_min, 2), "unit": "eps/min",
-                     "note": f"64 px, {steps:.0f} steps/ep, incl. worker start-up"})
+        rows.append(
+            {
+                "benchmark": "rollouts stack_two_layer (BC-GMM tiny)",
+                "config": f"{args.rollouts} eps, {'inline' if workers == 0 else f'{workers} workers'}",
+                "value": round(per_min, 2),
+                "unit": "eps/min",
+                "note": f"64 px, {steps:.0f} steps/ep, incl. worker start-up",
+            }
+        )
     if not args.skip_diffusion:
         try:
             import sys
