@@ -36,6 +36,7 @@ RETREAT_Y = (
     0.068  # m: where the hand goes after the task: above the back wall, behind the cubes for the top camera
 )
 RETREAT_Z = 0.045  # m: above the walls
+FINAL_WAIT = 4  # control steps at rest at the end, so the camera detector sees the settled scene
 HOLD_GAP = 0.018  # m: the expert opens to cube + 8 mm, like a person who opens only as far as needed
 
 
@@ -238,7 +239,7 @@ class ScriptedExpert(_WaypointActor):
     def _retreat(self) -> Iterator[np.ndarray]:
         """Move the hand back towards the front, out of the cameras' view of the stack, and rest."""
         yield from self._move(x=self._cmd[0] * 0.5, y=RETREAT_Y + self._jitter(0.002), z=RETREAT_Z)
-        yield from self._wait(2)
+        yield from self._wait(FINAL_WAIT)
 
 
 class RandomGraspActor(_WaypointActor):
@@ -357,7 +358,7 @@ class RandomStackActor(_WaypointActor):
         yield from self._wait(2)
         yield from self._move(z=spec.TRAVEL_Z)
         yield from self._move(y=RETREAT_Y, z=RETREAT_Z)  # the pipeline judges once the hand is out of view
-        yield from self._wait(2)
+        yield from self._wait(FINAL_WAIT)
 
 
 class RandomPusher(_WaypointActor):

@@ -35,6 +35,8 @@ COLOURS = ("red", "green")
 CHROMA_THRESHOLD = {"bottom": 40, "top": 45}
 MIN_BLOB_FRACTION = 0.15  # a blob smaller than this share of a full cube face is noise or a sliver
 HOLD_MARGIN = 0.003  # m: a finger gap within cube size +- this means a cube is between the fingers
+SETTLED_FRAMES = 4  # placed/stacked must show this many frames in a row: a cube that lands tilted on red
+# and slides off looks stacked to the cameras for 2-3 frames (the simulator rejects it by its tilt)
 TOP_CENTROID_DROP = 0.0045  # m: a cube's top-camera blob (top + front face) centres this far below its top
 # face (measured on resting cubes: mean error -2.9 mm in y when mapped to the top face, 0.1 mm with this)
 TOP_VISIBLE_MIN = 0.8  # share of a cube's top view that must show before the top camera's position counts
@@ -236,12 +238,13 @@ class CubeTracker:
 
 @dataclass
 class _Latch:
+    need: int = spec.SETTLE_STEPS
     streak: int = 0
     on: bool = False
 
     def update(self, now: bool) -> bool:
         self.streak = self.streak + 1 if now else 0
-        self.on = self.on or self.streak >= spec.SETTLE_STEPS
+        self.on = self.on or self.streak >= self.need
         return self.on
 
 
@@ -276,7 +279,11 @@ class SuccessDetector:
 
     def reset(self) -> None:
         self.tracker.reset()
-        self._latches = {k: _Latch() for k in ("grasped", "placed", "stacked")}
+        self._latches = {
+            "grasped": _Latch(),
+            "placed": _Latch(need=SETTLED_FRAMES),
+            "stacked": _Latch(need=SETTLED_FRAMES),
+        }
         self._starts: dict[str, np.ndarray | None] = {"red": None, "green": None}
         self._last_plate = {"red": None, "green": None}
         self.history = []
