@@ -215,3 +215,8 @@ def test_batch_transform_generators_are_part_of_the_run_state(tmp_path):
     fit(tmp_path / "run", 4)
     fit(tmp_path / "run", 8)
     assert _losses(tmp_path / "run") == _losses(tmp_path / "ref")
+
+
+def test_bf16_autocast_runs_on_cpu(tmp_path):
+    _, result = _fit(tmp_path, max_steps=3, precision="bf16")
+    assert result["step"] == 3 and result["loss"] == result["loss"]  # finite, not NaN

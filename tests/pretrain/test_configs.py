@@ -97,3 +97,17 @@ def test_unknown_trainer_option_and_missing_frames_are_one_line_errors(compose_p
                 "+experiment=moco_r18", "trainer=cpu_smoke", "frames.synthetic=false", f"run_dir={tmp_path}"
             )
         )
+
+
+def test_slurm_launcher_config_composes(tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from r900ssl.cli import CONFIG_DIR
+
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+        cfg = compose("pretrain", overrides=["+experiment=moco_vits", "hydra/launcher=slurm", f"run_dir={tmp_path}"],
+                      return_hydra_config=True)  # fmt: skip
+    launcher = cfg.hydra.launcher
+    assert launcher._target_.endswith("SlurmLauncher")
+    assert launcher.gpus_per_node == 8 and launcher.tasks_per_node == 8  # one DDP process per GPU
+    assert launcher.additional_parameters.requeue is True and launcher.max_num_timeout > 0
