@@ -2,10 +2,10 @@
 # PE on held-out demonstrations and success rates over seeded rollouts (R900 Sec. IV-C; docs/policies.md).
 defaults:
   - _self_
+  - task: stack_two_layer  # configs/task/<name>.yaml: stack_two_layer (grasp, stack) | stack_extended (S_grasping, S_one, S_two)
   - override hydra/job_logging: stdout  # log to the console; results go to run_dir
 
 policy_checkpoint: ???  # a policy.pt written by python -m r900ssl.train_policy
-task: stack_two_layer  # stack_two_layer (grasp, stack) | stack_extended (S_grasping, S_one, S_two)
 n_rollouts: 20  # rollouts from varied starts (R900: 20 per policy)
 workers: 2  # rollout worker processes; 0 = in this process
 seed: 0  # draws the rollout seeds, hence the cube start positions (same seed = same starts)

@@ -52,9 +52,10 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
     policy = load_policy(cfg.policy_checkpoint)
     meta = getattr(policy, "checkpoint_meta", {}) or {}
-    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(cfg.policy_checkpoint).parent / f"eval_{cfg.task}_seed{cfg.seed}"
+    task = cfg.task.name
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
     results: dict[str, Any] = {"policy": str(cfg.policy_checkpoint), "policy_name": policy.name,
-                               "encoder": policy.config.get("encoder"), "task": cfg.task}
+                               "encoder": policy.config.get("encoder"), "task": task}
     if cfg.pe.enabled:
         ds = held_out_episodes(policy, cfg)
         if ds is None:
@@ -66,10 +67,11 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     if cfg.rollouts:
         image_size = cfg.image_size or meta.get("data_image_size") or 128
         runner = SimRunner(
-            task=cfg.task, n_rollouts=int(cfg.n_rollouts), seed=int(cfg.seed), workers=int(cfg.workers),
+            task=task, n_rollouts=int(cfg.n_rollouts), seed=int(cfg.seed), workers=int(cfg.workers),
             image_size=int(image_size), max_steps=cfg.max_steps,
             video_dir=run_dir / "videos" if cfg.video.save else None, n_videos=int(cfg.video.n),
             env_factory=cfg.env_factory, work_dir=run_dir, start_method=cfg.start_method,
+            env_options={k: v for k, v in cfg.task.items() if k != "name"},
         )
         results["success"] = runner.run(policy)
         for name, rate in results["success"]["metrics"].items():

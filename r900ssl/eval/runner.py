@@ -100,6 +100,7 @@ class SimRunner:
         env_factory: ``"module:function"`` building ``env = f(task, image_size=, cameras=, max_steps=)``.
         starts: explicit start list (``[{"seed": s, "green_start"?: .., "red_start"?: ..}]``), replacing the
             seeded draw; e.g. a demonstration's ``seed`` attribute reproduces its start exactly.
+        env_options: further keyword arguments of the env factory (e.g. a task config's ``gripper_max_gap``).
         start_method: multiprocessing start method; ``forkserver`` (default) imports torch once in a
             clean server process and forks workers from it, ``spawn`` starts each from scratch.
     """
@@ -119,6 +120,7 @@ class SimRunner:
         work_dir: str | os.PathLike | None = None,
         start_method: str = "forkserver",
         starts: list[dict] | None = None,
+        env_options: dict[str, Any] | None = None,
     ):
         self.metrics = task_metrics(task)
         if start_method not in mp.get_all_start_methods():
@@ -132,7 +134,8 @@ class SimRunner:
         self.starts = [dict(s) for s in starts] if starts else rollout_starts(n_rollouts, seed, positions)
         self.seed = int(seed)
         self.workers = min(int(workers), len(self.starts))
-        self.env_kwargs = {"image_size": int(image_size), "cameras": ("top",), "max_steps": max_steps}
+        self.env_kwargs = {**dict(env_options or {}), "image_size": int(image_size), "cameras": ("top",),
+                           "max_steps": max_steps}
         self.video_dir = Path(video_dir) if video_dir else None
         self.n_videos = int(n_videos) if self.video_dir else 0
         self.env_factory = env_factory

@@ -40,5 +40,5 @@ class FakeEnv:
         pass
 
 
-def make_env(task, image_size=16, cameras=("top",), max_steps=None):
+def make_env(task, image_size=16, cameras=("top",), max_steps=None, **task_options):
     return FakeEnv(image_size=image_size, max_steps=max_steps or 3)
