@@ -65,3 +65,17 @@ def test_crashing_worker_is_reported_with_its_seed_and_the_rest_completes(fake_e
 def test_unknown_task_is_one_line():
     with pytest.raises(ConfigError, match="unknown task 'stack' for success evaluation; choices: stack_two_layer, stack_extended"):
         SimRunner("stack")
+
+
+def test_videos_are_readable_mp4s(fake_env_path, policy, tmp_path):
+    import cv2
+
+    out = SimRunner("stack_two_layer", n_rollouts=2, seed=0, workers=0, image_size=16, env_factory=FAKE,
+                    video_dir=tmp_path / "videos", n_videos=1).run(policy)
+    assert "video" in out["rollouts"][0] and "video" not in out["rollouts"][1]
+    cap = cv2.VideoCapture(out["rollouts"][0]["video"])
+    frames = 0
+    while cap.read()[0]:
+        frames += 1
+    cap.release()
+    assert frames == out["rollouts"][0]["steps"] + 1  # the first observation and one frame per step
