@@ -3,8 +3,8 @@
 # Recipe: DINO README ResNet-50 run: SGD, wd 1e-4 constant, global crops (0.14, 1), local crops (0.05, 0.14); main_dino.py defaults otherwise (100 epochs, batch 1024, clip 3.0);
 # learning rate 1e-5 as R900 (its only change to the original recipes).
 defaults:
-  - override /encoder: resnet18
-  - override /objective: dino
+  - override /encoder: resnet18  # configs/encoder/resnet18.yaml
+  - override /objective: dino  # configs/objective/dino.yaml
 
 name: dino_r18  # run name (run_dir, wandb)
 objective:
@@ -31,4 +31,4 @@ recipe:
   min_lr: 1.0e-6  # end of the cosine
   grad_clip: 3.0  # max gradient norm (null = none)
 smoke_overrides:  # applied with trainer=cpu_smoke: local crops that fit the 64-px smoke frames
-  views: {n_local: 2, local_size: 32}
+  views: {n_local: 2, local_size: 32}  # 2 local crops of 32 px (64-px global crops)

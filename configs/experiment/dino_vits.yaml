@@ -3,8 +3,8 @@
 # Recipe: DINO main_dino.py ViT defaults: 100 epochs, batch 1024, AdamW, wd 0.04 -> 0.4 (cosine), 10 warm-up epochs, clip 3.0, drop-path 0.1, 2 x 224 + 8 x 96 crops;
 # learning rate 1e-5 as R900 (its only change to the original recipes).
 defaults:
-  - override /encoder: vit_small
-  - override /objective: dino
+  - override /encoder: vit_small  # configs/encoder/vit_small.yaml
+  - override /objective: dino  # configs/objective/dino.yaml
 
 name: dino_vits  # run name (run_dir, wandb)
 encoder:
@@ -34,4 +34,4 @@ recipe:
   min_lr: 1.0e-6  # end of the cosine
   grad_clip: 3.0  # max gradient norm (null = none)
 smoke_overrides:  # applied with trainer=cpu_smoke: local crops that fit the 64-px smoke frames
-  views: {n_local: 2, local_size: 32}
+  views: {n_local: 2, local_size: 32}  # 2 local crops of 32 px (64-px global crops)

@@ -5,8 +5,8 @@
 # NOTE: MAE is defined for ViTs only (masked patch tokens); R900 ran MAE on ViT-S. This cell completes the
 # 4 x 3 grid and stops at once with "objective 'mae' needs a ViT encoder" (tested).
 defaults:
-  - override /encoder: resnet50
-  - override /objective: mae
+  - override /encoder: resnet50  # configs/encoder/resnet50.yaml
+  - override /objective: mae  # configs/objective/mae.yaml
 
 name: mae_r50  # run name (run_dir, wandb)
 frames:

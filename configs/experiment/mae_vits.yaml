@@ -3,8 +3,8 @@
 # Recipe: MAE main_pretrain.py / PRETRAIN.md: 800 epochs, batch 4096, AdamW betas (0.9, 0.95), wd 0.05, 40 warm-up epochs, mask 0.75, normalised-pixel loss;
 # learning rate 1e-5 as R900 (its only change to the original recipes).
 defaults:
-  - override /encoder: vit_small
-  - override /objective: mae
+  - override /encoder: vit_small  # configs/encoder/vit_small.yaml
+  - override /objective: mae  # configs/objective/mae.yaml
 
 name: mae_vits  # run name (run_dir, wandb)
 encoder:

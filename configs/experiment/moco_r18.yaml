@@ -3,8 +3,8 @@
 # Recipe: MoCo v3 main_moco.py ResNet defaults: 100 epochs, batch 4096, LARS, wd 1e-6, 10 warm-up epochs, momentum 0.99 (cosine), tau 1.0;
 # learning rate 1e-5 as R900 (its only change to the original recipes).
 defaults:
-  - override /encoder: resnet18
-  - override /objective: moco_v3
+  - override /encoder: resnet18  # configs/encoder/resnet18.yaml
+  - override /objective: moco_v3  # configs/objective/moco_v3.yaml
 
 name: moco_r18  # run name (run_dir, wandb)
 frames:

@@ -3,8 +3,8 @@
 # Recipe: MoCo v3 CONFIG.md ViT recipe: 300 epochs, batch 4096, AdamW, wd 0.1, 40 warm-up epochs, momentum 0.99 (cosine), tau 0.2;
 # learning rate 1e-5 as R900 (its only change to the original recipes).
 defaults:
-  - override /encoder: vit_base
-  - override /objective: moco_v3
+  - override /encoder: vit_base  # configs/encoder/vit_base.yaml
+  - override /objective: moco_v3  # configs/objective/moco_v3.yaml
 
 name: moco_vitb  # run name (run_dir, wandb)
 frames:
