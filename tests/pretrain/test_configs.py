@@ -111,3 +111,14 @@ def test_slurm_launcher_config_composes(tmp_path):
     assert launcher._target_.endswith("SlurmLauncher")
     assert launcher.gpus_per_node == 8 and launcher.tasks_per_node == 8  # one DDP process per GPU
     assert launcher.additional_parameters.requeue is True and launcher.max_num_timeout > 0
+
+
+def test_command_line_values_win_over_the_smoke_swap(compose_pretrain, tmp_path):
+    overrides = ["+experiment=dino_vits", "trainer=cpu_smoke", "objective.out_dim=128", "encoder.image_size=32",
+                 "views.local_size=16", f"run_dir={tmp_path}"]  # fmt: skip
+    cfg = effective_config(compose_pretrain(*overrides), overrides)
+    assert cfg.encoder.name == "vit_tiny" and cfg.encoder.image_size == 32
+    assert (
+        cfg.objective.out_dim == 128 and cfg.objective.hidden_dim == 64
+    )  # the rest of dino_smoke.yaml stays
+    assert cfg.views.local_size == 16 and cfg.views.n_local == 2
