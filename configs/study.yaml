@@ -59,7 +59,8 @@ saliency:
 
 collect:  # Paradigm I random-action bootstrapping (Tab. I, II, VI); optional
   enabled: false  # run python -m r900ssl.collect as a step
-  overrides: []  # Hydra overrides for r900ssl.collect
+  overrides: []  # Hydra overrides for every r900ssl.collect invocation (configs/collect.yaml)
+  stages: []  # invocations in order, each {stage: s1, overrides: [...]}; empty = the collector's whole sequence
 
 report:
   title: null  # report title; null = "R900 study: <name>"

@@ -31,3 +31,22 @@ eval:
   rollouts: 20  # the paper's number of trials
 saliency:
   frames: 4  # frames in the saliency grid
+collect:  # Paradigm I at test scale (tests/collect/test_bootstrap.py): S1 random grasps, then pi_2 collects
+  enabled: true  # run the collection step (Tab. II rows S1 and S2)
+  overrides:  # the collector's smallest honest setting (docs/collect.md, "Measured")
+    - sim.image_size=48  # px
+    - sim.green_region=[0,0,0.003]  # green starts within 3 mm of the plate centre
+    - sim.red_start=[-0.04,-0.04]  # red fixed
+    - sim.random_sample_half=0.02  # random pick-ups over the central 4 cm x 4 cm
+    - budget.random_successes=12  # S1 stops after 12 successes
+    - budget.take=12  # pi_2 trains on those 12
+    - budget.successes=1000  # S2 stops on its episode cap instead
+    - policy.kwargs.encoder.freeze=true  # frozen random ResNet-tiny, cached features
+    - policy.kwargs.hidden_dims=[128,128]  # small GMM head
+    - policy.trainer.max_steps=3000  # BC iterations
+    - +policy.kwargs.eval_sampling=mode  # deterministic mixture mode
+    - policy.trainer.lr=1e-3  # learning rate
+    - policy.trainer.progress=false  # no bar inside the study's output
+  stages:
+    - {stage: s1, overrides: []}  # S1: random grasps until 12 successes
+    - {stage: s2, overrides: [stage.max_episodes=20]}  # S2: 20 episodes of pi_2

@@ -50,6 +50,8 @@ def run_study(cfg: DictConfig) -> Path | None:
     if graph.done_record("report") is None:
         return None
     report = publish(graph.step_dir("report"), run_dir)
+    for line in graph.done_record("report")["result"].get("headline", []):
+        print(line)
     print(f"report: {report} (and {report.with_suffix('.html')})")
     return report
 

@@ -319,15 +319,18 @@ def saliency(ctx: StepContext, rt) -> dict:
 
 
 def collect(ctx: StepContext, rt) -> dict:
-    """Paradigm I: staged random-action bootstrapping (``python -m r900ssl.collect``), Tab. I / II / VI."""
+    """Paradigm I: staged random-action bootstrapping (``python -m r900ssl.collect``), Tab. I / II / VI.
+
+    ``collect.stages`` lists invocations ``{stage, overrides}`` run in order into the same folder (each
+    resumes what exists); empty, one invocation runs the collector's whole ``sequence``.
+    """
     c = ctx.config
-    rates = [f"cost.{k}={v}" for k, v in c["cost"].items()]
-    _run(
-        ctx,
-        rt,
-        "r900ssl.collect",
-        [f"output={_q(ctx.out)}", f"seed={c['seed']}", *rates, *c["collect"]["overrides"]],
-    )
+    common = [f"output={_q(ctx.out)}", f"seed={c['seed']}", *[f"cost.{k}={v}" for k, v in c["cost"].items()],
+              *c["collect"]["overrides"]]  # fmt: skip
+    runs = c["collect"].get("stages") or [{"stage": None, "overrides": []}]
+    for run in runs:
+        stage = [f"+stage={run['stage']}"] if run.get("stage") else []
+        _run(ctx, rt, "r900ssl.collect", [*common, *stage, *run.get("overrides", [])])
     figures = sorted(str(p.relative_to(ctx.out)) for p in (ctx.out / "report").glob("*.png"))
     return {"collection": "collection.json", "figures": figures}
 
@@ -363,7 +366,7 @@ def report(ctx: StepContext, rt) -> dict:
     """Gather every result and write report.md / report.html with the paper's numbers beside ours."""
     from r900ssl.report.figures import success_map, training_curves
     from r900ssl.report.render import Figure, Report, write_report
-    from r900ssl.report.tables import PolicyResult, study_tables
+    from r900ssl.report.tables import PolicyResult, format_rate, study_tables
 
     c = ctx.config
     prices = c["prices"]
@@ -457,5 +460,10 @@ def report(ctx: StepContext, rt) -> dict:
     summary += [f"Not run: {reason}" for reason in c["not_run"]]
     rep = Report(c["title"], summary, study_tables(results, collection), compute=compute, figures=figures)
     write_report(rep, ctx.out)
-    return {"report_md": "report.md", "report_html": "report.html",
+    headline = []
+    for r in results:
+        rates = ", ".join(f"{k} {format_rate(*v)}" for k, v in r.success.items()) or "no rollouts"
+        pe = "PE not run" if r.pe is None else f"PE {r.pe:.4f}"
+        headline.append(f"{r.name}: {pe}; {rates}")
+    return {"report_md": "report.md", "report_html": "report.html", "headline": headline,
             "tables": {t.number: t.measured_count() for t in rep.tables}}  # fmt: skip
