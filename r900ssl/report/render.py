@@ -57,13 +57,15 @@ def table_markdown(table: Table) -> str:
 def compute_markdown(compute: list[Compute]) -> str:
     if not compute:
         return "No step has run yet.\n"
-    lines = ["| Step | Device-hours | Cost |", "|---|---|---|"]
+    lines = ["| Step | Wall-clock x devices | Cost | CPU time |", "|---|---|---|---|"]
     for c in compute:
         unit = "GPU-h" if c.device_kind == "gpu" else "CPU-core-h"
-        lines.append(f"| {c.step} | {c.hours:.4f} {unit} | {c.text().split(' (')[0]} |")
+        cpu = "" if c.cpu_s is None else f"{c.cpu_s:.0f} s"
+        lines.append(f"| {c.step} | {c.hours:.4f} {unit} | {c.text().split(' (')[0]} | {cpu} |")
     total = sum(c.usd for c in compute)
     hours = sum(c.hours for c in compute)
-    lines.append(f"| **total** | {hours:.4f} device-h | **{usd(total)}** |")
+    cpu_total = sum(c.cpu_s or 0.0 for c in compute)
+    lines.append(f"| **total** | {hours:.4f} device-h | **{usd(total)}** | {cpu_total:.0f} s |")
     return "\n".join(lines) + "\n"
 
 
@@ -80,6 +82,10 @@ def render_markdown(report: Report, figure_links: dict[str, str]) -> str:
     for table in report.tables:
         out.append(table_markdown(table))
     out.append("## Measured compute\n")
+    out.append(
+        "Cost = each step's wall-clock x devices at the study's $/device-hour (as the paper prices A100-hours). "
+        "On a shared machine wall-clock overstates a step's cost; CPU time is what it used.\n"
+    )
     out.append(compute_markdown(report.compute))
     for heading, body in report.sections:
         out.append(f"## {heading}\n\n{body}\n")
@@ -132,11 +138,16 @@ def render_html(report: Report) -> str:
         "</ul><p>Success rates: measured rate, 95 % Wilson interval, (successes/trials). Grey rows: the paper.</p>"
     )
     h.extend(table_html(t) for t in report.tables)
-    h.append("<h2>Measured compute</h2><table><tr><th>Step</th><th>Device-hours</th><th>Cost</th></tr>")
+    h.append(
+        "<h2>Measured compute</h2><table><tr><th>Step</th><th>Wall-clock x devices</th><th>Cost</th>"
+        "<th>CPU time</th></tr>"
+    )
     for c in report.compute:
         unit = "GPU-h" if c.device_kind == "gpu" else "CPU-core-h"
+        cpu = "" if c.cpu_s is None else f"{c.cpu_s:.0f} s"
         h.append(
-            f"<tr><td>{html.escape(c.step)}</td><td>{c.hours:.4f} {unit}</td><td>{html.escape(c.text().split(' (')[0])}</td></tr>"
+            f"<tr><td>{html.escape(c.step)}</td><td>{c.hours:.4f} {unit}</td>"
+            f"<td>{html.escape(c.text().split(' (')[0])}</td><td>{cpu}</td></tr>"
         )
     h.append("</table>")
     for heading, body in report.sections:

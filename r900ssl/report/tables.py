@@ -45,6 +45,7 @@ class Compute:
     hours: float  # device-hours = wall-clock hours x devices
     device_kind: str  # "cpu" (cores) or "gpu"
     usd: float
+    cpu_s: float | None = None  # CPU seconds the step used (what it would cost alone on a shared machine)
 
     def text(self) -> str:
         unit = "GPU-h" if self.device_kind == "gpu" else "CPU-core-h"

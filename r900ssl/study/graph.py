@@ -26,6 +26,7 @@ import fcntl
 import hashlib
 import json
 import os
+import resource
 import shutil
 import socket
 import sys
@@ -291,7 +292,7 @@ class StepGraph:
         )
         self._event(event="start", step=step.name, fingerprint=fp, resumed=resumed)
         self._say(f"{tag:<44} running{' (resuming)' if resumed else ''} ...")
-        t0, started = time.monotonic(), time.time()
+        t0, started, cpu0 = time.monotonic(), time.time(), _cpu_seconds()
         try:
             result = step.fn(ctx) or {}
             missing = [o for o in step.outputs if not (partial / o).exists()]
@@ -321,6 +322,7 @@ class StepGraph:
             "started": started,
             "finished": time.time(),
             "elapsed_s": elapsed,
+            "cpu_s": _cpu_seconds() - cpu0,  # user + system of this process and its finished children
             "devices": step.devices,
             "device_kind": step.device_kind,
             "host": socket.gethostname(),
@@ -352,6 +354,15 @@ class StepGraph:
                 yield
             finally:
                 fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _cpu_seconds() -> float:
+    """CPU time (user + system) of this process and of the children it has waited for.
+
+    On a shared machine wall-clock overstates what a step costs alone; the CPU time does not.
+    """
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _fmt_s(seconds: float) -> str:

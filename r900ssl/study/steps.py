@@ -348,7 +348,7 @@ def _compute(ctx: StepContext, step: str, prices: dict) -> Any:
     hours = float(rec["elapsed_s"]) * int(rec.get("devices", 1)) / 3600.0
     kind = rec.get("device_kind", "cpu")
     rate = prices["gpu_usd_per_h"] if kind == "gpu" else prices["cpu_core_usd_per_h"]
-    return Compute(step, hours, kind, gpu_cost(hours, rate))
+    return Compute(step, hours, kind, gpu_cost(hours, rate), rec.get("cpu_s"))
 
 
 def _machine() -> str:

@@ -59,6 +59,7 @@ def test_kill_9_mid_step_then_rerun_redoes_only_the_unfinished_step(tmp_path):
     assert "skip" in out.splitlines()[0] and "[1/4] a" in out
     b = json.loads((steps / "b" / "done.json").read_text())
     assert b["resumed"] is True and b["result"]["resumed"] is True
+    assert b["elapsed_s"] >= 0 and b["cpu_s"] >= 0 and b["devices"] == 1
     assert not (steps / ".b.partial").exists()
     assert _value(tmp_path, "c") == 1 + 10 + 1
     events = [

@@ -70,7 +70,9 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
             _cfg("micro", f"run_dir={tmp_path}", "+policies.p.policy=bc_gmm", "+policies.p.encoder=nope"),
             echo=False,
         )
-    with pytest.raises(ConfigError, match=r"unknown target_task 'stack'; choices: stack_extended, stack_two_layer"):
+    with pytest.raises(
+        ConfigError, match=r"unknown target_task 'stack'; choices: stack_extended, stack_two_layer"
+    ):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", "target_task=stack"), echo=False)
     with (
         pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: micro, paper_table4"),

@@ -146,7 +146,7 @@ def test_html_embeds_the_figures_and_markdown_links_them(tmp_path):
         "R900 study: test",
         [],
         study_tables([], None),
-        compute=[Compute("pretrain_moco", 0.5, "gpu", 1.5)],
+        compute=[Compute("pretrain_moco", 0.5, "gpu", 1.5, 42.0)],
         figures=[Figure("Training curves", curve), Figure("Success map", smap, "start positions")],
     )
     md_path, html_path = write_report(report, tmp_path / "out")
@@ -156,7 +156,7 @@ def test_html_embeds_the_figures_and_markdown_links_them(tmp_path):
     blobs = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
     assert len(blobs) == 2
     assert base64.b64decode(blobs[0]) == curve.read_bytes()
-    assert "<td>pretrain_moco</td><td>0.5000 GPU-h</td><td>$1.50</td>" in page
+    assert "<td>pretrain_moco</td><td>0.5000 GPU-h</td><td>$1.50</td><td>42 s</td>" in page
     assert 'class="notrun"' in page
 
 
