@@ -87,7 +87,7 @@ def random_rates(n: int) -> list[tuple[str, int, int]]:
     return out
 
 
-def detector_agreement(n: int, image_size: int = 128) -> dict:
+def detector_agreement(n: int, image_size: int = 128, first: int = 0) -> dict:
     """Episode-label agreement of the camera detector with the simulator, and start-position error."""
     kw = {"image_size": image_size, "terminate_on_success": False}
     envs = {
@@ -97,7 +97,7 @@ def detector_agreement(n: int, image_size: int = 128) -> dict:
         "stack": StackTwoLayerEnv(subtask="stack", **kw),
     }
     agree, errors, disagree = [], [], []
-    for seed in range(n):
+    for seed in range(first, first + n):
         kind = list(envs)[seed % 4]
         env, rng = envs[kind], np.random.default_rng([seed, 1])
         if kind == "expert":
@@ -142,6 +142,7 @@ def main() -> None:
         "--rates", type=int, default=0, help="seeds for the random actors' success rates (0: skip)"
     )
     p.add_argument("--detector", type=int, default=0, help="episodes for detector agreement (0: skip)")
+    p.add_argument("--detector-first", type=int, default=0, help="first seed of the detector episodes")
     args = p.parse_args()
     rows = []
     for cams, size, ms in [
@@ -169,7 +170,7 @@ def main() -> None:
         for name, wins, n in random_rates(args.rates):
             print(f"{name}: {wins} / {n} = {wins / n:.2%}")
     if args.detector:
-        r = detector_agreement(args.detector)
+        r = detector_agreement(args.detector, first=args.detector_first)
         g, pl, st, su = r["per_flag"]
         print(
             f"\ndetector: {r['all']:.1%} of {r['episodes']} episodes agree on every label "
