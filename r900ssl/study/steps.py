@@ -332,7 +332,8 @@ def collect(ctx: StepContext, rt) -> dict:
         stage = [f"+stage={run['stage']}"] if run.get("stage") else []
         _run(ctx, rt, "r900ssl.collect", [*common, *stage, *run.get("overrides", [])])
     figures = sorted(str(p.relative_to(ctx.out)) for p in (ctx.out / "report").glob("*.png"))
-    return {"collection": "collection.json", "figures": figures}
+    settings = [*c["collect"]["overrides"], *[o for r in runs for o in r.get("overrides", [])]]
+    return {"collection": "collection.json", "figures": figures, "settings": settings}
 
 
 # ---- report ---------------------------------------------------------------------------------------
@@ -443,6 +444,7 @@ def report(ctx: StepContext, rt) -> dict:
     collection = None
     if "collect" in ctx.inputs:
         collection = json.loads((ctx.input("collect") / "collection.json").read_text())
+        collection["settings"] = ctx.result("collect").get("settings", [])
         for fig in ctx.result("collect").get("figures", []):
             figures.append(Figure(f"Paradigm I: {Path(fig).stem}", ctx.input("collect") / fig))
 
@@ -465,5 +467,7 @@ def report(ctx: StepContext, rt) -> dict:
         rates = ", ".join(f"{k} {format_rate(*v)}" for k, v in r.success.items()) or "no rollouts"
         pe = "PE not run" if r.pe is None else f"PE {r.pe:.4f}"
         headline.append(f"{r.name}: {pe}; {rates}")
+    for stage, (k, n) in ((collection or {}).get("table_ii") or {}).items():
+        headline.append(f"Paradigm I {stage}: {format_rate(int(k), int(n))}")
     return {"report_md": "report.md", "report_html": "report.html", "headline": headline,
             "tables": {t.number: t.measured_count() for t in rep.tables}}  # fmt: skip
