@@ -18,9 +18,10 @@ encoders:
   mae_vit_small: {objective: mae, arch: vit_small, data: random, experiment: mae_vits, steps: null, overrides: []}  # MAE ViT-S (Random)
   moco_vit_small: {objective: moco, arch: vit_small, data: random, experiment: moco_vits, steps: null, overrides: []}  # MoCo ViT-S (Random)
   dino_vit_small: {objective: dino, arch: vit_small, data: random, experiment: dino_vits, steps: null, overrides: []}  # DINO ViT-S (Random)
-  mae_vit_small_imagenet: {objective: mae, arch: vit_small, data: imagenet}  # weights from imagenet_weights.mae
-  moco_vit_small_imagenet: {objective: moco, arch: vit_small, data: imagenet}  # weights from imagenet_weights.moco
-  dino_vit_small_imagenet: {objective: dino, arch: vit_small, data: imagenet}  # weights from imagenet_weights.dino
+  # ImageNet weights from imagenet_weights.<objective>; kwargs rebuild the released architecture exactly
+  mae_vit_small_imagenet: {objective: mae, arch: vit_small, data: imagenet, kwargs: {num_heads: 6}}  # MVP's MAE ViT-S: 6 heads
+  moco_vit_small_imagenet: {objective: moco, arch: vit_small, data: imagenet, kwargs: {num_heads: 12}}  # MoCo v3 ViT-S: 12 heads
+  dino_vit_small_imagenet: {objective: dino, arch: vit_small, data: imagenet, kwargs: {num_heads: 6}}  # DINO ViT-S/16: 6 heads
 demos:
   episodes: 200  # the paper's 200 demonstrations
   heldout: 20  # held-out demonstrations for PE

@@ -138,7 +138,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
                 continue
             add(f"import_{name}", steps.import_encoder,
                 config={"encoder": name, "objective": e["objective"], "arch": e["arch"], "weights": str(weights),
-                        "image_size": e.get("image_size")},
+                        "image_size": e.get("image_size"), "kwargs": e.get("kwargs") or {}},
                 outputs=("encoder.pt",))  # fmt: skip
         else:
             add(f"pretrain_{name}", steps.pretrain, deps=("frames",),

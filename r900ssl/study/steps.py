@@ -171,7 +171,9 @@ def import_encoder(ctx: StepContext, rt) -> dict:
     weights = Path(c["weights"]).expanduser()
     if not weights.exists():
         raise DataError(f"imagenet_weights.{c['objective']} {str(weights)!r} does not exist")
-    kwargs = {"image_size": c["image_size"]} if c.get("image_size") else {}
+    kwargs = dict(c.get("kwargs") or {})
+    if c.get("image_size"):
+        kwargs["image_size"] = c["image_size"]
     enc = build_encoder(c["arch"], pretrained=str(weights), **kwargs)
     save_encoder(ctx.out / "encoder.pt", enc, meta={"objective": c["objective"], "data": "imagenet",
                                                     "steps": None, "config_hash": None, "source": str(weights)})  # fmt: skip

@@ -56,3 +56,25 @@ def test_missing_user_source_is_one_line(tmp_path):
         DataError, match=r"frames.source '.*/nope' does not exist; expected a folder of videos"
     ):
         build_plan(_cfg(f"run_dir={tmp_path}", f"frames.source={tmp_path / 'nope'}"), echo=False)
+
+
+def test_imagenet_weights_are_imported_from_a_local_file_with_their_architecture(tmp_path):
+    import torch
+
+    from r900ssl.encoders import build_encoder, read_metadata
+
+    weights = tmp_path / "imagenet_vit_tiny.pth"
+    source = build_encoder("vit_tiny", num_heads=6)
+    torch.save(source.backbone.state_dict(), weights)  # a plain timm state_dict, as released weights are
+    cfg = _cfg(
+        f"run_dir={tmp_path / 'run'}",
+        f"imagenet_weights.moco={weights}",
+        "+encoders.moco_imagenet={objective: moco, arch: vit_tiny, data: imagenet, kwargs: {num_heads: 6}}",
+    )
+    graph = build_plan(cfg, echo=False).graph
+    rec = graph.run(targets=["import_moco_imagenet"])["import_moco_imagenet"]
+    export = tmp_path / "run" / "steps" / "import_moco_imagenet" / rec["result"]["encoder"]
+    meta = read_metadata(export)
+    assert meta["encoder_kwargs"]["num_heads"] == 6 and meta["meta"]["data"] == "imagenet"
+    loaded = torch.load(export, weights_only=True)
+    assert all(torch.equal(loaded[k], v) for k, v in source.backbone.state_dict().items())
