@@ -160,6 +160,9 @@ def _encoder_result(ctx: StepContext, metrics: str | None) -> dict:
     out = {"encoder": "encoder.pt", "num_params": meta.get("num_params"), "arch": meta.get("encoder")}
     if metrics and (ctx.out / metrics).exists():
         out["metrics_csv"] = metrics
+    knn = ctx.out / "train" / "knn.json"
+    if knn.exists():  # r900ssl.pretrain's k-NN check (knn.enabled=true): did pre-training learn anything?
+        out["knn"] = json.loads(knn.read_text())
     return out
 
 
@@ -462,7 +465,25 @@ def report(ctx: StepContext, rt) -> dict:
         f"Machine: {_machine()}. Steps' measured wall-clock: {wall / 60:.1f} min.",
     ]
     summary += [f"Not run: {reason}" for reason in c["not_run"]]
-    rep = Report(c["title"], summary, study_tables(results, collection), compute=compute, figures=figures)
+    sections = []
+    knn_rows = [
+        (s, ctx.result(s)["knn"])
+        for s in ctx.inputs
+        if s.startswith("pretrain_") and ctx.result(s).get("knn")
+    ]
+    if knn_rows:
+        intro = (
+            "k-NN accuracy of the frozen encoder on simulator frames labelled by cube-position bin "
+            "(`python -m r900ssl.pretrain knn.enabled=true`): pre-trained vs the same architecture at random init."
+        )
+        body = [intro, "", "| Encoder | pre-trained | random init | chance |", "|---|---|---|---|"]
+        for step, k in knn_rows:
+            body.append(
+                f"| {step.split('_', 1)[1]} | {k['knn_trained']:.3f} | {k['knn_random']:.3f} | {k['knn_chance']:.3f} |"
+            )
+        sections.append(("Pre-training check", "\n".join(body)))
+    rep = Report(c["title"], summary, study_tables(results, collection), compute=compute, figures=figures,
+                 sections=sections)  # fmt: skip
     write_report(rep, ctx.out)
     headline = []
     for r in results:
