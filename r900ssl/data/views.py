@@ -345,14 +345,14 @@ class BatchAugment(nn.Module):
             return torch.mul(x, scale / self.std).sub_(self.mean / self.std)
         params = self.draw(x.shape[0], aug)
         if x.device.type != "cpu" or x.shape[0] <= self.cpu_chunk:
-            return self._apply(x, params, scale, aug)
+            return self._augment(x, params, scale, aug)
         out = torch.empty(x.shape, dtype=torch.float32)
         for lo in range(0, x.shape[0], self.cpu_chunk):
             hi = lo + self.cpu_chunk
-            out[lo:hi] = self._apply(x[lo:hi], {k: v[lo:hi] for k, v in params.items()}, scale, aug)
+            out[lo:hi] = self._augment(x[lo:hi], {k: v[lo:hi] for k, v in params.items()}, scale, aug)
         return out
 
-    def _apply(
+    def _augment(
         self, x: torch.Tensor, p: dict[str, torch.Tensor], scale: float, aug: ColorAugment
     ) -> torch.Tensor:
         # A copy either way: the views are changed in place below.

@@ -227,3 +227,15 @@ def test_batch_part_result_does_not_depend_on_chunking_or_batch_mates():
         batch.seed(5)
         outs.append(batch([x, x]))
     assert all(torch.equal(a, b) for a, b in zip(*outs))
+
+
+def test_batch_augment_moves_between_devices_like_any_module():
+    # nn.Module.to() calls self._apply(fn): a method of that name on the module would break .to(device).
+    import torch
+
+    from r900ssl.data.views import build_views
+
+    for name in ("moco_v3", "dino", "mae"):
+        _, batch_augment = build_views(name, image_size=32)
+        assert batch_augment.to(torch.device("cpu")) is batch_augment
+        batch_augment.to(torch.float32)
