@@ -26,8 +26,9 @@ def publish(report_dir: Path, run_dir: Path) -> Path:
     """Copy the report step's files to the top of the run folder, where users look for them."""
     for name in ("report.md", "report.html"):
         shutil.copyfile(report_dir / name, run_dir / name)
+    shutil.rmtree(run_dir / "figures", ignore_errors=True)  # figures of an earlier report must not linger
     if (report_dir / "figures").exists():
-        shutil.copytree(report_dir / "figures", run_dir / "figures", dirs_exist_ok=True)
+        shutil.copytree(report_dir / "figures", run_dir / "figures")
     return run_dir / "report.md"
 
 

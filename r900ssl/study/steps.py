@@ -378,7 +378,7 @@ def report(ctx: StepContext, rt) -> dict:
     prices = c["prices"]
     results: list[PolicyResult] = []
     figures: list[Figure] = []
-    fig_dir = ctx.out / "figures"
+    fig_dir = ctx.out / "plots"  # drawn here; write_report copies what the report shows into figures/
     fig_dir.mkdir(parents=True, exist_ok=True)
     curves_pre, curves_pol = {}, {}
     for name, p in c["policies"].items():
