@@ -15,7 +15,11 @@ print("ok")
 
 def test_models_can_be_imported_after_the_simulator_has_rendered():
     proc = subprocess.run(
-        [sys.executable, "-c", CODE], capture_output=True, text=True, timeout=240,
+        [sys.executable, "-c", CODE],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=240,
         env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
