@@ -27,7 +27,7 @@ sim:
   red_start: null  # [x, y] (m): fixed red start; null: random (paper)
   random_sample_half: null  # m: S1's random pick-ups are uniform in |x|, |y| <= this; null: the cube start square
   drop_region: near_red  # S4 random drop-off region: near_red | workspace
-  drop_radius: 0.02  # m, radius of the near_red drop-off disc
+  drop_radius: 0.042  # m, radius of the near_red drop-off disc (calibrated in docs/sim.md: ~1.8 % random stacks, the paper says 2 %)
 
 clock:  # the collection's own clock: robot time at the real arm's speed (r900ssl/collect/clock.py)
   step_s: 0.1  # s per control step (10 Hz position control)

@@ -124,7 +124,7 @@ def build_actor(
     seed: int,
     policy=None,
     drop_region: str = "near_red",
-    drop_radius: float = 0.02,
+    drop_radius: float = 0.042,
     sample_half: float | None = None,
 ):
     """The actor for a stage's ``collector``; ``seed`` fixes its random choices (episode k: base + k)."""

@@ -414,7 +414,7 @@ class StageRunner:
                             seed,
                             policy,
                             drop_region=str(sim.get("drop_region", "near_red")),
-                            drop_radius=float(sim.get("drop_radius", 0.02)),
+                            drop_radius=float(sim.get("drop_radius", 0.042)),
                             sample_half=sim.get("random_sample_half"),
                         )
                         rec = runner.run(
