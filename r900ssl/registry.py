@@ -12,7 +12,8 @@ known ones.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 from r900ssl.errors import unknown_choice
 

@@ -33,6 +33,6 @@ def test_friendly_errors_prints_one_line_and_exits_2():
         "    raise DataError('episode ep_3: actions has shape (10, 4), expected (n, 5)')\n"
         "main()\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "error: episode ep_3: actions has shape (10, 4), expected (n, 5)"
