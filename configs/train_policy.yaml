@@ -15,6 +15,7 @@ data:
   episodes: ???  # demonstrations: an .hdf5 episode file, a directory of them, or a list
   only_success: true  # train on successful episodes only
   max_episodes: null  # use the first N episodes (R900 Paradigm II: 200 demonstrations); null = all
+  skip_idle_steps: null  # drop steps after which nothing moved (pauses); null = auto: on for one-step policies (BC-GMM)
   val_fraction: 0.1  # share of episodes held out for PE (split by episode)
   split_seed: 0  # seed of the train/validation split
   camera: top  # the policy's camera (R900: top)

@@ -70,11 +70,16 @@ def build_from_config(cfg: DictConfig | dict):
     horizon = int(getattr(policy, "horizon", n_obs - 1 + n_act))
     data = cfg.data
     episodes = OmegaConf.to_container(data.episodes) if OmegaConf.is_list(data.episodes) else str(data.episodes)
+    skip_idle = data.get("skip_idle_steps")
+    # auto: a one-step policy (BC-GMM) cannot tell a pause from the moment it ends; a history can
+    skip_idle = (n_obs == 1 and n_act == 1) if skip_idle is None else bool(skip_idle)
     full = DemoDataset(episodes, n_obs_steps=n_obs, horizon=horizon, camera=data.camera,
-                       image_size=data.image_size, pad_after=n_act - 1, only_success=bool(data.only_success))
+                       image_size=data.image_size, pad_after=n_act - 1, only_success=bool(data.only_success),
+                       skip_idle=skip_idle)
     if data.max_episodes:
         full = full.subset(range(min(int(data.max_episodes), len(full.episodes))))
-    info: dict[str, Any] = {"n_episodes": len(full.episodes), "frame_size": None, "cached_features": False}
+    info: dict[str, Any] = {"n_episodes": len(full.episodes), "frame_size": None, "cached_features": False,
+                            "skip_idle_steps": skip_idle}
     if getattr(policy, "supports_cached_features", False) and cfg.features.cache:
         cache = FeatureCache(cfg.features.cache_dir, batch_size=cfg.features.batch_size)
         t0 = time.perf_counter()

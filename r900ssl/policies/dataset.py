@@ -33,6 +33,9 @@ from r900ssl.policies.normalize import FieldNormalizer, Normalizer
 from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
 
 CAMERAS = ("top", "bottom")
+# A step is idle when nothing moved over it: fingertip < 0.2 mm, yaw < 0.005 rad, opening < 0.01.
+# The scripted expert's pauses (and a person's) are such steps; see DemoDataset(skip_idle=...).
+IDLE_TOLERANCE = np.array([2e-4, 2e-4, 2e-4, 5e-3, 1e-2], dtype=np.float32)
 
 
 @dataclass
@@ -103,6 +106,24 @@ def _validate(ep: DemoEpisode) -> None:
         raise DataError(f"{where}: {len(ep.proprio)} proprio steps but {len(ep.actions)} actions; expected equal")
 
 
+def idle_steps(proprio: np.ndarray, tolerance: np.ndarray = IDLE_TOLERANCE) -> np.ndarray:
+    """(n,) bool: step ``t`` is idle when the proprio did not change from ``t`` to ``t + 1``.
+
+    Why skip them for a one-step policy (BC-GMM): with absolute position targets a pause is the action
+    "stay where you are" at the very state from which the demonstration later moves on. A policy that
+    sees only the current observation cannot tell the two apart; whenever it predicts "stay" the
+    closed loop reaches a fixed point it never leaves (measured: the overfit policy parked above the
+    cube, or at the top of the lift, for the rest of the episode). Dropping idle steps keeps every
+    step that moved anything, finger closing included (the opening changes), as the no-op filtering
+    of demonstrations in OpenVLA's LIBERO data. The last step has no successor and is kept.
+    """
+    proprio = np.asarray(proprio, dtype=np.float32)
+    idle = np.zeros(len(proprio), dtype=bool)
+    if len(proprio) > 1:
+        idle[:-1] = (np.abs(np.diff(proprio, axis=0)) < tolerance).all(axis=1)
+    return idle
+
+
 def _describe(episodes: Any) -> str:
     if isinstance(episodes, (str, os.PathLike)):
         return repr(str(episodes))
@@ -167,6 +188,7 @@ class DemoDataset(Dataset):
         pad_after: int | None = None,
         only_success: bool = False,
         preload_images: bool = True,
+        skip_idle: bool = False,
     ):
         if camera not in CAMERAS:
             raise ConfigError(f"unknown camera {camera!r}; choices: {', '.join(CAMERAS)}")
@@ -183,6 +205,7 @@ class DemoDataset(Dataset):
         self.pad_after = self.horizon - self.n_obs_steps if pad_after is None else int(pad_after)
         self.only_success = only_success
         self.preload_images = preload_images
+        self.skip_idle = bool(skip_idle)
         self.episodes = read_demo_episodes(episodes, only_success=only_success)
         self._features: list[torch.Tensor] | None = None
         self._index = self._build_index()
@@ -194,7 +217,10 @@ class DemoDataset(Dataset):
         for e, ep in enumerate(self.episodes):
             n = len(ep)
             last_start = max(n - self.horizon + self.pad_after, -self.pad_before)
+            idle = idle_steps(ep.proprio) if self.skip_idle else None
             for s in range(-self.pad_before, last_start + 1):
+                if idle is not None and idle[max(0, s + self.n_obs_steps - 1)]:
+                    continue
                 rows.append((e, s))
         return np.asarray(rows, dtype=np.int64).reshape(-1, 2)
 

@@ -1,11 +1,13 @@
 """End to end: expert demonstrations -> train_policy (one Trainer, cached features) -> closed-loop rollouts.
 
 Three expert demonstrations of stack_two_layer from one fixed start (the expert's pace and waypoint
-noise differ per demonstration), a frozen *random* resnet_tiny at 64 px, BC-GMM tiny for 1000 steps.
-What is asserted: the head fits the demonstrations (PE in env units), and in the simulator the policy,
-started where the demonstrations started, tracks them closely in closed loop. What is *not* asserted:
-task success. With a random (not pre-trained) encoder, the measured rollouts from this start do not
-grasp (docs/policies.md, "Measured"); the test records the rates it got so a regression is visible.
+noise differ per demonstration), a frozen *random* resnet_tiny at 64 px, BC-GMM tiny for 3000 steps
+(lr 3e-3, cosine), standardised features, the mixture's mode at evaluation, idle steps skipped (the
+default for one-step policies: docs/policies.md, "Why it failed and what fixed it").
+What is asserted: the head fits the demonstrations (PE in env units), in the simulator the policy,
+started where the demonstrations started, tracks them closely in closed loop, and it grasps the green
+cube (the `grasp` success flag). The full stack from that start is not reached in this budget and is
+not asserted (docs/policies.md records it).
 """
 
 import numpy as np
@@ -55,9 +57,9 @@ def trained(tmp_path_factory):
     with initialize_config_dir(CONFIG_DIR, version_base=None):
         cfg = compose("train_policy", overrides=[
             "policy=bc_gmm_tiny", f"data.episodes={tmp / 'demos.hdf5'}", f"run_dir={tmp / 'run'}",
-            f"features.cache_dir={tmp / 'cache'}", "data.val_fraction=0", "trainer.max_steps=1000",
+            f"features.cache_dir={tmp / 'cache'}", "data.val_fraction=0", "trainer.max_steps=3000", "trainer.lr=3e-3",
             "trainer.schedule=cosine", "trainer.log_every=250", "trainer.progress=false", "trainer.device=cpu",
-            "policy.eval_sampling=mode",
+            "policy.eval_sampling=mode", "policy.feature_norm=true",
         ])
     summary = train(cfg)
     return summary, demos
@@ -68,7 +70,7 @@ def test_head_fits_the_demonstrations(trained):
     from r900ssl.policies.base import load_policy
 
     summary, _ = trained
-    assert summary["steps"] == 1000 and summary["data"]["cached_features"]
+    assert summary["steps"] == 3000 and summary["data"]["cached_features"] and summary["data"]["skip_idle_steps"]
     assert summary["last_train_metrics"]["nll"] < 0  # a sharp density on the demonstrated actions
     policy = load_policy(summary["policy_path"])
     pe = evaluate_pe(policy, pe_dataset(policy, summary["data"]["episodes"]))
@@ -101,3 +103,4 @@ def test_policy_tracks_the_demonstrations_in_closed_loop_and_is_evaluated_from_t
     rollout = out["rollouts"][0]
     assert rollout["green_start"] == pytest.approx(list(demos[0].attrs["green_start"][:2]))
     print("overfit rollout from the demonstrations' start:", {k: rollout[k] for k in ("grasp", "stack", "steps")})
+    assert rollout["grasp"], rollout  # the simulator's latched grasp flag: cube between the fingers, lifted

@@ -140,3 +140,23 @@ def test_feature_normalizer_standardises_and_floors_near_constant_dimensions():
     assert torch.allclose(y[:, :2].mean(0), torch.zeros(2), atol=1e-5)
     assert torch.allclose(y[:, :2].std(0, unbiased=False), torch.ones(2), atol=1e-4)
     assert y[:, 2].abs().max() < 1e-3  # scale limited by a tenth of the median std
+
+
+def test_idle_steps_are_the_steps_after_which_nothing_moved():
+    from r900ssl.policies.dataset import idle_steps
+
+    proprio = np.zeros((6, 5), np.float32)
+    proprio[1:, 0] = 0.01          # step 0 moves x by 1 cm
+    proprio[3:, 4] = 0.5           # step 2 keeps the hand still but the fingers move
+    proprio[5, 2] = 0.0001         # step 4: 0.1 mm, below the tolerance: a pause
+    assert idle_steps(proprio).tolist() == [False, True, False, True, True, False]  # the last step is kept
+
+
+def test_skip_idle_drops_only_the_windows_whose_current_step_is_idle():
+    ep = _episode("a", 6)
+    ep.proprio[:] = 0.0
+    ep.proprio[1:, 0] = 0.01
+    ds_all = DemoDataset([ep], n_obs_steps=1, horizon=1)
+    ds = DemoDataset([ep], n_obs_steps=1, horizon=1, skip_idle=True)
+    assert len(ds_all) == 6 and [ds[i]["t"] for i in range(len(ds))] == [0, 5]
+    assert [s["t"] for s in (ds.subset([0])[i] for i in range(2))] == [0, 5]  # subsets keep the rule
