@@ -27,6 +27,17 @@ policies:
     encoder: moco_vit_tiny  # frozen, features cached once
     steps: 3000  # BC iterations (paper: 50,000)
     overrides: []  # extra r900ssl.train_policy overrides
+  bc_end_to_end:
+    policy: bc_gmm  # Tab. VII's "BC": the same head ...
+    encoder: end_to_end  # ... with its image encoder trained from scratch together with it
+    arch: resnet_tiny  # CPU stand-in for the paper's ResNet18
+    stands_for: resnet18  # fills the BC row of Tab. VII (noted in the report)
+    config: bc_gmm_e2e  # configs/policy/bc_gmm_e2e.yaml
+    steps: 1500  # iterations (each one runs the CNN, so fewer than on cached features)
+    overrides:  # a CPU-sized head and recipe
+      - "policy.hidden_dims=[256,256]"  # small MLP
+      - policy.train.lr=1e-3  # learning rate
+      - policy.train.batch_size=64  # windows per step
 eval:
   rollouts: 20  # the paper's number of trials
 saliency:
