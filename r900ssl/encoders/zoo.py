@@ -112,6 +112,8 @@ def build_encoder(name: str, pretrained: str | None = None, **kwargs: Any) -> En
     192
     """
     factory = ENCODERS.get(name)
+    if pretrained:
+        kwargs = _with_export_architecture(name, pretrained, kwargs)
     try:
         encoder = factory(**kwargs)
     except TypeError as err:
@@ -121,6 +123,34 @@ def build_encoder(name: str, pretrained: str | None = None, **kwargs: Any) -> En
 
         load_backbone_weights(encoder, pretrained)
     return encoder
+
+
+# Build arguments that change the architecture but not the shapes of the weights: a checkpoint loads
+# "fine" into the wrong one (12-head weights into a 3-head ViT), so an r900ssl export's values must win.
+_SHAPE_PRESERVING_KWARGS = ("num_heads", "norm")
+
+
+def _with_export_architecture(name: str, pretrained: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Fill the build arguments an r900ssl export recorded; refuse ones that contradict it."""
+    from r900ssl.encoders.checkpoint import metadata_path, read_metadata
+
+    if not metadata_path(pretrained).exists():
+        return kwargs  # a foreign (timm/MAE/MoCo v3/DINO) checkpoint: the caller names the architecture
+    record = read_metadata(pretrained)
+    if record.get("encoder") != name:
+        raise ConfigError(f"checkpoint {pretrained!r} holds encoder {record.get('encoder')!r}, not {name!r}")
+    recorded = dict(record.get("encoder_kwargs") or {})
+    for key in _SHAPE_PRESERVING_KWARGS:
+        if key in kwargs and kwargs[key] is not None and key in recorded and kwargs[key] != recorded[key]:
+            raise ConfigError(
+                f"checkpoint {pretrained!r} was exported with {key}={recorded[key]!r}, "
+                f"but {key}={kwargs[key]!r} was asked for"
+            )
+    filled = dict(kwargs)
+    for key in _SHAPE_PRESERVING_KWARGS:
+        if key in recorded and filled.get(key) is None:
+            filled[key] = recorded[key]
+    return filled
 
 
 def count_parameters(module: nn.Module) -> int:

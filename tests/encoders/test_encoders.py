@@ -256,3 +256,20 @@ def test_missing_files_and_metadata_are_explained(tmp_path):
     torch.save(build_encoder("vit_tiny").backbone.state_dict(), tmp_path / "x.pt")
     with pytest.raises(DataError, match="pass the encoder name"):
         load_encoder(tmp_path / "x.pt")
+
+
+def test_export_records_the_head_count_that_build_encoder_restores(tmp_path):
+    # 12-head and 3-head ViT weights have the same shapes: without the export's record the load "works".
+    from r900ssl.encoders import build_encoder, save_encoder
+    from r900ssl.errors import ConfigError
+
+    encoder = build_encoder("vit_tiny", num_heads=12)
+    path = tmp_path / "encoder.pt"
+    save_encoder(path, encoder, {"objective": "moco_v3"})
+
+    rebuilt = build_encoder("vit_tiny", pretrained=str(path))
+    assert rebuilt.backbone.blocks[0].attn.num_heads == 12
+    with pytest.raises(ConfigError, match="exported with num_heads=12, but num_heads=3 was asked for"):
+        build_encoder("vit_tiny", pretrained=str(path), num_heads=3)
+    with pytest.raises(ConfigError, match="holds encoder 'vit_tiny', not 'resnet_tiny'"):
+        build_encoder("resnet_tiny", pretrained=str(path))
