@@ -36,3 +36,15 @@ def test_friendly_errors_prints_one_line_and_exits_2():
     proc = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "error: episode ep_3: actions has shape (10, 4), expected (n, 5)"
+
+
+def test_test_module_basenames_are_unique():
+    # pytest imports rootless test modules by basename: two test_x.py in different folders collide.
+    from collections import Counter
+    from pathlib import Path
+
+    tests = Path(__file__).parent
+    names = Counter(
+        p.name for p in tests.rglob("test_*.py") if not (p.parent / "__init__.py").exists()
+    )
+    assert [n for n, c in names.items() if c > 1] == []
