@@ -1,13 +1,13 @@
 """End to end: expert demonstrations -> train_policy (one Trainer, cached features) -> closed-loop rollouts.
 
-Three expert demonstrations of stack_two_layer from one fixed start (the expert's pace and waypoint
-noise differ per demonstration), a frozen *random* resnet_tiny at 64 px, BC-GMM tiny for 3000 steps
-(lr 3e-3, cosine), standardised features, the mixture's mode at evaluation, idle steps skipped (the
-default for one-step policies: docs/policies.md, "Why it failed and what fixed it").
+Ten expert demonstrations of stack_two_layer from one fixed start (the expert's pace and waypoint
+noise differ per demonstration: the spread around the path is what teaches the policy to get back on
+it), a frozen *random* resnet_tiny at 64 px, BC-GMM tiny for 6000 steps (lr 3e-3, cosine),
+standardised features, the mixture's mode at evaluation, idle steps skipped (the default for one-step
+policies: docs/policies.md, "Why it failed and what fixed it").
 What is asserted: the head fits the demonstrations (PE in env units), in the simulator the policy,
 started where the demonstrations started, tracks them closely in closed loop, and it grasps the green
-cube (the `grasp` success flag). The full stack from that start is not reached in this budget and is
-not asserted (docs/policies.md records it).
+cube and stacks it on the red one (the simulator's latched `grasp` and `stack` flags).
 """
 
 import numpy as np
@@ -17,6 +17,8 @@ import r900ssl.encoders  # noqa: F401 - timm/torchvision (triton) must load befo
 from r900ssl.sim.spec import GRASP_TOLERANCE
 
 ENV_SEED = 0  # every demonstration and rollout starts from env.reset(seed=0): same cubes, same yaws
+N_DEMOS = 10  # 3 grasp but do not stack; 10 stack (docs/policies.md, "Why it failed and what fixed it")
+STEPS = 6000  # 3000 stacked for 3 of 5 training seeds, 6000 for 5 of 5
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +35,7 @@ def trained(tmp_path_factory):
     env = make_env("stack_two_layer", image_size=64, cameras=("top",))
     demos = []
     with EpisodeWriter(tmp / "demos.hdf5") as w:
-        for k in range(3):
+        for k in range(N_DEMOS):
             obs, info = env.reset(seed=ENV_SEED)
             expert = ScriptedExpert(rng=np.random.default_rng([k, 1]))
             expert.reset(env)
@@ -57,7 +59,7 @@ def trained(tmp_path_factory):
     with initialize_config_dir(CONFIG_DIR, version_base=None):
         cfg = compose("train_policy", overrides=[
             "policy=bc_gmm_tiny", f"data.episodes={tmp / 'demos.hdf5'}", f"run_dir={tmp / 'run'}",
-            f"features.cache_dir={tmp / 'cache'}", "data.val_fraction=0", "trainer.max_steps=3000", "trainer.lr=3e-3",
+            f"features.cache_dir={tmp / 'cache'}", "data.val_fraction=0", f"trainer.max_steps={STEPS}", "trainer.lr=3e-3",
             "trainer.schedule=cosine", "trainer.log_every=250", "trainer.progress=false", "trainer.device=cpu",
             "policy.eval_sampling=mode", "policy.feature_norm=true",
         ])
@@ -70,7 +72,7 @@ def test_head_fits_the_demonstrations(trained):
     from r900ssl.policies.base import load_policy
 
     summary, _ = trained
-    assert summary["steps"] == 3000 and summary["data"]["cached_features"] and summary["data"]["skip_idle_steps"]
+    assert summary["steps"] == STEPS and summary["data"]["cached_features"] and summary["data"]["skip_idle_steps"]
     assert summary["last_train_metrics"]["nll"] < 0  # a sharp density on the demonstrated actions
     policy = load_policy(summary["policy_path"])
     pe = evaluate_pe(policy, pe_dataset(policy, summary["data"]["episodes"]))
@@ -104,3 +106,4 @@ def test_policy_tracks_the_demonstrations_in_closed_loop_and_is_evaluated_from_t
     assert rollout["green_start"] == pytest.approx(list(demos[0].attrs["green_start"][:2]))
     print("overfit rollout from the demonstrations' start:", {k: rollout[k] for k in ("grasp", "stack", "steps")})
     assert rollout["grasp"], rollout  # the simulator's latched grasp flag: cube between the fingers, lifted
+    assert rollout["stack"], rollout  # green settled on red, released
