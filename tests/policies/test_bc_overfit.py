@@ -18,7 +18,7 @@ from r900ssl.sim.spec import GRASP_TOLERANCE
 
 ENV_SEED = 0  # every demonstration and rollout starts from env.reset(seed=0): same cubes, same yaws
 N_DEMOS = 10  # 3 grasp but do not stack; 10 stack (docs/policies.md, "Why it failed and what fixed it")
-STEPS = 6000  # 3000 stacked for 3 of 5 training seeds, 6000 for 5 of 5
+STEPS = 6000  # 3000 stacked for 3 of 5 training seeds, 6000 for 9 of 10 (seed 0, used here, stacks)
 
 
 @pytest.fixture(scope="module")
