@@ -14,8 +14,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from r900ssl import spec
 from r900ssl.errors import unknown_choice
-from r900ssl.sim import spec
 
 COLLECTORS = ("random_grasp", "policy", "policy_then_random_drop")
 ACTOR_STREAM = 0xAC7  # second SeedSequence word: the actor's random stream, independent of the env's

@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from r900ssl.errors import ConfigError
-from r900ssl.sim.spec import CONTROL_HZ
+from r900ssl.spec import CONTROL_HZ
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from r900ssl.collect.cost import CostRates, collection_cost, cost_table_markdown
 from r900ssl.collect.stages import RunState
 from r900ssl.collect.store import StageStore, read_json, write_json_atomic
 from r900ssl.errors import R900Error
-from r900ssl.sim.spec import WORKSPACE_HALF
+from r900ssl.spec import WORKSPACE_HALF
 
 STAGE_ORDER = ("S1", "S2", "S3_12", "S3_12E", "S3_1", "S4", "S5", "S6_45", "S6_45E", "S6_4")
 COMPOSED = {

@@ -45,7 +45,7 @@ import h5py
 import numpy as np
 
 from r900ssl.errors import DataError, unknown_choice
-from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 FORMAT = "r900ssl-episodes/1"
 EPISODE_SUFFIXES = (".hdf5", ".h5")

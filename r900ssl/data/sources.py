@@ -23,7 +23,7 @@ import numpy as np
 
 from r900ssl.data.episodes import CAMERAS, EpisodeReader
 from r900ssl.errors import DataError, unknown_choice
-from r900ssl.sim.spec import CONTROL_HZ
+from r900ssl.spec import CONTROL_HZ
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")

@@ -92,7 +92,7 @@ def sim_frames(
     import gymnasium as gym
 
     import r900ssl.sim  # noqa: F401  (registers the environments)
-    from r900ssl.sim import spec
+    from r900ssl import spec
 
     rng = np.random.default_rng(seed)
     half = spec.WORKSPACE_HALF - spec.WALL_MARGIN

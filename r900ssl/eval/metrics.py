@@ -21,7 +21,7 @@ from statistics import NormalDist
 import numpy as np
 
 from r900ssl.errors import R900Error
-from r900ssl.sim.spec import ACTION_DIM, ACTION_NAMES
+from r900ssl.spec import ACTION_DIM, ACTION_NAMES
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:

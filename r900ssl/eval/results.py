@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from r900ssl.sim.spec import ACTION_NAMES, WORKSPACE_HALF
+from r900ssl.spec import ACTION_NAMES, WORKSPACE_HALF
 
 OK_COLOUR, FAIL_COLOUR = "#2ca02c", "#d62728"
 

@@ -28,7 +28,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from r900ssl.errors import ConfigError
-from r900ssl.sim.spec import ACTION_DIM
+from r900ssl.spec import ACTION_DIM
 
 COMPONENTS = ("x", "y", "z", "yaw", "gripper")
 

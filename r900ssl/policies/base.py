@@ -36,7 +36,7 @@ import torch
 from r900ssl.engine.trainer import TrainModule
 from r900ssl.errors import DataError, R900Error
 from r900ssl.policies.normalize import Normalizer
-from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 CHECKPOINT_FORMAT = "r900ssl.policy/1"
 

@@ -32,7 +32,7 @@ from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
 from r900ssl.policies.frozen import PolicyEncoder
 from r900ssl.policies.gmm import MIN_STD, gmm_mode, gmm_nll, gmm_sample, gmm_scales
-from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 EVAL_SAMPLING = ("sample", "mode")
 

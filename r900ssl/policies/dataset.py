@@ -30,7 +30,7 @@ from torch.utils.data import Dataset
 
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies.normalize import FieldNormalizer, Normalizer
-from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 CAMERAS = ("top", "bottom")
 # A step is idle when nothing moved over it: fingertip < 0.2 mm, yaw < 0.005 rad, opening < 0.01.

@@ -35,7 +35,7 @@ from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
 from r900ssl.policies.obs_encoder import DiffusionObsEncoder, crop_size
 from r900ssl.policies.unet1d import ConditionalUnet1D
-from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 SAMPLERS = ("ddpm", "ddim")
 

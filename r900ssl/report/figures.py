@@ -18,7 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from r900ssl.sim.spec import WORKSPACE_HALF
+from r900ssl.spec import WORKSPACE_HALF
 
 
 def read_curve(csv_path: str | Path, x: str = "step", y: str = "loss") -> tuple[list[float], list[float]]:

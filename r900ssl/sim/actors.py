@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from r900ssl import spec
 from r900ssl.errors import ConfigError
-from r900ssl.sim import spec
 
 Q = math.pi / 2
 CLOSE_WAIT = 4  # control steps the random actions wait for the fingers to close (they close at ~13 cm/s)

@@ -1,4 +1,4 @@
-"""The simulated R900 cell as MJCF, built in Python so sizes come from :mod:`r900ssl.sim.spec`.
+"""The simulated R900 cell as MJCF, built in Python so sizes come from :mod:`r900ssl.spec`.
 
 The paper's cell (Sec. III, Fig. 2): a 15 x 15 x 3 cm workspace on a transparent base plate, two 1 cm
 cubes, a fixed top camera and a custom bottom camera that looks up through the plate. The UR10e arm
@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from r900ssl import spec
 from r900ssl.errors import ConfigError
-from r900ssl.sim import spec
 
 TIMESTEP = 0.002  # s: physics step; 50 steps per 10 Hz control step
 PLATE_THICKNESS = 0.006  # m

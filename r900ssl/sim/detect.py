@@ -25,8 +25,8 @@ import cv2
 import mujoco
 import numpy as np
 
+from r900ssl import spec
 from r900ssl.errors import ConfigError, DataError
-from r900ssl.sim import spec
 from r900ssl.sim.cell import CellConfig
 
 COLOURS = ("red", "green")

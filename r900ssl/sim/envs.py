@@ -2,7 +2,7 @@
 
 Observation: ``{"top_rgb": (H,W,3) uint8, "bottom_rgb": (H,W,3) uint8, "proprio": (5,) float32}`` (only the
 cameras named in ``cameras`` are rendered and present). Action: the 5-D absolute target
-``[x, y, z, yaw, gripper]`` (:mod:`r900ssl.sim.spec`), held by the position controller for one 10 Hz step.
+``[x, y, z, yaw, gripper]`` (:mod:`r900ssl.spec`), held by the position controller for one 10 Hz step.
 ``info`` carries the stage flags judged from the simulator state with the paper's tolerances; they latch
 once their condition has held for ``spec.SETTLE_STEPS`` control steps.
 
@@ -22,8 +22,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from r900ssl import spec
 from r900ssl.errors import ConfigError
-from r900ssl.sim import spec
 from r900ssl.sim.cell import PUSH_COLOURS, CellConfig, PushObject, cell_xml
 
 CAMERAS = ("top", "bottom")

@@ -19,7 +19,7 @@ from r900ssl.collect.__main__ import run
 from r900ssl.collect.store import StageStore
 from r900ssl.data.episodes import EpisodeReader
 from r900ssl.eval.metrics import wilson_interval
-from r900ssl.sim.spec import GRASP_TOLERANCE
+from r900ssl.spec import GRASP_TOLERANCE
 
 SMALL = [
     "sim.image_size=48",

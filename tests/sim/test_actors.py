@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from r900ssl import spec
 from r900ssl.errors import ConfigError
-from r900ssl.sim import spec
 from r900ssl.sim.actors import RandomGraspActor, RandomPusher, RandomStackActor, ScriptedExpert
 from r900ssl.sim.envs import PlanarPushEnv, StackExtendedEnv, StackTwoLayerEnv
 

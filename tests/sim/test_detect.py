@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from r900ssl import spec
 from r900ssl.errors import ConfigError, DataError
-from r900ssl.sim import spec
 from r900ssl.sim.actors import RandomGraspActor, RandomStackActor, ScriptedExpert
 from r900ssl.sim.detect import CubeTracker, PlaneCamera, SuccessDetector, colour_mask, find_blob
 from r900ssl.sim.envs import StackExtendedEnv, StackTwoLayerEnv

@@ -6,8 +6,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import r900ssl.sim
+from r900ssl import spec
 from r900ssl.errors import ConfigError
-from r900ssl.sim import spec
 from r900ssl.sim.envs import PlanarPushEnv, StackExtendedEnv, StackTwoLayerEnv
 
 

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from r900ssl import spec
 from r900ssl.collect.services.protocol import STATE, TRACK, EpisodeSequence
 from r900ssl.collect.services.runtime import ServiceLogic
-from r900ssl.sim import spec
 from r900ssl.sim.cell import FINGER_BELOW
 
 
