@@ -32,6 +32,7 @@ from r900ssl.engine import dist
 from r900ssl.engine.logging import RunLogger, WandbConfig
 from r900ssl.engine.trainer import Trainer, TrainerConfig, TrainingPreempted, resolve_device, seed_everything
 from r900ssl.errors import ConfigError
+from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 
 log = logging.getLogger("r900ssl.pretrain")
 
@@ -214,7 +215,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     encoder, objective = build_model(cfg)
     if dist.is_main():
         run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+        atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     cpu_transform, batch_augment = build_views(
         objective.views,
         image_size=encoder.image_size,
@@ -265,9 +266,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 result["knn_random"],
                 result["knn_chance"],
             )
-            (run_dir / "knn.json").write_text(
-                json.dumps({k: result[k] for k in ("knn_trained", "knn_random", "knn_chance")})
-            )
+            knn = {k: result[k] for k in ("knn_trained", "knn_random", "knn_chance")}
+            atomic_write_json(run_dir / "knn.json", to_plain(knn), indent=None)
         log.info("exported %s (%d steps, final loss %s)", cfg.export, trainer.step, result.get("loss"))
     dist.barrier()
     return result

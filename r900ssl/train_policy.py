@@ -15,7 +15,6 @@ Rerunning the same command resumes from ``<run_dir>/checkpoints/last.pt``.
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
 import time
@@ -26,6 +25,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 
 log = logging.getLogger("r900ssl.train_policy")
 
@@ -130,7 +130,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         return out
 
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     t0 = time.perf_counter()
     fit = Trainer(policy, tcfg, run_dir, batches, on_log=on_log).fit()
     train_s = time.perf_counter() - t0
@@ -147,7 +147,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             "camera": cfg.data.camera, "split_seed": int(cfg.data.split_seed), "only_success": bool(cfg.data.only_success),
             "val_fraction": float(cfg.data.val_fraction)}
     summary["policy_path"] = str(policy.save(run_dir / "policy.pt", meta=meta))
-    (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    atomic_write_json(run_dir / "train_summary.json", to_plain(summary), sort_keys=False)
     log.info("policy written to %s", summary["policy_path"])
     return summary
 

@@ -26,8 +26,10 @@ import numpy as np
 from r900ssl.collect import balance
 from r900ssl.collect.cost import CostRates, collection_cost, cost_table_markdown
 from r900ssl.collect.stages import RunState
-from r900ssl.collect.store import StageStore, read_json, write_json_atomic
+from r900ssl.collect.store import StageStore, read_json
 from r900ssl.errors import R900Error
+from r900ssl.eval.metrics import wilson_interval
+from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 from r900ssl.spec import WORKSPACE_HALF
 
 STAGE_ORDER = ("S1", "S2", "S3_12", "S3_12E", "S3_1", "S4", "S5", "S6_45", "S6_45E", "S6_4")
@@ -52,8 +54,6 @@ def _stages(run_dir: Path) -> list[str]:
 
 
 def _wilson(k: int, n: int) -> tuple[float, float]:
-    from r900ssl.eval.metrics import wilson_interval
-
     return wilson_interval(k, n) if n else (math.nan, math.nan)
 
 
@@ -314,19 +314,9 @@ def write_report(run_dir: str | Path, cfg=None, figures: bool = True) -> Path:
         if f6 is not None:
             names.append(f6.name)
     md = out / "collect.md"
-    md.write_text(markdown(numbers, names))
-    write_json_atomic(run_dir / "collection.json", _jsonable(collection_json(numbers)))
+    atomic_write_text(md, markdown(numbers, names))
+    atomic_write_json(run_dir / "collection.json", to_plain(collection_json(numbers), finite=True))
     return md
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -19,31 +19,16 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from r900ssl.errors import DataError
+from r900ssl.io import TMP_MARK
+from r900ssl.io import atomic_write_json as write_json_atomic  # noqa: F401 - the stage code imports it here
 
 _EPISODE_RE = re.compile(r"^ep_(\d{6})\.hdf5$")
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to a temp file in the same folder, fsync, then ``os.replace`` (atomic on POSIX)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".tmp-", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2, sort_keys=True)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def read_json(path: Path) -> Any:
@@ -72,7 +57,7 @@ class StageStore:
         """Remove leftovers of an interrupted write (``*.tmp-*``); returns what was removed."""
         if not self.episodes_dir.is_dir():
             return []
-        removed = [p for p in self.episodes_dir.iterdir() if ".tmp-" in p.name]
+        removed = [p for p in self.episodes_dir.iterdir() if TMP_MARK in p.name]
         for p in removed:
             p.unlink()
         return removed

@@ -10,22 +10,11 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
 
 import torch
 
 from r900ssl.errors import ConfigError
-
-
-def _plain(cfg) -> dict[str, Any]:
-    try:
-        from omegaconf import OmegaConf
-
-        if OmegaConf.is_config(cfg):
-            return OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return dict(cfg or {})
+from r900ssl.io import to_plain
 
 
 def _in_memory_batches(dataset, batch_size: int, seed: int):
@@ -60,7 +49,7 @@ def train_stage_policy(
     from r900ssl.policies import build_policy
     from r900ssl.policies.dataset import DemoDataset
 
-    cfg = _plain(cfg)
+    cfg = to_plain(cfg or {})
     unknown = sorted(set(cfg) - {"name", "kwargs", "trainer", "val_fraction"})
     if unknown:
         raise ConfigError(

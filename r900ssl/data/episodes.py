@@ -35,7 +35,6 @@ import contextlib
 import json
 import os
 import shutil
-import uuid
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +44,7 @@ import h5py
 import numpy as np
 
 from r900ssl.errors import DataError, unknown_choice
+from r900ssl.io import fsync_path, replace_durably, temp_sibling
 from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 FORMAT = "r900ssl-episodes/1"
@@ -237,14 +237,6 @@ def _from_h5_attr(value: Any) -> Any:
     return value
 
 
-def _fsync_path(path: str | os.PathLike) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 class EpisodeWriter:
     """Write episodes to one HDF5 file, atomically.
 
@@ -266,7 +258,7 @@ class EpisodeWriter:
                 f"episode file {str(self.path)!r}: directory {str(self.path.parent)!r} does not exist"
             )
         self.compression = compression
-        self.tmp_path = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+        self.tmp_path = temp_sibling(self.path)  # h5py opens files by name, so no atomic_open here
         if append and self.path.exists():
             shutil.copyfile(self.path, self.tmp_path)
             self._file = h5py.File(self.tmp_path, "a")
@@ -312,9 +304,8 @@ class EpisodeWriter:
             return self.path
         self._file.close()
         self._closed = True
-        _fsync_path(self.tmp_path)
-        os.replace(self.tmp_path, self.path)
-        _fsync_path(self.path.parent)
+        fsync_path(self.tmp_path)
+        replace_durably(self.tmp_path, self.path)
         return self.path
 
     def abort(self) -> None:

@@ -43,10 +43,8 @@ import cv2
 from r900ssl.data.shards import (
     HashingFile,
     ShardInfo,
-    atomic_write_json,
     check_jpeg_quality,
     encode_jpeg_bgr,
-    fsync_dir,
     sample_bytes,
     sample_key,
     sha256_file,
@@ -56,6 +54,7 @@ from r900ssl.data.shards import (
 )
 from r900ssl.data.sources import CorruptInput, Skipped, Source, discover, iter_frames
 from r900ssl.errors import ConfigError, DataError
+from r900ssl.io import atomic_write_json, fsync_path
 
 log = logging.getLogger(__name__)
 
@@ -374,7 +373,7 @@ class ShardingRun:
         # The sidecar goes first: a shard under its final name always has its record.
         atomic_write_json(self._sidecar(k), {**info.to_dict(), "plan_id": plan.plan_id, "path": final.name})
         os.replace(partial, final)
-        fsync_dir(self.output)
+        fsync_path(self.output)
         self._drop_segments(plan, k)
         return info
 

@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from r900ssl.errors import ConfigError, DataError
+from r900ssl.io import atomic_write_json, fsync_path
 
 SHARD_PATTERN = "frames-%06d.tar"
 # Fixed member metadata: shards must not depend on when or by whom they were written.
@@ -143,30 +144,6 @@ class HashingFile:
         self._f.close()
 
 
-def fsync_dir(path: str | os.PathLike) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file + fsync + rename (never half-written)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
-
-
-def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=1, sort_keys=True) + "\n").encode())
-
-
 def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
     sha = hashlib.sha256()
     with open(path, "rb") as f:
@@ -252,7 +229,7 @@ class ShardWriter:
         self._file.close()
         final = self.output_dir / shard_name(self._index)
         os.replace(self._file.path, final)
-        fsync_dir(self.output_dir)
+        fsync_path(self.output_dir)
         self.shards.append(
             ShardInfo(self._index, str(final), self._count, self._file.hexdigest(), self._file.length)
         )

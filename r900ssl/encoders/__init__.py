@@ -7,15 +7,14 @@
 64
 """
 
-from r900ssl.encoders.checkpoint import (
+from r900ssl.encoders.checkpoint import load_encoder, save_encoder
+from r900ssl.encoders.encoder import IMAGENET_MEAN, IMAGENET_STD, Encoder
+from r900ssl.encoders.weights import (
     extract_backbone_state,
     load_backbone_weights,
-    load_encoder,
     read_metadata,
     safe_torch_load,
-    save_encoder,
 )
-from r900ssl.encoders.encoder import IMAGENET_MEAN, IMAGENET_STD, Encoder
 from r900ssl.encoders.zoo import ENCODERS, build_encoder, count_parameters
 
 __all__ = [

@@ -17,6 +17,7 @@ import timm
 from torch import nn
 
 from r900ssl.encoders.encoder import Encoder
+from r900ssl.encoders.weights import load_backbone_weights, metadata_path, read_metadata
 from r900ssl.errors import ConfigError
 from r900ssl.registry import Registry
 
@@ -119,8 +120,6 @@ def build_encoder(name: str, pretrained: str | None = None, **kwargs: Any) -> En
     except TypeError as err:
         raise ConfigError(f"bad arguments {sorted(kwargs)} for encoder {name!r}: {err}") from None
     if pretrained:
-        from r900ssl.encoders.checkpoint import load_backbone_weights
-
         load_backbone_weights(encoder, pretrained)
     return encoder
 
@@ -132,8 +131,6 @@ _SHAPE_PRESERVING_KWARGS = ("num_heads", "norm")
 
 def _with_export_architecture(name: str, pretrained: str, kwargs: dict[str, Any]) -> dict[str, Any]:
     """Fill the build arguments an r900ssl export recorded; refuse ones that contradict it."""
-    from r900ssl.encoders.checkpoint import metadata_path, read_metadata
-
     if not metadata_path(pretrained).exists():
         return kwargs  # a foreign (timm/MAE/MoCo v3/DINO) checkpoint: the caller names the architecture
     record = read_metadata(pretrained)

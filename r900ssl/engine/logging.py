@@ -19,6 +19,7 @@ from typing import Any
 
 from r900ssl.engine import dist
 from r900ssl.errors import ConfigError
+from r900ssl.io import atomic_open, atomic_write_text
 
 WANDB_MODES = ("offline", "online", "disabled")
 
@@ -106,7 +107,7 @@ class RunLogger:
         self._open()
         id_file = self.run_dir / "wandb_id.txt"
         run_id = id_file.read_text().strip() if id_file.exists() else secrets.token_hex(4)
-        id_file.write_text(run_id + "\n")
+        atomic_write_text(id_file, run_id + "\n")
         cfg = self.wandb_cfg
         self._wandb_run = wandb.init(
             project=cfg.project,
@@ -137,18 +138,14 @@ class RunLogger:
             self._wandb_run.log(dict(row), step=int(step))
 
     def _rewrite(self) -> None:
-        tmp = self.jsonl_path.with_name(self.jsonl_path.name + ".tmp")
-        tmp.write_text("".join(json.dumps(r) + "\n" for r in self.rows))
-        os.replace(tmp, self.jsonl_path)
+        atomic_write_text(self.jsonl_path, "".join(json.dumps(r) + "\n" for r in self.rows))
         self._rewrite_csv()
 
     def _rewrite_csv(self) -> None:
-        tmp = self.csv_path.with_name(self.csv_path.name + ".tmp")
-        with tmp.open("w", newline="") as f:
+        with atomic_open(self.csv_path, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=self._columns or ["step"])
             writer.writeheader()
             writer.writerows(self.rows)
-        os.replace(tmp, self.csv_path)
 
     def close(self) -> None:
         if self._wandb_run is not None:

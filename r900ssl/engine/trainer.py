@@ -45,6 +45,7 @@ from r900ssl.engine.logging import RunLogger
 from r900ssl.engine.optim import OPTIMIZERS, build_optimizer
 from r900ssl.engine.schedules import SCHEDULES, cosine_value, lr_at
 from r900ssl.errors import ConfigError, DataError, R900Error
+from r900ssl.io import atomic_torch_save, safe_torch_load
 
 CHECKPOINT_FORMAT = "r900ssl-run/1"
 #: Exit status after a preemption signal was handled (checkpoint saved): EX_TEMPFAIL, "try again".
@@ -425,18 +426,13 @@ class Trainer:
                 "rng": rngs,
                 "config": self.cfg.to_dict(),
             }
-            self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = self.ckpt_path.with_name(f"{self.ckpt_path.name}.tmp-{os.getpid()}")
-            torch.save(state, tmp)
-            os.replace(tmp, self.ckpt_path)
+            atomic_torch_save(state, self.ckpt_path)
         dist.barrier()
         self._last_good_step = self.step
         return self.ckpt_path
 
     def _load_checkpoint(self) -> None:
-        from r900ssl.encoders.checkpoint import safe_torch_load
-
-        state = safe_torch_load(self.ckpt_path)
+        state = safe_torch_load(self.ckpt_path, map_location="cpu")
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise DataError(
                 f"{self.ckpt_path} is not an r900ssl run checkpoint (format {CHECKPOINT_FORMAT!r})"

@@ -7,12 +7,11 @@ by outcome, one panel per metric.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 from pathlib import Path
 from typing import Any
 
+from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 from r900ssl.spec import ACTION_NAMES, WORKSPACE_HALF
 
 OK_COLOUR, FAIL_COLOUR = "#2ca02c", "#d62728"
@@ -85,18 +84,6 @@ def plot_success_map(success: dict[str, Any], path: str | os.PathLike) -> Path:
     return path
 
 
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if hasattr(x, "item"):
-        return x.item()
-    return x
-
-
 def write_results(run_dir: str | os.PathLike, results: dict[str, Any]) -> dict[str, Path]:
     """Write ``results.json`` and ``results.md`` (and ``success_map.png`` if rollouts ran) into ``run_dir``."""
     run_dir = Path(run_dir)
@@ -106,7 +93,7 @@ def write_results(run_dir: str | os.PathLike, results: dict[str, Any]) -> dict[s
         paths["success_map"] = plot_success_map(results["success"], run_dir / "success_map.png")
         results["success"]["success_map"] = str(paths["success_map"])
     paths["json"] = run_dir / "results.json"
-    paths["json"].write_text(json.dumps(_json_safe(results), indent=2) + "\n")
+    atomic_write_json(paths["json"], to_plain(results, finite=True), sort_keys=False)
     paths["markdown"] = run_dir / "results.md"
-    paths["markdown"].write_text(markdown_table(results))
+    atomic_write_text(paths["markdown"], markdown_table(results))
     return paths

@@ -5,7 +5,6 @@ Used by ``python -m r900ssl.saliency`` (see docs/saliency.md); callable from Pyt
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from r900ssl.eval.saliency import FullGrad, area_fraction, task_area_share
 from r900ssl.eval.saliency_render import grid, overlay, write_mp4, write_png
 from r900ssl.eval.saliency_replay import replay_masks
 from r900ssl.eval.saliency_targets import component_indices, encoder_setup, policy_setup
+from r900ssl.io import atomic_write_json, to_plain
 
 
 def load_model(policy_path: str | None, encoder: str | None, device: str):
@@ -211,5 +211,5 @@ def run_saliency(cfg: dict[str, Any]) -> dict[str, Any]:
                 overlay(inputs[t], explainer.explain(inputs, proprio, t), float(cfg.get("alpha", 0.5)))
             )
         result["video"] = write_mp4(output.with_suffix(".mp4"), video, int(cfg.get("fps", 10))).name
-    (output.parent / "saliency.json").write_text(json.dumps(result, indent=2))
+    atomic_write_json(output.parent / "saliency.json", to_plain(result), sort_keys=False)
     return result

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import importlib
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -35,6 +34,7 @@ import torch
 
 from r900ssl.engine.trainer import TrainModule
 from r900ssl.errors import DataError, R900Error
+from r900ssl.io import atomic_torch_save, safe_torch_load, to_plain
 from r900ssl.policies.normalize import Normalizer
 from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
@@ -98,23 +98,15 @@ class Policy(TrainModule):
         return {
             "format": CHECKPOINT_FORMAT,
             "policy": self.name,
-            "config": _plain(self.config),
+            "config": to_plain(self.config),
             "state_dict": {k: v.detach().cpu() for k, v in self.state_dict().items()},
-            "meta": _plain(meta or {}),
+            "meta": to_plain(meta or {}),
         }
 
     def save(self, path: str | os.PathLike, meta: dict[str, Any] | None = None) -> Path:
         """Write the policy checkpoint atomically (temp file + ``os.replace``)."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".tmp-", dir=path.parent)
-        os.close(fd)
-        try:
-            torch.save(self.checkpoint(meta), tmp)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        atomic_torch_save(self.checkpoint(meta), path)
         return path
 
     def load_weights(self, state_dict: dict[str, torch.Tensor], source: str = "checkpoint") -> None:
@@ -142,10 +134,7 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise R900Error(f"policy checkpoint {str(path)!r} does not exist")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - any unpickling failure is the user's file
-        raise R900Error(f"cannot read policy checkpoint {str(path)!r}: {str(err).splitlines()[0]}") from None
+    ckpt = safe_torch_load(path, map_location="cpu")
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         found = ckpt.get("format", f"keys {sorted(ckpt)[:5]}") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise R900Error(
@@ -184,18 +173,3 @@ def _for_rebuild(config: dict[str, Any]) -> dict[str, Any]:
     return config
 
 
-def _plain(x: Any) -> Any:
-    """Reduce configs to types ``torch.load(weights_only=True)`` accepts (dict/list/str/num/bool/None)."""
-    if isinstance(x, dict) or hasattr(x, "items"):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, (Path,)):
-        return str(x)
-    if x is None or isinstance(x, (str, int, float, bool)):
-        return x
-    return str(x)

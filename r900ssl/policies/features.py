@@ -18,13 +18,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import torch
 from tqdm.auto import tqdm
 
 from r900ssl.errors import DataError
+from r900ssl.io import atomic_torch_save, safe_torch_load
 from r900ssl.policies.dataset import DemoDataset
 from r900ssl.policies.frozen import PolicyEncoder
 
@@ -111,8 +111,8 @@ class FeatureCache:
         if not path.is_file():
             return None
         try:
-            entry = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception:  # noqa: BLE001 - a corrupt cache entry is recomputed, never trusted
+            entry = safe_torch_load(path, map_location="cpu")
+        except DataError:  # a corrupt cache entry is recomputed, never trusted
             return None
         if not isinstance(entry, dict) or entry.get("key") != key:
             return None
@@ -122,13 +122,7 @@ class FeatureCache:
         self.dir.mkdir(parents=True, exist_ok=True)
         entry = {"format": CACHE_FORMAT, "key": key, "features": features,
                  "episodes": [ep.key for ep in dataset.episodes]}
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".tmp-", dir=self.dir)
-        os.close(fd)
         try:
-            torch.save(entry, tmp)
-            os.replace(tmp, path)
+            atomic_torch_save(entry, path)
         except OSError as err:
             raise DataError(f"cannot write the feature cache {str(path)!r}: {err}") from None
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)

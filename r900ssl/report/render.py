@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import base64
 import html
-import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from r900ssl.io import atomic_write_text
 from r900ssl.report.tables import Compute, Table, usd
 
 
@@ -178,7 +178,5 @@ def write_report(report: Report, out_dir: str | Path) -> tuple[Path, Path]:
         links[fig.title] = f"figures/{name}"
     md, page = out_dir / "report.md", out_dir / "report.html"
     for path, text in ((md, render_markdown(report, links)), (page, render_html(report))):
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        atomic_write_text(path, text)
     return md, page

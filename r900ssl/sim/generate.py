@@ -229,7 +229,8 @@ def _push_shards_per_chunk(cfg: dict) -> int:
 
 
 def _run_push_chunk(job: Job) -> dict:
-    from r900ssl.data.shards import ShardWriter, atomic_write_json, shard_name
+    from r900ssl.data.shards import ShardWriter, shard_name
+    from r900ssl.io import atomic_write_json
 
     cfg, out = job.cfg, Path(job.cfg["out"])
     marker = out / DONE_DIR / f"chunk-{job.chunk:06d}.json"

@@ -32,12 +32,13 @@ import socket
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from r900ssl.errors import ConfigError, R900Error
+from r900ssl.io import to_plain
 
 DONE_FILE = "done.json"
 PARTIAL_FILE = "partial.json"
@@ -54,20 +55,8 @@ def fingerprint(payload: Any) -> str:
     Non-JSON values (paths, tuples) are turned into strings/lists first so that equal configs give
     equal fingerprints whatever Python type they came in as.
     """
-    text = json.dumps(_jsonable(payload), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(to_plain(payload, fallback=repr), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    return repr(value)
 
 
 @dataclass
@@ -327,7 +316,7 @@ class StepGraph:
             "device_kind": step.device_kind,
             "host": socket.gethostname(),
             "resumed": resumed,
-            "result": _jsonable(result),
+            "result": to_plain(result, fallback=repr),
         }
         (partial / PARTIAL_FILE).unlink(missing_ok=True)
         (partial / DONE_FILE).write_text(json.dumps(record, indent=2))

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from r900ssl.errors import ConfigError, DataError, unknown_choice
+from r900ssl.io import to_plain
 from r900ssl.study import steps
 from r900ssl.study.graph import Step, StepGraph
 
@@ -46,14 +47,6 @@ class Runtime:
 class StudyPlan:
     graph: StepGraph
     not_run: list[str] = field(default_factory=list)  # cells skipped on purpose, with the reason
-
-
-def _plain(cfg: Any) -> Any:
-    from omegaconf import DictConfig, ListConfig, OmegaConf
-
-    if isinstance(cfg, (DictConfig, ListConfig)):
-        return OmegaConf.to_container(cfg, resolve=True)
-    return cfg
 
 
 def _device_kind(device: str) -> str:
@@ -85,7 +78,7 @@ def source_signature(source: str) -> dict[str, Any]:
 
 def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
     """The study's step graph from its (Hydra) config."""
-    c = _plain(cfg)
+    c = to_plain(cfg)
     if c.get("target_task") not in TASKS:
         raise unknown_choice("target_task", c.get("target_task"), TASKS)
     kind = _device_kind(c["device"])

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from r900ssl.errors import DataError
+from r900ssl.io import atomic_write_json
 from r900ssl.study.entry import run_module
 from r900ssl.study.graph import DONE_FILE, StepContext
 
@@ -38,12 +39,6 @@ def _run(ctx: StepContext, rt, module: str, overrides: list[str], nproc: int = 1
 def _tty() -> str:
     """``true`` when the study's console shows progress bars (the child's output is piped through it)."""
     return str(sys.stderr.isatty()).lower()
-
-
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
 
 
 def _q(value: Any) -> str:
@@ -98,7 +93,7 @@ def frames(ctx: StepContext, rt) -> dict:
             # Already sharded: use the user's shards where they are (no copy of a possibly huge set).
             shard_dir.mkdir(parents=True, exist_ok=True)
             (shard_dir / "index.json").write_text((src / "index.json").read_text())
-            _write_json(ctx.out / "frames.json", {"shard_dir": str(src), "origin": f"user shards {src}"})
+            atomic_write_json(ctx.out / "frames.json", {"shard_dir": str(src), "origin": f"user shards {src}"})
             return {"shard_dir": str(src), "num_frames": _count_frames(src), "origin": f"user shards {src}"}
         _run(ctx, rt, "r900ssl.shard", [
             f"input={_q(src)}", f"output={_q(shard_dir)}", f"stride={f['stride']}", f"resize={f['resize']}",
@@ -107,7 +102,7 @@ def frames(ctx: StepContext, rt) -> dict:
         ])  # fmt: skip
         origin = f"user data {src}"
     shard_list(shard_dir)
-    _write_json(ctx.out / "frames.json", {"shard_dir": "shards", "origin": origin})
+    atomic_write_json(ctx.out / "frames.json", {"shard_dir": "shards", "origin": origin})
     return {"shard_dir": "shards", "num_frames": _count_frames(shard_dir), "origin": origin}
 
 

@@ -9,7 +9,8 @@ from test_stages import _fake_episode
 from r900ssl.collect import balance
 from r900ssl.collect.report import gather, main, write_report
 from r900ssl.collect.stages import dataset_record, resolve_parts
-from r900ssl.collect.store import StageStore, write_json_atomic
+from r900ssl.collect.store import StageStore
+from r900ssl.io import atomic_write_json
 
 
 def _run(tmp_path):
@@ -19,7 +20,7 @@ def _run(tmp_path):
     for k in range(5):
         _fake_episode(tmp_path, "S3_12", k, rng.uniform(-0.05, 0.05, 2), success=k < 2)
     train = resolve_parts(tmp_path, "S3_12", [{"from": "S1"}])
-    write_json_atomic(
+    atomic_write_json(
         StageStore(tmp_path, "S3_12").root / "train_set.json", dataset_record(train, "estimated")
     )
     return train

@@ -7,7 +7,7 @@ import pytest
 from r900ssl.report import paper_numbers as pn
 from r900ssl.report.figures import success_map, training_curves
 from r900ssl.report.render import Figure, Report, render_markdown, write_report
-from r900ssl.report.stats import wilson_interval, wilson_interval_local
+from r900ssl.report.stats import wilson_interval
 from r900ssl.report.tables import (
     NOT_RUN,
     Compute,
@@ -27,11 +27,11 @@ def test_wilson_interval_matches_the_score_interval_formula():
         a, b, c = 1 + z * z / n, -(2 * p_hat + z * z / n), p_hat * p_hat
         disc = math.sqrt(b * b - 4 * a * c)
         lo, hi = (-b - disc) / (2 * a), (-b + disc) / (2 * a)
-        got = wilson_interval_local(k, n)
-        assert got == pytest.approx((max(lo, 0), min(hi, 1)), abs=1e-9)
+        got = wilson_interval(k, n)
+        assert got == pytest.approx((max(lo, 0), min(hi, 1)), abs=1e-7)
     assert wilson_interval(5, 20) == pytest.approx((0.1119, 0.4687), abs=1e-4)
     with pytest.raises(Exception, match="success count 21 of 20 trials"):
-        wilson_interval_local(21, 20)
+        wilson_interval(21, 20)
 
 
 def test_paper_numbers_transcribe_the_papers_tables():

@@ -24,6 +24,7 @@ import numpy as np
 
 from r900ssl.collect.services.protocol import DECISION, FRAME
 from r900ssl.errors import R900Error
+from r900ssl.io import to_plain
 
 
 class StreamSource(ABC):
@@ -110,16 +111,7 @@ _TRUTH_KEYS = ("grasped", "placed", "stacked", "success", "holding", "green_star
 
 
 def _plain_truth(info: dict[str, Any]) -> dict[str, Any]:
-    out = {}
-    for k in _TRUTH_KEYS:
-        if k in info:
-            v = info[k]
-            out[k] = (
-                np.asarray(v, float).tolist()
-                if isinstance(v, np.ndarray)
-                else (bool(v) if isinstance(v, (bool, np.bool_)) else v)
-            )
-    return out
+    return to_plain({k: info[k] for k in _TRUTH_KEYS if k in info})
 
 
 class EpisodeRunner:
