@@ -36,7 +36,7 @@ def frozen_copy(module: nn.Module) -> nn.Module:
 
 
 def paired_parameters(online: Sequence[nn.Module], target: Sequence[nn.Module]):
-    """Parameter lists of ``online`` and ``target`` modules in matching order, for :func:`ema_update`.
+    """Parameter lists of ``online`` and ``target`` modules in matching order, for :func:`r900ssl.engine.ema.ema_update`.
 
     Reads through DDP / compile wrappers, so the EMA always sees the trained weights.
     """

@@ -17,6 +17,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from r900ssl.engine.ema import ema_update
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters, unwrap
@@ -24,7 +25,6 @@ from r900ssl.objectives.heads import DINOHead
 from r900ssl.objectives.losses import (
     cosine_momentum,
     dino_loss,
-    ema_update,
     teacher_temperature,
     update_center,
 )

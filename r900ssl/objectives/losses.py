@@ -258,13 +258,3 @@ def teacher_temperature(step: int, warmup_steps: int, start: float, end: float) 
     if warmup_steps <= 0 or step >= warmup_steps:
         return float(end)
     return float(start) + (float(end) - float(start)) * max(step, 0) / warmup_steps
-
-
-@torch.no_grad()
-def ema_update(target: list[torch.Tensor], source: list[torch.Tensor], momentum: float) -> None:
-    """In place ``target <- m * target + (1 - m) * source`` for matching parameter lists (MoCo, DINO)."""
-    if len(target) != len(source):
-        raise ValueError(f"ema_update: {len(target)} target tensors vs {len(source)} source tensors")
-    if not target:
-        return
-    torch._foreach_lerp_(target, [s.detach() for s in source], 1.0 - momentum)

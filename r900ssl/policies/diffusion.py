@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from r900ssl.engine.ema import ema_update_module
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
@@ -63,20 +64,6 @@ def ema_decay(
 
 
 @torch.no_grad()
-def ema_update(shadow: nn.Module, model: nn.Module, decay: float) -> None:
-    """``shadow <- decay * shadow + (1 - decay) * model`` for trainable parameters; buffers and frozen
-    parameters are copied (Diffusion Policy's ``EMAModel.step``)."""
-    for (name, s), p in zip(shadow.named_parameters(), model.parameters()):
-        if s.shape != p.shape:
-            raise ConfigError(f"EMA parameter {name!r}: shape {tuple(s.shape)} != model {tuple(p.shape)}")
-        if p.requires_grad:
-            s.mul_(decay).add_(p.detach(), alpha=1.0 - decay)
-        else:
-            s.copy_(p.detach())
-    for s, b in zip(shadow.buffers(), model.buffers()):
-        s.copy_(b)
-
-
 def build_schedulers(num_train_timesteps: int, beta_schedule: str, sampler: str, **kw: Any):
     """The training ``DDPMScheduler`` and the sampling scheduler (DDPM or DDIM) with the same betas.
 
@@ -280,7 +267,7 @@ class DiffusionPolicy(Policy):
     def on_step_end(self, step: int, max_steps: int) -> None:
         if self.use_ema:
             decay = ema_decay(int(self.ema_updates), **self.ema_kwargs)
-            ema_update(self.ema, self.trained_modules(), decay)
+            ema_update_module(self.ema, self.trained_modules(), decay)
             self.ema_updates += 1
 
     def train(self, mode: bool = True) -> DiffusionPolicy:

@@ -9,7 +9,6 @@ from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives.losses import (
     cosine_momentum,
     dino_loss,
-    ema_update,
     infonce_loss,
     mae_loss,
     patchify,
@@ -234,10 +233,3 @@ def test_teacher_temperature_warmup():
     assert teacher_temperature(0, 0, 0.04, 0.07) == pytest.approx(0.07)
 
 
-def test_ema_update_math():
-    target = [torch.ones(3), torch.zeros(2, 2)]
-    source = [torch.full((3,), 3.0), torch.ones(2, 2)]
-    ema_update(target, source, 0.9)
-    assert target[0].tolist() == pytest.approx([0.9 + 0.3] * 3)
-    assert target[1].flatten().tolist() == pytest.approx([0.1] * 4)
-    assert source[0].tolist() == [3.0] * 3

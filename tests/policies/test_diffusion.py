@@ -5,9 +5,10 @@ import pytest
 import torch
 from torch import nn
 
+from r900ssl.engine.ema import ema_update_module
 from r900ssl.errors import ConfigError
 from r900ssl.policies import build_policy
-from r900ssl.policies.diffusion import ema_decay, ema_update
+from r900ssl.policies.diffusion import ema_decay
 from r900ssl.policies.obs_encoder import SpatialSoftmax, replace_batchnorm_with_groupnorm
 from r900ssl.policies.unet1d import ConditionalUnet1D
 
@@ -156,7 +157,7 @@ def test_ema_update_and_use_at_inference():
     shadow, model = nn.Linear(2, 2), nn.Linear(2, 2)
     model.weight.data.fill_(1.0)
     shadow.weight.data.fill_(3.0)
-    ema_update(shadow, model, decay=0.25)
+    ema_update_module(shadow, model, decay=0.25)
     assert torch.allclose(shadow.weight, torch.full((2, 2), 0.25 * 3 + 0.75 * 1))
 
     policy = tiny_policy(ema_power=0.75)
