@@ -44,7 +44,7 @@ class ColourDetector:
         return {
             "green_xy": xy["green"],
             "red_xy": xy["red"],
-            "green_in_gripper": bool(det._grasped_now(st)),
-            "green_on_red": bool(det._stacked_now(st)),
-            "placed": bool(det._placed_now(st)) if self.task == "stack_extended" else False,
+            "green_in_gripper": bool(det.grasped_now(st)),
+            "green_on_red": bool(det.stacked_now(st)),
+            "placed": bool(det.placed_now(st)) if self.task == "stack_extended" else False,
         }

@@ -362,8 +362,9 @@ class StageRunner:
     def _collect(self) -> None:
         from r900ssl.collect.services.robot import EpisodeRunner, SimStreamSource
         from r900ssl.collect.services.supervisor import Supervisor
+        from r900ssl.sim.gl import preload_triton
 
-        _preload_torch_stack()
+        preload_triton()  # before the first EGL context: a later stage trains a policy in this process
         removed = self.store.clean()
         if removed:
             log.info("stage %s: removed %d half-written episode file(s)", self.spec.name, len(removed))
@@ -510,14 +511,6 @@ class StageRunner:
             dataset_count=record["count"],
             finished=time.time(),
         )
-
-
-def _preload_torch_stack() -> None:
-    """Import timm/torchvision (and with them triton) before the first MuJoCo EGL context exists:
-    importing triton after an EGL context was created segfaults (mujoco 4.0.1, torch 2.14, Mesa EGL),
-    which would kill a run whose next stage trains a policy in the same process."""
-    import timm  # noqa: F401
-    import torchvision.ops  # noqa: F401
 
 
 START_STREAM = 0x57A7  # SeedSequence word of the start-region draws (independent of env and actor)

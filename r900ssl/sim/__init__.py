@@ -13,15 +13,11 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-# triton (which torch, timm and torchvision import lazily) and Mesa's llvmpipe both carry LLVM: importing
-# triton after a MuJoCo EGL context exists segfaults the process. Loading it first, when installed, makes
-# the import order of sim and models irrelevant for every caller.
-try:
-    import triton  # noqa: F401
-except ImportError:
-    pass
-
 import gymnasium as gym
+
+from r900ssl.sim.gl import preload_triton
+
+preload_triton()  # before any EGL context: see r900ssl.sim.gl
 
 ENV_IDS = {
     "stack_two_layer": "r900ssl/StackTwoLayer-v0",

@@ -292,7 +292,10 @@ class SuccessDetector:
     def grasp_colour(self) -> str:
         return "red" if self.task == "stack_extended" else "green"
 
-    def _grasped_now(self, st: TrackState) -> bool:
+    def grasped_now(self, st: TrackState) -> bool:
+        """Whether this frame shows the grasp cube held: fingers closed on a cube, lifted at least
+        ``LIFT_MIN`` above the plate, its bottom-camera centre within ``GRASP_TOLERANCE`` of the fingertips.
+        One frame's verdict, not latched (:meth:`update` latches it)."""
         p = st.proprio
         view = st.cubes[self.grasp_colour]
         if not st.holding(self.max_gap) or p[2] < spec.CUBE_REST_Z + spec.LIFT_MIN or view.bottom is None:
@@ -312,14 +315,19 @@ class SuccessDetector:
             return None
         return red.plate_xy
 
-    def _placed_now(self, st: TrackState) -> bool:
+    def placed_now(self, st: TrackState) -> bool:
+        """Whether this frame shows red released on the plate within ``PLACE_TOLERANCE`` of ``CENTRE``
+        (the extended task's placing stage). One frame's verdict, not latched."""
         red = self._red_on_plate(st)
         if red is None or not self._released(st):
             return False
         dx, dy = np.abs(red - np.asarray(spec.CENTRE))
         return bool(dx <= spec.PLACE_TOLERANCE[0] and dy <= spec.PLACE_TOLERANCE[1])
 
-    def _stacked_now(self, st: TrackState) -> bool:
+    def stacked_now(self, st: TrackState) -> bool:
+        """Whether this frame shows green released on top of red: with a top camera, green's top face
+        within ``STACK_TOLERANCE`` of red; with the bottom camera only, green hidden behind red or touching
+        it. One frame's verdict, not latched."""
         red = self._red_on_plate(st)
         if red is None or not self._released(st):
             return False
@@ -342,9 +350,9 @@ class SuccessDetector:
     def frame_decisions(self, st: TrackState) -> dict[str, bool]:
         """This frame's own (unlatched) decisions, for services that keep their own history."""
         return {
-            "grasped": bool(self._grasped_now(st)),
-            "placed": bool(self._placed_now(st)),
-            "stacked": bool(self._stacked_now(st)),
+            "grasped": bool(self.grasped_now(st)),
+            "placed": bool(self.placed_now(st)),
+            "stacked": bool(self.stacked_now(st)),
         }
 
     def update(self, bottom_rgb, top_rgb=None, proprio=None) -> dict[str, bool]:
@@ -356,12 +364,12 @@ class SuccessDetector:
                 self._starts[c] = None if v.plate_xy is None else np.array([*v.plate_xy, spec.CUBE_REST_Z])
         else:
             L = self._latches
-            L["grasped"].update(self._grasped_now(st))
+            L["grasped"].update(self.grasped_now(st))
             if self.task == "stack_extended":
-                L["placed"].update(L["grasped"].on and self._placed_now(st))
-                L["stacked"].update(L["placed"].on and self._placed_now(st) and self._stacked_now(st))
+                L["placed"].update(L["grasped"].on and self.placed_now(st))
+                L["stacked"].update(L["placed"].on and self.placed_now(st) and self.stacked_now(st))
             else:
-                L["stacked"].update(self._stacked_now(st))
+                L["stacked"].update(self.stacked_now(st))
         flags = self.flags()
         self.history.append(flags)
         return flags

@@ -1,4 +1,5 @@
-# Importing triton (via timm / torchvision.ops) after a MuJoCo EGL context exists segfaults; tests of
-# this folder render in the same process that later trains a policy, so load the torch stack first.
-import timm  # noqa: F401
-import torchvision.ops  # noqa: F401
+# Tests of this folder render in the same process that later trains a policy: load triton before the first
+# MuJoCo EGL context (importing it afterwards segfaults; see r900ssl.sim.gl).
+from r900ssl.sim.gl import preload_triton
+
+preload_triton()

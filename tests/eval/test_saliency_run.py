@@ -5,15 +5,16 @@ import os
 import subprocess
 import sys
 
-# timm/torchvision and diffusers pull in triton; importing it after MuJoCo has opened an EGL context
-# segfaults, so import them before the fixtures build the simulator.
-import diffusers  # noqa: F401
 import numpy as np
 import pytest
-import timm  # noqa: F401
 import torch
 
 from r900ssl.errors import ConfigError
+from r900ssl.sim.gl import preload_triton
+
+# timm/torchvision and diffusers pull in triton; importing it after MuJoCo has opened an EGL context
+# segfaults, so load it before the fixtures build the simulator.
+preload_triton()
 
 SIZE = 64
 

@@ -13,8 +13,10 @@ cube and stacks it on the red one (the simulator's latched `grasp` and `stack` f
 import numpy as np
 import pytest
 
-import r900ssl.encoders  # noqa: F401 - timm/torchvision (triton) must load before any MuJoCo EGL context
+from r900ssl.sim.gl import preload_triton
 from r900ssl.spec import GRASP_TOLERANCE
+
+preload_triton()  # triton must load before any MuJoCo EGL context (r900ssl.sim.gl)
 
 ENV_SEED = 0  # every demonstration and rollout starts from env.reset(seed=0): same cubes, same yaws
 N_DEMOS = 10  # 3 grasp but do not stack; 10 stack (docs/policies.md, "Why it failed and what fixed it")

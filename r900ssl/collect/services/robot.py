@@ -59,10 +59,7 @@ class SimStreamSource(StreamSource):
         max_steps: int | None = None,
         offsamples: int = 0,
     ):
-        from r900ssl.collect.stages import _preload_torch_stack
-        from r900ssl.sim import make_env
-
-        _preload_torch_stack()  # before the first EGL context (see stages._preload_torch_stack)
+        from r900ssl.sim import make_env  # loads triton before the first EGL context (r900ssl.sim.gl)
 
         self._env = make_env(
             task,
