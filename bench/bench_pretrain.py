@@ -339,7 +339,7 @@ class ShardBatches:
 
 def make_shards(folder: Path, frames: int, size: int) -> str:
     from r900ssl.data.shards import ShardWriter, write_index
-    from r900ssl.eval.knn import square_frames
+    from r900ssl.data.synthetic import square_frames
 
     images, _ = square_frames(frames, size=size, grid=4, seed=0)
     with ShardWriter(folder, frames_per_shard=max(1, frames // 4)) as writer:

@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
@@ -107,36 +106,6 @@ def per_rank_batch(global_batch: int) -> int:
     return global_batch // world
 
 
-class SyntheticFrames:
-    """In-memory frames (coloured squares on a noisy plate) run through the objective's CPU views.
-
-    ``SyntheticFrames(...)(position)`` yields batches from ``position`` on; the view randomness is a
-    function of the position, so a resumed run sees the batches an uninterrupted one would.
-    """
-
-    def __init__(self, cpu_transform, batch_size: int, *, frames: int, size: int, seed: int):
-        from r900ssl.eval.knn import square_frames
-
-        self.images, _ = square_frames(frames, size=size, grid=4, seed=seed + 7919 * dist.rank())
-        self.cpu_transform = cpu_transform
-        self.batch_size = batch_size
-        self.seed = seed
-
-    def batch(self, position: int) -> dict[str, Any]:
-        rng = np.random.default_rng([self.seed, dist.rank(), position])
-        if hasattr(self.cpu_transform, "seed"):
-            self.cpu_transform.seed([self.seed, dist.rank(), position])
-        idx = rng.integers(0, len(self.images), self.batch_size)
-        views = [self.cpu_transform(self.images[i]) for i in idx]
-        views = [v if isinstance(v, (tuple, list)) else (v,) for v in views]
-        return {"views": [torch.stack([v[j] for v in views]) for j in range(len(views[0]))]}
-
-    def __call__(self, position: int):
-        while True:
-            yield self.batch(position)
-            position += 1
-
-
 def build_data(cfg: DictConfig, cpu_transform, batch_size: int):
     """A resumable batch factory ``data(position)``: frame shards, or synthetic frames without shards."""
     frames = cfg.frames
@@ -164,6 +133,8 @@ def build_data(cfg: DictConfig, cpu_transform, batch_size: int):
 
         return shard_batches, f"shards {frames.shards}"
     if frames.synthetic:
+        from r900ssl.data.synthetic import SyntheticFrames
+
         source = SyntheticFrames(
             cpu_transform,
             batch_size,

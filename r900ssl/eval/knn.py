@@ -7,7 +7,8 @@ has learned something useful from the random-exploration frames.
 
 Two labelled frame sets:
 
-* ``square_frames``: synthetic frames, a coloured square on a noisy plate (no simulator, instant);
+* ``square_frames`` (:mod:`r900ssl.data.synthetic`): a coloured square on a noisy plate (no simulator,
+  instant);
 * ``sim_frames``: top-camera renders of ``r900ssl/StackTwoLayer-v0`` with the green cube placed at a
   known position in each bin (MuJoCo; slower).
 
@@ -31,48 +32,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from r900ssl.data.synthetic import square_frames
 from r900ssl.errors import ConfigError, DataError
 
 
 def _bin_centres(grid: int, low: float, high: float) -> np.ndarray:
     edges = np.linspace(low, high, grid + 1)
     return (edges[:-1] + edges[1:]) / 2
-
-
-def square_frames(
-    n: int,
-    *,
-    size: int = 64,
-    grid: int = 3,
-    seed: int = 0,
-    square: float = 0.14,
-    labelled: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` synthetic frames ``(n, size, size, 3)`` uint8 and their bin labels ``(n,)`` in ``[0, grid**2)``.
-
-    Each frame: a grey plate with per-pixel noise and a random brightness, one square (side ``square`` of
-    the frame, random red/green/blue-ish colour) at a uniformly random position inside a random bin.
-    Labels cycle through the bins so every bin is equally represented.
-    """
-    if n < 1 or grid < 1 or size < 8:
-        raise ConfigError(
-            f"square_frames needs n >= 1, grid >= 1, size >= 8; got n={n}, grid={grid}, size={size}"
-        )
-    rng = np.random.default_rng(seed)
-    side = max(2, round(square * size))
-    cell = (size - side) / grid
-    labels = np.arange(n) % (grid * grid)
-    rng.shuffle(labels)
-    base = rng.integers(90, 170, size=(n, 1, 1, 1))
-    frames = np.clip(base + rng.normal(0, 12, size=(n, size, size, 3)), 0, 255).astype(np.uint8)
-    palette = np.array([[200, 40, 40], [40, 180, 60], [50, 80, 210]])
-    for i, label in enumerate(labels):
-        row, col = divmod(int(label), grid)
-        y = int(row * cell + rng.uniform(0, max(cell - 1, 0)))
-        x = int(col * cell + rng.uniform(0, max(cell - 1, 0)))
-        colour = palette[rng.integers(len(palette))] + rng.integers(-25, 25, size=3)
-        frames[i, y : y + side, x : x + side] = np.clip(colour, 0, 255)
-    return frames, (labels if labelled else np.zeros(n, np.int64)).astype(np.int64)
 
 
 def sim_frames(

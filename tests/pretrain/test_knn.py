@@ -3,8 +3,9 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from r900ssl.data.synthetic import square_frames
 from r900ssl.errors import ConfigError
-from r900ssl.eval.knn import extract_features, knn_accuracy, knn_predict, labelled_frames, square_frames
+from r900ssl.eval.knn import extract_features, knn_accuracy, knn_predict, labelled_frames
 
 
 def _knn_transcribed(train, labels, test, k, T, C):

@@ -63,20 +63,20 @@ def test_resumed_pipeline_run_continues_the_same_loss_curve(compose_pretrain, tm
     args = ("+experiment=moco_r18", *SMOKE, "trainer.max_steps=4", "trainer.ckpt_every=100")
     run(compose_pretrain(*args, f"run_dir={tmp_path / 'ref'}"))
 
-    from r900ssl import pretrain
+    from r900ssl.data.synthetic import SyntheticFrames
 
-    original = pretrain.SyntheticFrames.batch
+    original = SyntheticFrames.batch
 
     def preempt_at_batch_2(self, position):
         if position == 2:
             os.kill(os.getpid(), signal.SIGTERM)
         return original(self, position)
 
-    monkeypatch.setattr(pretrain.SyntheticFrames, "batch", preempt_at_batch_2)
+    monkeypatch.setattr(SyntheticFrames, "batch", preempt_at_batch_2)
     with pytest.raises(SystemExit) as info:
         run(compose_pretrain(*args, f"run_dir={tmp_path / 'run'}"))
     assert info.value.code == 75
-    monkeypatch.setattr(pretrain.SyntheticFrames, "batch", original)
+    monkeypatch.setattr(SyntheticFrames, "batch", original)
     run(compose_pretrain(*args, f"run_dir={tmp_path / 'run'}"))
     assert _losses(tmp_path / "run") == _losses(tmp_path / "ref")  # views, augmentation and weights alike
 
