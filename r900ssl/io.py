@@ -99,7 +99,12 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 
 
 def atomic_write_json(
-    path: str | os.PathLike, obj: Any, *, indent: int | None = 2, sort_keys: bool = True, allow_nan: bool = True
+    path: str | os.PathLike,
+    obj: Any,
+    *,
+    indent: int | None = 2,
+    sort_keys: bool = True,
+    allow_nan: bool = True,
 ) -> None:
     """Write ``obj`` as JSON (plus a newline) atomically; ``obj`` must already be JSON-able (see
     :func:`to_plain`). ``allow_nan=False`` refuses NaN and infinities (strict JSON has no such numbers;

@@ -54,7 +54,7 @@ from r900ssl.data.shards import (
 )
 from r900ssl.data.sources import CorruptInput, Skipped, Source, discover, iter_frames
 from r900ssl.errors import ConfigError, DataError
-from r900ssl.io import atomic_write_json, fsync_path
+from r900ssl.io import atomic_write_json, replace_durably
 
 log = logging.getLogger(__name__)
 
@@ -372,8 +372,7 @@ class ShardingRun:
         info = ShardInfo(k, str(final), frames, out.hexdigest(), out.length)
         # The sidecar goes first: a shard under its final name always has its record.
         atomic_write_json(self._sidecar(k), {**info.to_dict(), "plan_id": plan.plan_id, "path": final.name})
-        os.replace(partial, final)
-        fsync_path(self.output)
+        replace_durably(partial, final)
         self._drop_segments(plan, k)
         return info
 

@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from r900ssl.errors import ConfigError, DataError
-from r900ssl.io import atomic_write_json, fsync_path
+from r900ssl.io import atomic_write_json, replace_durably
 
 SHARD_PATTERN = "frames-%06d.tar"
 # Fixed member metadata: shards must not depend on when or by whom they were written.
@@ -228,8 +228,7 @@ class ShardWriter:
         self._file.write(tar_trailer(self._file.length))
         self._file.close()
         final = self.output_dir / shard_name(self._index)
-        os.replace(self._file.path, final)
-        fsync_path(self.output_dir)
+        replace_durably(self._file.path, final)
         self.shards.append(
             ShardInfo(self._index, str(final), self._count, self._file.hexdigest(), self._file.length)
         )
