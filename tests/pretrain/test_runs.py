@@ -96,9 +96,8 @@ def test_sigterm_to_the_entry_point_saves_exits_75_and_the_rerun_resumes(compose
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         deadline = time.monotonic() + 240
-        while (
-            not (tmp_path / "metrics.jsonl").exists() and proc.poll() is None and time.monotonic() < deadline
-        ):
+        log = tmp_path / "metrics.jsonl"  # created empty at start-up; its first row is logged while training
+        while not (log.exists() and log.stat().st_size > 0) and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
         assert proc.poll() is None, proc.communicate()[1]
         proc.send_signal(signal.SIGTERM)
