@@ -17,7 +17,7 @@ from r900ssl.cli import CONFIG_DIR, friendly_errors
 @hydra.main(config_path=CONFIG_DIR, config_name="saliency", version_base=None)
 @friendly_errors
 def main(cfg: DictConfig) -> None:
-    from r900ssl.eval.saliency_run import run_saliency
+    from r900ssl.eval.saliency.run import run_saliency
 
     result = run_saliency(OmegaConf.to_container(cfg, resolve=True))
     share = result["task_area_share"]

@@ -28,15 +28,18 @@ import importlib
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
 
 from r900ssl.engine.trainer import TrainModule
-from r900ssl.errors import DataError, R900Error
+from r900ssl.errors import ConfigError, DataError, R900Error
 from r900ssl.policies.normalize import Normalizer
 from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
+
+if TYPE_CHECKING:
+    from r900ssl.eval.saliency.targets import SaliencySetup
 
 CHECKPOINT_FORMAT = "r900ssl.policy/1"
 
@@ -71,6 +74,12 @@ class Policy(TrainModule):
     def reset(self, seed: int | None = None) -> None:
         """Clear any per-episode state (observation queues); ``seed`` reseeds action sampling so a
         rollout is reproducible. Called at each episode start."""
+
+    def saliency_target(self, obs: dict[str, np.ndarray], component: int | None, **kw: Any) -> SaliencySetup:
+        """What FullGrad explains for this head on ``obs`` (env units, this policy's layout): the scalar
+        ``component`` (action index 0..4, or ``None`` for the L2 norm) of its own prediction as a
+        differentiable function of the current frame's pixels (``r900ssl.eval.saliency``)."""
+        raise ConfigError(f"policy {self.name!r} defines no saliency target (saliency_target)")
 
     def check_obs(self, obs: dict[str, np.ndarray]) -> None:
         """Raise a one-line :class:`DataError` if ``obs`` does not have this policy's layout."""

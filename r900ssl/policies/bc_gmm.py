@@ -190,6 +190,35 @@ class BCGMMPolicy(Policy):
             action = gmm_sample(means.cpu(), stds.cpu(), logits.cpu(), generator=self._generator)
         return self.normalizer["action"].unnormalize(action.to(means.device)).unsqueeze(1)
 
+    def saliency_target(self, obs: dict[str, np.ndarray], component: int | None, **kw: Any):
+        """The low-noise mode action (mean of the most probable mixture component) in normalised action
+        units, component ``component``, as a function of the current frame's encoder pixels; the head
+        path (feature and proprio normalisation) is :meth:`mixture`. ``kw`` (sampler options of other
+        heads) is ignored: the mode is deterministic."""
+        from r900ssl.eval.saliency.targets import SaliencySetup, Select, resize_to
+
+        self.check_obs(obs)
+        enc = self.encoder
+        frame = obs["top_rgb"][-1]
+        pixels = enc.preprocess(torch.as_tensor(np.ascontiguousarray(frame))[None])
+        proprio = torch.as_tensor(np.asarray(obs["proprio"][-1], np.float32))[None].to(pixels.device)
+
+        def action(px: torch.Tensor) -> torch.Tensor:
+            feats = enc(px)[:, None]
+            means, _, logits = self.mixture(
+                {"feature": feats, "proprio": proprio[:, None].expand(feats.shape[0], -1, -1)}
+            )
+            return gmm_mode(means, logits)
+
+        return SaliencySetup(
+            model=Select(action, component),
+            pixels=pixels,
+            layers_from=enc.encoder,
+            num_prefix_tokens=int(getattr(enc.encoder.backbone, "num_prefix_tokens", 0)),
+            to_frame=resize_to(frame.shape[:2]),
+            describe="BC-GMM low-noise mode action (mean of the most probable component), normalised units",
+        )
+
     def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         self.check_obs(obs)
         batch = {

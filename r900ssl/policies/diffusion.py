@@ -290,8 +290,18 @@ class DiffusionPolicy(Policy):
         return self
 
     # --- conditioning ----------------------------------------------------------------------------
-    def global_condition(self, encoder: DiffusionObsEncoder, images: Tensor, proprio: Tensor) -> Tensor:
-        """``images (B, To, H, W, 3) uint8``, ``proprio (B, To, 5)`` env units -> ``(B, To * (D + 5))``."""
+    def global_condition(
+        self,
+        encoder: DiffusionObsEncoder,
+        images: Tensor,
+        proprio: Tensor,
+        current_pixels: Tensor | None = None,
+    ) -> Tensor:
+        """``images (B, To, H, W, 3) uint8``, ``proprio (B, To, 5)`` env units -> ``(B, To * (D + 5))``.
+
+        ``current_pixels`` ``(B, 3, h, w)``, if given, are the normalised, cropped pixels of the
+        current frame, used instead of ``images[:, -1]`` (saliency differentiates w.r.t. them).
+        """
         b, to = proprio.shape[:2]
         if to != self.n_obs_steps or images.shape[1] != to:
             raise DataError(
@@ -299,8 +309,12 @@ class DiffusionPolicy(Policy):
                 f"proprio {tuple(proprio.shape)}"
             )
         nprop = self.normalizer["proprio"].normalize(proprio.float())
-        feats = encoder(images.flatten(0, 1), nprop.flatten(0, 1))
-        return feats.reshape(b, -1)
+        if current_pixels is None:
+            feats = encoder(images.flatten(0, 1), nprop.flatten(0, 1))
+            return feats.reshape(b, -1)
+        past = encoder.encode_pixels(encoder.normalize_pixels(images[:, :-1].flatten(0, 1)))
+        image_feats = torch.cat([past.reshape(b, to - 1, -1), encoder.encode_pixels(current_pixels)[:, None]], 1)
+        return torch.cat([image_feats, nprop], dim=-1).reshape(b, -1)
 
     # --- training --------------------------------------------------------------------------------
     def diffusion_loss(self, global_cond: Tensor, naction: Tensor) -> Tensor:
@@ -337,18 +351,29 @@ class DiffusionPolicy(Policy):
         global_cond: Tensor,
         generator: torch.Generator | None = None,
         noise: Tensor | None = None,
+        ddim_steps: int | None = None,
     ) -> Tensor:
         """Run the reverse process from Gaussian noise -> normalised action sequences ``(B, horizon, 5)``.
 
-        Differentiable w.r.t. ``global_cond`` (used by saliency); wrap in ``no_grad`` otherwise.
+        ``ddim_steps``, if given, replaces the configured sampler by a deterministic DDIM (eta 0) of
+        that many steps with the same betas: with ``noise`` fixed the sample is then a deterministic
+        function of ``global_cond``. Differentiable w.r.t. ``global_cond`` (used by saliency); wrap in
+        ``no_grad`` otherwise.
         """
-        scheduler = self.sample_scheduler
-        scheduler.set_timesteps(self.num_inference_steps, device=global_cond.device)
+        if ddim_steps is None:
+            scheduler, steps = self.sample_scheduler, self.num_inference_steps
+            kwargs = {"eta": 0.0} if self.config["sampler"] == "ddim" else {}
+        else:
+            total = int(self.config["num_train_timesteps"])
+            if not 1 <= int(ddim_steps) <= total:
+                raise ConfigError(f"ddim_steps must be in 1..{total}, got {ddim_steps}")
+            _, scheduler = build_schedulers(total, self.config["beta_schedule"], "ddim")
+            steps, kwargs = int(ddim_steps), {"eta": 0.0}
+        scheduler.set_timesteps(steps, device=global_cond.device)
         shape = (global_cond.shape[0], self.horizon, ACTION_DIM)
         if noise is None:
             noise = torch.randn(shape, generator=generator, device=global_cond.device)
         trajectory = noise.to(global_cond.dtype)
-        kwargs = {"eta": 0.0} if self.config["sampler"] == "ddim" else {}
         for t in scheduler.timesteps:
             eps = unet(trajectory, t, global_cond)
             trajectory = scheduler.step(eps, t, trajectory, generator=generator, **kwargs).prev_sample
@@ -362,6 +387,48 @@ class DiffusionPolicy(Policy):
         encoder, unet = self.inference_modules()
         cond = self.global_condition(encoder, images, proprio)
         return self.normalizer["action"].unnormalize(self.sample_normalized(unet, cond, generator))
+
+    def saliency_target(
+        self, obs: dict[str, np.ndarray], component: int | None, ddim_steps: int = 10, seed: int = 0, **kw: Any
+    ):
+        """The executed first action (step ``n_obs_steps - 1`` of the horizon) of a deterministic DDIM
+        sample (``ddim_steps`` steps, eta 0, initial noise from ``seed``) with the inference (EMA) nets,
+        normalised action units, component ``component``, as a function of the current frame's centre
+        crop; earlier frames are held fixed. Conditioning and reverse process are
+        :meth:`global_condition` and :meth:`sample_normalized`."""
+        from r900ssl.eval.saliency.targets import SaliencySetup, Select, paste_centre
+
+        self.check_obs(obs)
+        encoder, unet = self.inference_modules()
+        device = next(unet.parameters()).device
+        images = torch.as_tensor(np.ascontiguousarray(obs["top_rgb"]), device=device)[None]
+        proprio = torch.as_tensor(np.asarray(obs["proprio"], np.float32), device=device)[None]
+        encoder.eval()
+        pixels = encoder.normalize_pixels(images[0, -1:])  # centre crop (eval mode)
+        noise = torch.randn((1, self.horizon, ACTION_DIM), generator=torch.Generator().manual_seed(int(seed)))
+        noise = noise.to(device)
+        t_exec = self.n_obs_steps - 1
+
+        def action(px: Tensor) -> Tensor:
+            b = px.shape[0]
+            cond = self.global_condition(
+                encoder, images.expand(b, -1, -1, -1, -1), proprio.expand(b, -1, -1), current_pixels=px
+            )
+            return self.sample_normalized(unet, cond, noise=noise.expand(b, -1, -1), ddim_steps=ddim_steps)[
+                :, t_exec
+            ]
+
+        return SaliencySetup(
+            model=Select(action, component),
+            pixels=pixels.detach(),
+            layers_from=encoder,
+            num_prefix_tokens=int(getattr(encoder, "num_prefix_tokens", 0)),
+            to_frame=paste_centre(tuple(images.shape[2:4]), pixels.shape[-1]),
+            describe=(
+                f"Diffusion Policy first executed action of a deterministic {ddim_steps}-step DDIM sample "
+                "(EMA nets, fixed noise), normalised units; current frame only"
+            ),
+        )
 
     def executed_slice(self) -> slice:
         """The executed steps of a predicted sequence: from the current observation step on."""

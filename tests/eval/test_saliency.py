@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from r900ssl.errors import DataError
-from r900ssl.eval.saliency import FullGrad, ScalarTarget, area_fraction, bias_layers, task_area_share
+from r900ssl.eval.saliency.fullgrad import FullGrad, ScalarTarget, area_fraction, bias_layers, task_area_share
 
 
 def _tiny_resnet(num_classes=3):

@@ -58,8 +58,7 @@ def dp_checkpoint(demo_file, tmp_path_factory):
 
 
 def test_diffusion_target_is_the_policys_ddim_action(dp_checkpoint, demo_file):
-    from r900ssl.eval.saliency_run import read_episode
-    from r900ssl.eval.saliency_targets import diffusion_setup
+    from r900ssl.eval.saliency.run import read_episode
     from r900ssl.policies import build_policy
     from r900ssl.policies.base import load_policy, read_checkpoint
 
@@ -69,7 +68,7 @@ def test_diffusion_target_is_the_policys_ddim_action(dp_checkpoint, demo_file):
     policy.eval()
     _, frames, proprio, _, _ = read_episode(demo_file, 0, "top")
     obs = {"top_rgb": frames[4:6], "proprio": proprio[4:6]}
-    setup = diffusion_setup(policy, obs, ddim_steps=4, seed=7)
+    setups = [policy.saliency_target(obs, k, ddim_steps=4, seed=7) for k in range(5)]
     noise = torch.randn((1, 16, 5), generator=torch.Generator().manual_seed(7))
     encoder, unet = policy.inference_modules()
     with torch.no_grad():
@@ -77,14 +76,16 @@ def test_diffusion_target_is_the_policys_ddim_action(dp_checkpoint, demo_file):
             encoder, torch.as_tensor(obs["top_rgb"])[None], torch.as_tensor(obs["proprio"])[None]
         )
         expected = policy.sample_normalized(unet, cond, noise=noise)[0, 1]  # executed step n_obs_steps - 1
-        got = torch.stack([setup.model_for(k)(setup.pixels)[0] for k in range(5)])
+        got = torch.stack([s.model(s.pixels)[0] for s in setups])
+    # The policy's own configured 4-step DDIM on uint8 frames = the saliency scalar of the crop pixels.
     torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-4)
+    setup = setups[0]
     assert setup.to_frame(torch.ones(1, *setup.pixels.shape[-2:])).shape == (1, SIZE, SIZE)
     assert load_policy(dp_checkpoint).name == "diffusion"
 
 
 def test_run_saliency_writes_grid_json_video_and_share(dp_checkpoint, demo_file, tmp_path):
-    from r900ssl.eval.saliency_run import run_saliency
+    from r900ssl.eval.saliency.run import run_saliency
 
     out = tmp_path / "sal" / "saliency.png"
     result = run_saliency({"policy_path": str(dp_checkpoint), "demos": str(demo_file), "frames": 3,
@@ -101,7 +102,7 @@ def test_run_saliency_writes_grid_json_video_and_share(dp_checkpoint, demo_file,
 
 
 def test_bare_encoder_and_cli(demo_file, tmp_path):
-    from r900ssl.eval.saliency_run import run_saliency
+    from r900ssl.eval.saliency.run import run_saliency
 
     with pytest.raises(ConfigError, match="exactly one of policy_path"):
         run_saliency({"demos": str(demo_file)})
@@ -118,8 +119,7 @@ def test_bare_encoder_and_cli(demo_file, tmp_path):
 
 
 def test_bc_gmm_target_is_the_low_noise_mode_action(demo_file):
-    from r900ssl.eval.saliency_run import read_episode
-    from r900ssl.eval.saliency_targets import bc_gmm_setup
+    from r900ssl.eval.saliency.run import read_episode
     from r900ssl.policies import build_policy
     from r900ssl.policies.dataset import DemoDataset
     from r900ssl.policies.gmm import gmm_mode
@@ -129,12 +129,25 @@ def test_bc_gmm_target_is_the_low_noise_mode_action(demo_file):
     policy.set_normalizer(DemoDataset(demo_file).get_normalizer())
     _, frames, proprio, _, _ = read_episode(demo_file, 0, "top")
     obs = {"top_rgb": frames[5:6], "proprio": proprio[5:6]}
-    setup = bc_gmm_setup(policy, obs)
+    setups = [policy.saliency_target(obs, k) for k in range(5)]
     with torch.no_grad():
         means, _, logits = policy.mixture({k: torch.as_tensor(v)[None] for k, v in obs.items()})
         expected = gmm_mode(means, logits)[0]
-        got = torch.stack([setup.model_for(k)(setup.pixels)[0] for k in range(5)])
+        got = torch.stack([s.model(s.pixels)[0] for s in setups])
+        norm = policy.saliency_target(obs, None)
+        torch.testing.assert_close(norm.model(norm.pixels)[0], expected.norm())
     torch.testing.assert_close(got, expected)
+    setup = setups[0]
     # The map is over the frame, and the encoder's bias layers (not the head's) are drawn.
     assert setup.to_frame(torch.ones(1, 64, 64)).shape == (1, SIZE, SIZE)
     assert setup.layers_from is policy.encoder.encoder
+
+
+def test_saliency_target_of_a_head_without_one_is_a_one_line_error():
+    from r900ssl.policies.base import Policy
+
+    class Plain(Policy):
+        name = "plain"
+
+    with pytest.raises(ConfigError, match=r"^policy 'plain' defines no saliency target"):
+        Plain({}).saliency_target({}, 0)

@@ -16,10 +16,10 @@ import torch
 from tqdm import tqdm
 
 from r900ssl.errors import ConfigError, DataError
-from r900ssl.eval.saliency import FullGrad, area_fraction, task_area_share
-from r900ssl.eval.saliency_render import grid, overlay, write_mp4, write_png
-from r900ssl.eval.saliency_replay import replay_masks
-from r900ssl.eval.saliency_targets import component_indices, encoder_setup, policy_setup
+from r900ssl.eval.saliency.fullgrad import FullGrad, area_fraction, task_area_share
+from r900ssl.eval.saliency.render import grid, overlay, write_mp4, write_png
+from r900ssl.eval.saliency.replay import replay_masks
+from r900ssl.eval.saliency.targets import component_indices, encoder_setup
 
 
 def load_model(policy_path: str | None, encoder: str | None, device: str):
@@ -117,15 +117,15 @@ class Explainer:
         """Saliency map (H, W) in [0, 1] over ``frames[t]`` (frames at the policy's input size)."""
         hist = np.clip(np.arange(t - self.n_obs_steps + 1, t + 1), 0, len(frames) - 1)
         obs = {"top_rgb": frames[hist], "proprio": proprio[hist]}
-        if self.policy is not None:
-            setup = policy_setup(self.policy, obs, ddim_steps=self.ddim_steps, seed=self.seed)
-        else:
-            setup = encoder_setup(self.encoder, frames[t])
-        self.describe = setup.describe
         maps = []
         for index in self.indices:
+            if self.policy is not None:
+                setup = self.policy.saliency_target(obs, index, ddim_steps=self.ddim_steps, seed=self.seed)
+            else:
+                setup = encoder_setup(self.encoder, frames[t])
+            self.describe = setup.describe
             fg = FullGrad(
-                setup.model_for(index),
+                setup.model,
                 layers_from=setup.layers_from,
                 num_prefix_tokens=setup.num_prefix_tokens,
             )
