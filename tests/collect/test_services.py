@@ -9,9 +9,9 @@ import psutil
 import pytest
 from toy_stream import ScriptedGrasp, ScriptedSource
 
+from r900ssl.collect.robot import EpisodeRunner
 from r900ssl.collect.services import build_service_specs
 from r900ssl.collect.services.protocol import EpisodeSequence
-from r900ssl.collect.services.robot import EpisodeRunner
 from r900ssl.collect.services.runtime import Fault
 from r900ssl.collect.services.supervisor import Supervisor
 from r900ssl.collect.services.transport import InProcTransport, decode, encode

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from r900ssl.collect.services.robot import StreamSource
+from r900ssl.collect.robot import StreamSource
 
 
 class ScriptedSource(StreamSource):

@@ -58,10 +58,10 @@ class SimStreamSource(StreamSource):
         max_steps: int | None = None,
         offsamples: int = 0,
     ):
-        from r900ssl.collect.stages import _preload_torch_stack
+        from r900ssl.collect.stages.runner import _preload_torch_stack
         from r900ssl.sim import make_env
 
-        _preload_torch_stack()  # before the first EGL context (see stages._preload_torch_stack)
+        _preload_torch_stack()  # before the first EGL context (see stages.runner._preload_torch_stack)
 
         self._env = make_env(
             task,

@@ -1,24 +1,5 @@
-"""Staged bootstrapping S1..S6 (paper Sec. IV-A, Tab. II) as a persistent, resumable state machine.
-
-Each stage ``S_i`` runs up to four phases, and records each one in ``run_dir/state.json`` (atomic)::
-
-    train    pi_i is trained on the stage's training set (``train_on``; none for random stages)
-    collect  pi_i (or random actions) collects episodes through the monitoring services until
-             ``target_successes`` successes or ``max_episodes`` episodes; every episode, successful or
-             failed, becomes one file ``stages/<S>/episodes/ep_<k>.hdf5`` (seed = seed_base + k)
-    compose  D_i := D'_{i-1} U D_i (Eq. 1 balancing + Eq. 2 composition), written to dataset.json
-    done
-
-A *part list* (``train_on``, ``compose``) builds a dataset from the successful episodes of earlier
-stages, part by part, in order: ``{from: S1, take: 50, select: eq1}`` takes 50 of S1's successes,
-chosen by ``select`` (``first``: collection order; ``eq1``: Eq. 1 against everything the earlier parts
-selected; ``even``: the {1,2}E max-dispersion variant), ``{dataset: S2}`` takes stage S2's composed
-D_2, and ``require: n`` fails unless ``n`` episodes are available.
-
-Interrupted anywhere (Ctrl-C, SIGTERM, kill -9), a re-run of the same command resumes: training from
-its checkpoint, collection from the first episode without a finished file (a finished file is never
-rewritten; a half-written one is discarded and its episode re-run with the same seed).
-"""
+"""Running one stage: train its policy, collect episodes through the monitoring services, compose its
+dataset (the phases of :mod:`r900ssl.collect.stages`), resumable after any interruption."""
 
 from __future__ import annotations
 
@@ -27,198 +8,20 @@ import math
 import signal
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from r900ssl.collect import balance
-from r900ssl.collect.actors import COLLECTORS, build_actor
+from r900ssl.collect.actors import build_actor
 from r900ssl.collect.clock import RobotClock
-from r900ssl.collect.store import StageStore, read_json, write_json_atomic
-from r900ssl.errors import ConfigError, DataError, R900Error, unknown_choice
+from r900ssl.collect.stages.compose import dataset_record, resolve_parts
+from r900ssl.collect.stages.spec import StageSpec
+from r900ssl.collect.stages.state import RunState, best_policy_stage
+from r900ssl.collect.store import StageStore, write_json_atomic
+from r900ssl.errors import DataError, R900Error
 
 log = logging.getLogger(__name__)
-
-STATE_FORMAT = "r900ssl-collect/1"
-PHASES = ("train", "collect", "compose", "done")
-SUBTASKS = ("grasp", "full")
-POSITION_SOURCES = ("estimated", "true")
-
-
-# --------------------------------------------------------------------------------------------------
-# configuration
-
-
-@dataclass
-class StageSpec:
-    """One stage, from ``configs/stage/<name>.yaml``."""
-
-    name: str
-    subtask: str
-    collector: str
-    target_successes: int | None
-    max_episodes: int
-    seed_base: int
-    max_steps: int
-    train_on: list[dict] = field(default_factory=list)
-    compose: list[dict] = field(default_factory=list)
-    policy_from: list[str] = field(default_factory=list)
-
-    @classmethod
-    def from_config(cls, cfg) -> StageSpec:
-        cfg = dict(cfg)
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(cfg) - known)
-        if unknown:
-            raise ConfigError(f"unknown stage key {unknown[0]!r}; choices: {', '.join(sorted(known))}")
-        missing = sorted(
-            {"name", "subtask", "collector", "max_episodes", "seed_base", "max_steps"} - set(cfg)
-        )
-        if missing:
-            raise ConfigError(
-                f"stage config lacks {missing[0]!r}; did you pass +stage=<name> (e.g. +stage=s1)?"
-            )
-        spec = cls(
-            name=str(cfg["name"]),
-            subtask=str(cfg["subtask"]),
-            collector=str(cfg["collector"]),
-            target_successes=None if cfg.get("target_successes") is None else int(cfg["target_successes"]),
-            max_episodes=int(cfg["max_episodes"]),
-            seed_base=int(cfg["seed_base"]),
-            max_steps=int(cfg["max_steps"]),
-            train_on=[dict(p) for p in cfg.get("train_on") or []],
-            compose=[dict(p) for p in cfg.get("compose") or []],
-            policy_from=[str(s) for s in cfg.get("policy_from") or []],
-        )
-        if spec.subtask not in SUBTASKS:
-            raise unknown_choice("stage subtask", spec.subtask, SUBTASKS)
-        if spec.collector not in COLLECTORS:
-            raise unknown_choice("collector", spec.collector, COLLECTORS)
-        if spec.max_episodes < 1:
-            raise ConfigError(f"stage.max_episodes must be >= 1; found {spec.max_episodes}")
-        if spec.target_successes is not None and spec.target_successes < 1:
-            raise ConfigError(f"stage.target_successes must be >= 1 or null; found {spec.target_successes}")
-        if spec.collector != "random_grasp" and not (spec.train_on or spec.policy_from):
-            raise ConfigError(
-                f"stage {spec.name}: collector {spec.collector!r} needs train_on or policy_from"
-            )
-        for part in [*spec.train_on, *spec.compose]:
-            _check_part(spec.name, part)
-        return spec
-
-    @property
-    def trains(self) -> bool:
-        return bool(self.train_on)
-
-
-_PART_KEYS = {"from", "dataset", "take", "select", "require"}
-
-
-def _check_part(stage: str, part: dict) -> None:
-    unknown = sorted(set(part) - _PART_KEYS)
-    if unknown:
-        raise ConfigError(
-            f"stage {stage}: unknown part key {unknown[0]!r}; choices: {', '.join(sorted(_PART_KEYS))}"
-        )
-    if ("from" in part) == ("dataset" in part):
-        raise ConfigError(f"stage {stage}: a part needs exactly one of 'from' or 'dataset'; found {part}")
-    if part.get("select", "first") not in balance.SELECTORS:
-        raise unknown_choice("balance method", part.get("select"), balance.SELECTORS)
-
-
-# --------------------------------------------------------------------------------------------------
-# persistent state
-
-
-class RunState:
-    """``run_dir/state.json``: the phase and counters of every stage. Rewritten atomically on change;
-    counters are a cache, the episode files are the truth."""
-
-    def __init__(self, run_dir: Path):
-        self.path = Path(run_dir) / "state.json"
-        if self.path.exists():
-            data = read_json(self.path)
-            if data.get("format") != STATE_FORMAT:
-                raise DataError(
-                    f"{str(self.path)!r} has format {data.get('format')!r}; expected {STATE_FORMAT!r}"
-                )
-        else:
-            data = {"format": STATE_FORMAT, "stages": {}}
-        self.data = data
-
-    def stage(self, name: str) -> dict[str, Any]:
-        return self.data["stages"].get(name, {})
-
-    def update(self, name: str, **values) -> None:
-        self.data["stages"].setdefault(name, {}).update(values)
-        write_json_atomic(self.path, self.data)
-
-
-# --------------------------------------------------------------------------------------------------
-# datasets (balancing + composition)
-
-
-def _positions(summaries: list[dict], source: str) -> np.ndarray:
-    """(n, 2) green start positions (x, y); ``estimated`` falls back to the truth when not tracked."""
-    out = []
-    for s in summaries:
-        est = s.get("green_start_est")
-        p = est if source == "estimated" and est is not None else s["green_start"]
-        out.append(np.asarray(p, float)[:2])
-    return np.asarray(out, float).reshape(-1, 2)
-
-
-def successes(run_dir: Path, stage: str) -> list[dict]:
-    return [s for s in StageStore(run_dir, stage).summaries() if s["success"]]
-
-
-def resolve_parts(run_dir: Path, owner: str, parts: list[dict], positions: str = "estimated") -> list[dict]:
-    """Build a dataset from a part list (see the module docstring); -> episode summaries, in order."""
-    if positions not in POSITION_SOURCES:
-        raise unknown_choice("balance positions", positions, POSITION_SOURCES)
-    chosen: list[dict] = []
-    for part in parts:
-        if "dataset" in part:
-            path = StageStore(run_dir, part["dataset"]).dataset_path
-            if not path.exists():
-                raise R900Error(
-                    f"stage {owner} needs the composed dataset of stage {part['dataset']}; "
-                    f"run +stage={part['dataset'].lower()} first ({str(path)!r} is missing)"
-                )
-            pool = read_json(path)["episodes"]
-        else:
-            src = str(part["from"])
-            pool = successes(run_dir, src)
-        need = part.get("require")
-        label = part.get("dataset") or part.get("from")
-        if need is not None and len(pool) < int(need):
-            raise R900Error(
-                f"stage {owner} needs {need} successful episodes of {label}; found {len(pool)} "
-                f"(collect more: re-run +stage={str(label).lower()} with a higher target, e.g. "
-                f"budget.random_successes={need})"
-            )
-        take = len(pool) if part.get("take") is None else int(part["take"])
-        method = part.get("select", "first")
-        ref = _positions(chosen, positions) if chosen else np.zeros((0, 2))
-        idx = balance.select(method, _positions(pool, positions), ref, take) if pool else []
-        chosen.extend(pool[int(i)] for i in idx)
-    return chosen
-
-
-def dataset_record(episodes: list[dict], positions: str) -> dict[str, Any]:
-    p = _positions(episodes, positions)
-    return {
-        "episodes": episodes,
-        "l1_avg": balance.l1_avg(p) if len(p) else 0.0,
-        "positions": positions,
-        "count": len(episodes),
-    }
-
-
-# --------------------------------------------------------------------------------------------------
-# running a stage
 
 
 class _Interrupted(Exception):
@@ -249,20 +52,6 @@ def _interrupt_as_keyboard():
         yield
     except _Interrupted as err:
         raise KeyboardInterrupt(str(err)) from None
-
-
-def best_policy_stage(run_dir: Path, candidates: list[str], state: RunState) -> str:
-    """The finished stage among ``candidates`` whose policy collected with the highest success rate."""
-    rates = {}
-    for name in candidates:
-        st = state.stage(name)
-        if st.get("phase") == "done" and st.get("episodes"):
-            rates[name] = st["successes"] / st["episodes"]
-    if not rates:
-        raise R900Error(
-            f"no finished stage among {candidates} to take the policy from; run one of them first"
-        )
-    return max(candidates, key=lambda n: (rates.get(n, -1.0), -candidates.index(n)))
 
 
 class StageRunner:
@@ -360,7 +149,7 @@ class StageRunner:
         return n >= self.spec.max_episodes or (t is not None and ok >= t)
 
     def _collect(self) -> None:
-        from r900ssl.collect.services.robot import EpisodeRunner, SimStreamSource
+        from r900ssl.collect.robot import EpisodeRunner, SimStreamSource
         from r900ssl.collect.services.supervisor import Supervisor
 
         _preload_torch_stack()
