@@ -2,7 +2,7 @@
 
 ``python -m r900ssl.collect.report run_dir=runs/boot`` (also written after every collect run) writes
 ``run_dir/report/collect.md``, ``fig5_<stage>.png``, ``fig6_composition.png`` and ``run_dir/collection.json``
-(the numbers, in the layout ``r900ssl.report.tables`` reads for the study report):
+(the numbers, in the layout ``r900ssl.study.report.tables`` reads for the study report):
 
 - Tab. II: successful / total episodes per stage, with a 95 % Wilson interval, and how often the
   services' camera-based label agreed with the simulator's ground truth;
@@ -114,7 +114,7 @@ def _collector(eps: list[dict]) -> str | None:
 
 
 def collection_json(numbers: dict[str, Any]) -> dict[str, Any]:
-    """The ``collection.json`` layout of ``r900ssl.report.tables`` (Tab. I, II, VI of the study report)."""
+    """The ``collection.json`` layout of ``r900ssl.study.report.tables`` (Tab. I, II, VI of the study report)."""
     st = numbers["stages"]
     table_i = {}
     for stage, key in TABLE_I_KEYS.items():

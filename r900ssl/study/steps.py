@@ -348,7 +348,7 @@ def _record(ctx: StepContext, step: str) -> dict:
 
 def _compute(ctx: StepContext, step: str, prices: dict) -> Any:
     from r900ssl.collect.cost import gpu_cost
-    from r900ssl.report.tables import Compute
+    from r900ssl.study.report.tables import Compute
 
     rec = _record(ctx, step)
     hours = float(rec["elapsed_s"]) * int(rec.get("devices", 1)) / 3600.0
@@ -370,9 +370,9 @@ def _machine() -> str:
 
 def report(ctx: StepContext, rt) -> dict:
     """Gather every result and write report.md / report.html with the paper's numbers beside ours."""
-    from r900ssl.report.figures import success_map, training_curves
-    from r900ssl.report.render import Figure, Report, write_report
-    from r900ssl.report.tables import PolicyResult, format_rate, study_tables
+    from r900ssl.study.report.figures import success_map, training_curves
+    from r900ssl.study.report.render import Figure, Report, write_report
+    from r900ssl.study.report.tables import PolicyResult, format_rate, study_tables
 
     c = ctx.config
     prices = c["prices"]

@@ -4,11 +4,11 @@ import re
 
 import pytest
 
-from r900ssl.report import paper_numbers as pn
-from r900ssl.report.figures import success_map, training_curves
-from r900ssl.report.render import Figure, Report, render_markdown, write_report
-from r900ssl.report.stats import wilson_interval, wilson_interval_local
-from r900ssl.report.tables import (
+from r900ssl.study.report import paper_numbers as pn
+from r900ssl.study.report.figures import success_map, training_curves
+from r900ssl.study.report.render import Figure, Report, render_markdown, write_report
+from r900ssl.study.report.stats import wilson_interval, wilson_interval_local
+from r900ssl.study.report.tables import (
     NOT_RUN,
     Compute,
     PolicyResult,

@@ -13,7 +13,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from r900ssl.report.tables import Compute, Table, usd
+from r900ssl.study.report.tables import Compute, Table, usd
 
 
 @dataclass

@@ -4,7 +4,7 @@ A :class:`PolicyResult` is what one evaluated policy produced (PE, success count
 The table builders (:func:`table_iv`, :func:`table_v`, :func:`table_vii`, and :func:`table_i`,
 :func:`table_ii`, :func:`table_vi` for Paradigm I) pick, for every row and column the paper prints,
 the result that measures it, or leave the cell empty, which renders as "not run". Every cell
-carries the paper's own number from :mod:`r900ssl.report.paper_numbers`.
+carries the paper's own number from :mod:`r900ssl.study.report.paper_numbers`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from r900ssl.report.paper_numbers import paper_number
-from r900ssl.report.stats import wilson_interval
+from r900ssl.study.report.paper_numbers import paper_number
+from r900ssl.study.report.stats import wilson_interval
 
 NOT_RUN = "not run"
 SUCCESS_ROWS = ("s_grasping", "s_one", "s_two")

@@ -1,6 +1,0 @@
-"""The study report: the paper's tables as measured here beside the paper's numbers, compute costs, figures.
-
-:mod:`r900ssl.report.paper_numbers` holds the paper's numbers, :mod:`r900ssl.report.tables` decides
-which measured result fills which cell, :mod:`r900ssl.report.render` writes ``report.md`` and a
-self-contained ``report.html``.
-"""
