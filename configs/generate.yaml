@@ -1,4 +1,4 @@
-# python -m r900ssl.sim.generate task=<stack_two_layer|stack_extended|push> actor=<...> episodes=N out=DIR
+# python -m r900ssl.generate task=<stack_two_layer|stack_extended|push> actor=<...> episodes=N out=DIR
 defaults:
   - task: stack_two_layer  # the cell's task (configs/task/*.yaml)
   - _self_

@@ -7,7 +7,7 @@
 - :mod:`r900ssl.collect.robot`: the robot side: stream sources (simulator or a real cell) and the
   episode loop that runs in lock-step with the services;
 - :mod:`r900ssl.collect.stages`: the resumable S1..S6 state machine (``python -m r900ssl.collect``);
-- :mod:`r900ssl.collect.report`: Tab. I, II, VI and Fig. 5/6 (``python -m r900ssl.collect.report``).
+- :mod:`r900ssl.collect.report`: Tab. I, II, VI and Fig. 5/6 (``python -m r900ssl.collect_report``).
 
 See docs/collect.md.
 """

@@ -3,69 +3,27 @@
     python -m r900ssl.collect +stage=s1 output=runs/boot     # one stage
     python -m r900ssl.collect output=runs/boot               # the whole `sequence`, in order
 
-Re-running the same command resumes where an interrupted run stopped.
+Re-running the same command resumes where an interrupted run stopped. The work is
+:func:`r900ssl.collect.run.run_collection`.
 """
 
 from __future__ import annotations
 
 import logging
-from pathlib import Path
-from typing import Any
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from r900ssl.cli import CONFIG_DIR, friendly_errors
-from r900ssl.errors import ConfigError
-
-log = logging.getLogger("r900ssl.collect")
-STAGE_DIR = Path(CONFIG_DIR) / "stage"
-
-
-def stage_names() -> list[str]:
-    return sorted(p.stem for p in STAGE_DIR.glob("*.yaml"))
-
-
-def stage_configs(cfg: DictConfig) -> list[DictConfig]:
-    """The stage(s) to run: ``+stage=<name>``, or every name of ``sequence`` (configs/stage/<name>.yaml)."""
-    if "stage" in cfg and cfg.stage is not None:
-        return [cfg.stage]
-    out = []
-    base = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
-    for name in cfg.sequence:
-        path = STAGE_DIR / f"{name}.yaml"
-        if not path.exists():
-            raise ConfigError(f"unknown stage {name!r} in sequence; choices: {', '.join(stage_names())}")
-        merged = OmegaConf.merge(base, {"stage": OmegaConf.load(path)})
-        out.append(merged.stage)
-    return out
-
-
-def run(cfg: DictConfig, **runner_kwargs) -> dict[str, Any]:
-    """Run the configured stage(s) in ``cfg.run_dir``, then the report; -> state of every stage."""
-    from r900ssl.collect.stages import RunState, StageRunner, StageSpec
-
-    run_dir = Path(cfg.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
-    for stage_cfg in stage_configs(cfg):
-        values = OmegaConf.to_container(stage_cfg, resolve=True)
-        values["seed_base"] = int(cfg.seed) * 10_000_000 + int(values["seed_base"])
-        spec = StageSpec.from_config(values)
-        log.info("stage %s: %s", spec.name, "running")
-        StageRunner(spec, cfg, run_dir, **runner_kwargs).run()
-    if cfg.get("report", True):
-        from r900ssl.collect.report import write_report
-
-        write_report(run_dir, cfg)
-    return RunState(run_dir).data["stages"]
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="collect", version_base=None)
 @friendly_errors
 def main(cfg: DictConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    stages = run(cfg)
+    from r900ssl.collect.run import run_collection
+
+    stages = run_collection(cfg)
     for name, st in stages.items():
         print(f"{name}: {st.get('successes', 0)} / {st.get('episodes', 0)} successful ({st.get('phase')})")
 

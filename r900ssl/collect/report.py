@@ -1,6 +1,6 @@
 """Reports of a bootstrapping run (paper Tab. I, II, VI and Fig. 5, 6), as Markdown + PNG.
 
-``python -m r900ssl.collect.report run_dir=runs/boot`` (also written after every collect run) writes
+``python -m r900ssl.collect_report run_dir=runs/boot`` (also written after every collect run) writes
 ``run_dir/report/collect.md``, ``fig5_<stage>.png``, ``fig6_composition.png`` and ``run_dir/collection.json``
 (the numbers, in the layout ``r900ssl.study.report.tables`` reads for the study report):
 
@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -329,31 +328,13 @@ def _jsonable(x):
     return x
 
 
-def main(argv: list[str] | None = None) -> None:
-    """``python -m r900ssl.collect.report run_dir=<folder> [figures=false]``."""
-    from r900ssl.cli import friendly_errors
+def report_run(run_dir: str | Path, figures: bool = True) -> Path:
+    """:func:`write_report` with the cost rates recorded in the run's own ``config.yaml`` (defaults
+    when the run has none); -> the Markdown path."""
+    cfg_path = Path(run_dir) / "config.yaml"
+    cfg = None
+    if cfg_path.exists():
+        from omegaconf import OmegaConf
 
-    @friendly_errors
-    def _main(args: list[str]) -> None:
-        from r900ssl.errors import ConfigError
-
-        opts = dict(a.split("=", 1) for a in args if "=" in a)
-        bad = [a for a in args if "=" not in a] + sorted(set(opts) - {"run_dir", "figures"})
-        if bad:
-            raise ConfigError(f"unknown argument {bad[0]!r}; expected run_dir=<folder> [figures=true|false]")
-        if "run_dir" not in opts:
-            raise ConfigError("missing run_dir=<folder>: the collection run to report on")
-        cfg_path = Path(opts["run_dir"]) / "config.yaml"
-        cfg = None
-        if cfg_path.exists():
-            from omegaconf import OmegaConf
-
-            cfg = OmegaConf.load(cfg_path)
-        md = write_report(opts["run_dir"], cfg, figures=opts.get("figures", "true").lower() != "false")
-        print(md)
-
-    _main(sys.argv[1:] if argv is None else argv)
-
-
-if __name__ == "__main__":
-    main()
+        cfg = OmegaConf.load(cfg_path)
+    return write_report(run_dir, cfg, figures=figures)

@@ -1,4 +1,4 @@
-"""Dataset generators: ``python -m r900ssl.sim.generate task=<task> actor=<actor> episodes=N out=DIR``.
+"""Dataset generators behind ``python -m r900ssl.generate task=<task> actor=<actor> episodes=N out=DIR``.
 
 - Stacking tasks (``task=stack_two_layer`` / ``stack_extended``) write episode files in the foundation
   format (:mod:`r900ssl.data.episodes`), ``chunk`` episodes per file ``episodes-<first>.hdf5``. The
@@ -22,12 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import hydra
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
 from r900ssl.errors import ConfigError
 
 ACTORS = {
@@ -330,12 +327,7 @@ def generate(cfg: dict) -> dict:
     return summary
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="generate", version_base=None)
-@friendly_errors
-def main(cfg: DictConfig) -> None:
-    summary = generate(OmegaConf.to_container(cfg, resolve=True))
-    print(json.dumps(summary))
+if __name__ == "__main__":  # ``python -m r900ssl.sim.generate``: an alias of ``python -m r900ssl.generate``
+    from r900ssl.generate import main
 
-
-if __name__ == "__main__":
     main()

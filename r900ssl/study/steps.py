@@ -80,7 +80,7 @@ def frames(ctx: StepContext, rt) -> dict:
     shard_dir = ctx.out / "shards"
     source = f.get("source")
     if source is None:
-        _run(ctx, rt, "r900ssl.sim.generate", [
+        _run(ctx, rt, "r900ssl.generate", [
             "task=push", "actor=pusher", f"episodes={f['episodes']}", f"task.steps_per_episode={f['max_steps']}",
             f"image_size={f['image_size']}", "cameras=[top]", f"out={_q(shard_dir)}",
             f"workers={ctx.config['workers']}", f"seed={ctx.config['seed']}",
@@ -198,7 +198,7 @@ def demos(ctx: StepContext, rt) -> dict:
         ]  # fmt: skip
         if d.get("max_steps"):
             overrides.append(f"max_steps={d['max_steps']}")
-        _run(ctx, rt, "r900ssl.sim.generate", overrides)
+        _run(ctx, rt, "r900ssl.generate", overrides)
     return {
         "train": "train",
         "heldout": "heldout",

@@ -15,7 +15,7 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 
 from r900ssl.cli import CONFIG_DIR
-from r900ssl.collect.__main__ import run
+from r900ssl.collect.run import run_collection
 from r900ssl.collect.store import StageStore
 from r900ssl.data.episodes import EpisodeReader
 from r900ssl.eval.metrics import wilson_interval
@@ -57,8 +57,8 @@ def _closes_on_cube(summaries):
 
 
 def test_s2_policy_beats_random_actions(tmp_path):
-    run(_cfg(["+stage=s1", f"output={tmp_path}", *SMALL]))
-    run(_cfg(["+stage=s2", f"output={tmp_path}", "stage.max_episodes=20", *SMALL]))
+    run_collection(_cfg(["+stage=s1", f"output={tmp_path}", *SMALL]))
+    run_collection(_cfg(["+stage=s2", f"output={tmp_path}", "stage.max_episodes=20", *SMALL]))
     s1 = StageStore(tmp_path, "S1").summaries()
     s2 = StageStore(tmp_path, "S2").summaries()
     k1, n1 = sum(e["success"] for e in s1), len(s1)

@@ -1,13 +1,16 @@
 """Reports: Tab. I/II/VI numbers from episode files, Markdown + PNG figures, collection.json for the study."""
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from test_stages import _fake_episode
 
 from r900ssl.collect import balance
-from r900ssl.collect.report import gather, main, write_report
+from r900ssl.collect.report import gather, report_run, write_report
 from r900ssl.collect.stages import dataset_record, resolve_parts
 from r900ssl.collect.store import StageStore, write_json_atomic
 
@@ -37,9 +40,9 @@ def test_numbers_follow_the_episode_files(tmp_path):
     assert st["S3_12"]["train_l1_avg"] == pytest.approx(l1) and st["S3_12"]["train_count"] == 4
 
 
-def test_report_writes_markdown_figures_and_collection_json(tmp_path, capsys):
+def test_report_writes_markdown_figures_and_collection_json(tmp_path):
     _run(tmp_path)
-    main([f"run_dir={tmp_path}"])
+    assert report_run(tmp_path) == tmp_path / "report" / "collect.md"
     md = (tmp_path / "report" / "collect.md").read_text()
     assert "| S1 | 4 / 10 | 0.400" in md and "| S3_12 | 2 / 5 |" in md
     assert "| Human (paper's 3.8 h) | 3.8 | 0.23 | 0.00 | 95.00 | 95.23 |" in md
@@ -48,7 +51,21 @@ def test_report_writes_markdown_figures_and_collection_json(tmp_path, capsys):
     coll = json.loads((tmp_path / "collection.json").read_text())
     assert coll["table_ii"]["S1"] == [4, 10]
     assert coll["table_vi"]["pi3_12"]["success"] == [2, 5]
-    assert "collect.md" in capsys.readouterr().out
+
+
+def test_cli_writes_the_report_and_prints_its_path(tmp_path):
+    _run(tmp_path)
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "r900ssl.collect_report", f"run_dir={tmp_path}", "figures=false"]
+    run = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().endswith(str(tmp_path / "report" / "collect.md"))
+    assert not (tmp_path / "report" / "fig5_S1.png").exists()
+    bad = subprocess.run(
+        [*cmd[:3], f"run_dir={tmp_path / 'nothing'}"], check=False, capture_output=True, text=True, env=env
+    )
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1].startswith("error: ")
+    assert "is not a collection run folder" in bad.stderr
 
 
 def test_report_errors_are_one_line(tmp_path):
@@ -56,5 +73,3 @@ def test_report_errors_are_one_line(tmp_path):
 
     with pytest.raises(R900Error, match="is not a collection run folder"):
         write_report(tmp_path / "nothing")
-    with pytest.raises(SystemExit):
-        main(["runs/x"])

@@ -15,7 +15,7 @@ from omegaconf import OmegaConf
 
 from r900ssl.cli import CONFIG_DIR
 from r900ssl.collect import balance
-from r900ssl.collect.__main__ import stage_configs, stage_names
+from r900ssl.collect.run import stage_configs, stage_names
 from r900ssl.collect.stages import RunState, StageRunner, StageSpec, resolve_parts
 from r900ssl.collect.store import StageStore
 from r900ssl.data.episodes import Episode, EpisodeReader, EpisodeWriter

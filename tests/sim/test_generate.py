@@ -86,12 +86,13 @@ def test_generate_rejects_bad_choices(tmp_path):
         generate(config(tmp_path, episodes=-1))
 
 
-def test_cli_prints_one_line_error():
+@pytest.mark.parametrize("module", ["r900ssl.generate", "r900ssl.sim.generate"])  # the entry point, its alias
+def test_cli_prints_one_line_error(module):
     proc = subprocess.run(
         [
             sys.executable,
             "-m",
-            "r900ssl.sim.generate",
+            module,
             "actor=random_stack",
             "task=stack_extended",
             "episodes=1",

@@ -3,8 +3,8 @@ from hydra import compose, initialize_config_dir
 
 from r900ssl.cli import CONFIG_DIR
 from r900ssl.errors import ConfigError
-from r900ssl.study.__main__ import run_study, study_names
 from r900ssl.study.plan import build_plan
+from r900ssl.study.run import run_study, study_names
 
 
 def _cfg(study: str, *overrides: str):
