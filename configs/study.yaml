@@ -33,7 +33,7 @@ frames:  # Paradigm II random-exploration frames (paper Sec. III-B)
 encoders: {}  # name -> {objective, arch, stands_for, experiment, steps, overrides}; see configs/study/*.yaml
 imagenet_weights:  # local ImageNet checkpoints for Tab. IV's ImageNet columns (nothing is downloaded)
   mae: null  # path to an MAE ViT-S/16 checkpoint (MAE release or timm format)
-  moco: null  # path to a MoCo v3 ViT-S checkpoint (MoCo v3 release or timm format)
+  moco_v3: null  # path to a MoCo v3 ViT-S checkpoint (MoCo v3 release or timm format)
   dino: null  # path to a DINO ViT-S/16 checkpoint (DINO release or timm format)
 pretrain:
   trainer: cpu_smoke  # trainer config of r900ssl.pretrain (cpu_smoke | default | ...)

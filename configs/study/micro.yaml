@@ -10,7 +10,7 @@ frames:
   image_size: 64  # px
 encoders:
   moco_vit_tiny:
-    objective: moco  # MoCo v3
+    objective: moco_v3  # MoCo v3
     arch: vit_tiny  # tiny ViT
     stands_for: vit_small  # fills the ViT-S cells
     data: random  # random-exploration frames

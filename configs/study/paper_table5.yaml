@@ -13,10 +13,10 @@ frames:
   max_steps: 1000  # frames per episode
   image_size: 256  # px
 encoders:
-  moco_resnet18: {objective: moco, arch: resnet18, data: random, experiment: moco_r18, max_frames: 300000}  # 300K frames
-  moco_resnet50: {objective: moco, arch: resnet50, data: random, experiment: moco_r50, max_frames: 700000}  # 700K frames
-  moco_vit_small: {objective: moco, arch: vit_small, data: random, experiment: moco_vits, max_frames: 700000}  # 700K frames
-  moco_vit_base: {objective: moco, arch: vit_base, data: random, experiment: moco_vitb, max_frames: 1280000}  # 1.28M frames
+  moco_resnet18: {objective: moco_v3, arch: resnet18, data: random, experiment: moco_r18, max_frames: 300000}  # 300K frames
+  moco_resnet50: {objective: moco_v3, arch: resnet50, data: random, experiment: moco_r50, max_frames: 700000}  # 700K frames
+  moco_vit_small: {objective: moco_v3, arch: vit_small, data: random, experiment: moco_vits, max_frames: 700000}  # 700K frames
+  moco_vit_base: {objective: moco_v3, arch: vit_base, data: random, experiment: moco_vitb, max_frames: 1280000}  # 1.28M frames
 demos:
   episodes: 200  # the paper's 200 demonstrations
   heldout: 20  # held-out demonstrations for PE

@@ -14,7 +14,7 @@ frames:
   max_steps: 1000  # frames per episode
   image_size: 256  # px
 encoders:
-  moco_vit_small: {objective: moco, arch: vit_small, data: random, experiment: moco_vits}  # MoCo ViT-S (Random)
+  moco_vit_small: {objective: moco_v3, arch: vit_small, data: random, experiment: moco_vits}  # MoCo ViT-S (Random)
 demos:
   episodes: 200  # the paper's 200 demonstrations
   heldout: 20  # held-out demonstrations for PE

@@ -10,7 +10,7 @@ frames:
   image_size: 64  # px of the pushing video
 encoders:
   moco_vit_tiny:
-    objective: moco  # MoCo v3, the paper's best objective on random frames
+    objective: moco_v3  # MoCo v3, the paper's best objective on random frames
     arch: vit_tiny  # 4-block ViT, patch 8, 64 px
     stands_for: vit_small  # fills the paper's ViT-S cells (noted in the report)
     data: random  # pre-trained on the random-exploration frames above

@@ -2,7 +2,7 @@
 
 >>> # python -m r900ssl.study +study=quickstart                  # the 15-minute CPU study
 >>> # python -m r900ssl.study +study=quickstart dry_run=true     # list the steps and their state
->>> # python -m r900ssl.study +study=paper_table4 imagenet_weights.moco=/ckpt/mocov3_vits.pth
+>>> # python -m r900ssl.study +study=paper_table4 imagenet_weights.moco_v3=/ckpt/mocov3_vits.pth
 """
 
 from __future__ import annotations

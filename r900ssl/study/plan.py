@@ -25,11 +25,24 @@ from r900ssl.errors import ConfigError, DataError, unknown_choice
 from r900ssl.study import steps
 from r900ssl.study.graph import Step, StepGraph
 
-OBJECTIVES = ("mae", "moco", "dino")
 DATA = ("random", "imagenet")
-POLICY_HEADS = ("bc_gmm", "diffusion")
 TASKS = ("stack_extended", "stack_two_layer")
 END_TO_END = "end_to_end"
+
+
+def objective_names() -> list[str]:
+    """The objectives an encoder may name: the ``r900ssl.objectives`` registry (``mae``, ``moco_v3``,
+    ``dino``, and any objective registered there)."""
+    from r900ssl.objectives import load_all
+
+    return load_all().names()
+
+
+def policy_heads() -> list[str]:
+    """The heads a policy may name: the ``r900ssl.policies`` registry (``bc_gmm``, ``diffusion``, ...)."""
+    from r900ssl.policies import load_all
+
+    return load_all().names()
 
 
 @dataclass
@@ -118,13 +131,14 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
         add("frames", steps.frames, config=fcfg, outputs=("frames.json",))
 
     usable_encoders: dict[str, dict] = {}
+    objectives = objective_names() if encoders else []
     for name, e in encoders.items():
         e = dict(e or {})
         for key in ("objective", "arch"):
             if not e.get(key):
-                raise ConfigError(f"encoder {name!r} needs '{key}' (e.g. objective: moco, arch: vit_small)")
-        if e["objective"] not in OBJECTIVES:
-            raise unknown_choice(f"objective of encoder {name!r}:", e["objective"], OBJECTIVES)
+                raise ConfigError(f"encoder {name!r} needs '{key}' (e.g. objective: moco_v3, arch: vit_small)")
+        if e["objective"] not in objectives:
+            raise unknown_choice(f"objective of encoder {name!r}:", e["objective"], objectives)
         e.setdefault("data", "random")
         e.setdefault("stands_for", e["arch"])
         if e["data"] not in DATA:
@@ -151,11 +165,12 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
             outputs=("train", "heldout"))  # fmt: skip
 
     report_inputs: dict[str, dict] = {}
+    heads = policy_heads() if policies else []
     for name, p in policies.items():
         p = dict(p or {})
         head = p.get("policy")
-        if head not in POLICY_HEADS:
-            raise unknown_choice(f"policy head of {name!r}:", head, POLICY_HEADS)
+        if head not in heads:
+            raise unknown_choice(f"policy head of {name!r}:", head, heads)
         enc_name = p.get("encoder", END_TO_END)
         deps = ["demos"]
         if enc_name == END_TO_END:

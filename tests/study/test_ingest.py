@@ -68,8 +68,8 @@ def test_imagenet_weights_are_imported_from_a_local_file_with_their_architecture
     torch.save(source.backbone.state_dict(), weights)  # a plain timm state_dict, as released weights are
     cfg = _cfg(
         f"run_dir={tmp_path / 'run'}",
-        f"imagenet_weights.moco={weights}",
-        "+encoders.moco_imagenet={objective: moco, arch: vit_tiny, data: imagenet, kwargs: {num_heads: 6}}",
+        f"imagenet_weights.moco_v3={weights}",
+        "+encoders.moco_imagenet={objective: moco_v3, arch: vit_tiny, data: imagenet, kwargs: {num_heads: 6}}",
     )
     graph = build_plan(cfg, echo=False).graph
     rec = graph.run(targets=["import_moco_imagenet"])["import_moco_imagenet"]

@@ -35,12 +35,12 @@ def test_imagenet_columns_run_only_with_local_weights(tmp_path):
     plan = build_plan(_cfg("paper_table4", f"run_dir={tmp_path}"), echo=False)
     assert not any(s.startswith("import_") for s in plan.graph.steps)
     assert (
-        "moco_vit_small_imagenet: ImageNet weights not given (set imagenet_weights.moco=/path/to/checkpoint)"
+        "moco_vit_small_imagenet: ImageNet weights not given (set imagenet_weights.moco_v3=/path/to/checkpoint)"
         in plan.not_run
     )
     weights = tmp_path / "mocov3.pth"
     plan = build_plan(
-        _cfg("paper_table4", f"run_dir={tmp_path}", f"imagenet_weights.moco={weights}"), echo=False
+        _cfg("paper_table4", f"run_dir={tmp_path}", f"imagenet_weights.moco_v3={weights}"), echo=False
     )
     assert "import_moco_vit_small_imagenet" in plan.graph.steps
     assert "import_moco_vit_small_imagenet" in plan.graph.steps["policy_moco_vit_small_imagenet_bc_gmm"].deps
@@ -86,3 +86,30 @@ def test_dry_run_lists_steps_without_running_them(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "pretrain_moco_vit_tiny" in out and "todo" in out
     assert not (tmp_path / "steps").exists()
+
+
+def test_objectives_and_heads_come_from_the_registries(tmp_path):
+    from r900ssl.objectives import OBJECTIVES
+    from r900ssl.objectives import load_all as load_objectives
+    from r900ssl.policies import POLICIES
+    from r900ssl.policies import load_all as load_policies
+    from r900ssl.study.plan import objective_names, policy_heads
+
+    assert objective_names() == load_objectives().names() and "moco_v3" in objective_names()
+    assert policy_heads() == load_policies().names()
+    with pytest.raises(ConfigError, match=r"unknown objective of encoder 'moco_vit_tiny': 'moco'; choices: .*moco_v3"):
+        build_plan(_cfg("micro", f"run_dir={tmp_path}", "encoders.moco_vit_tiny.objective=moco"), echo=False)
+    # An objective and a head registered the documented way are accepted without touching the study.
+    OBJECTIVES.register("toy_objective")(lambda encoder: None)
+    POLICIES.register("toy_head")(lambda **kw: None)
+    try:
+        overrides = [
+            "encoders.moco_vit_tiny.objective=toy_objective",
+            "+policies.toy={policy: toy_head, encoder: moco_vit_tiny}",
+        ]
+        plan = build_plan(_cfg("micro", f"run_dir={tmp_path}", *overrides), echo=False)
+    finally:
+        OBJECTIVES._entries.pop("toy_objective")
+        POLICIES._entries.pop("toy_head")
+    assert {"pretrain_moco_vit_tiny", "policy_toy", "eval_toy"} <= set(plan.graph.steps)
+    assert plan.graph.steps["policy_toy"].config["policy"] == "toy_head"

@@ -35,7 +35,7 @@ def test_wilson_interval_matches_the_score_interval_formula():
 
 
 def test_paper_numbers_transcribe_the_papers_tables():
-    assert pn.paper_number("IV", "pe", "moco/random").text == "0.032"
+    assert pn.paper_number("IV", "pe", "moco_v3/random").text == "0.032"
     assert pn.paper_number("IV", "s_two", "mae/imagenet").value == 0.45
     assert pn.paper_number("V", "s_grasping", "resnet18").value == 0.6
     assert pn.paper_number("VII", "dp", "policy_usd").value == 36
@@ -58,7 +58,7 @@ def _moco_tiny(**kw):
         "policy": "bc_gmm",
         "encoder": "vit_tiny",
         "stands_for": "vit_small",
-        "objective": "moco",
+        "objective": "moco_v3",
         "pe": 0.0412,
         "success": {"s_grasping": (9, 20), "s_one": (6, 20), "s_two": (2, 20)},
         "params_m": 5.5,
@@ -166,3 +166,12 @@ def test_training_curves_skip_missing_or_empty_logs(tmp_path):
         training_curves({"a": tmp_path / "empty.csv", "b": tmp_path / "none.csv"}, tmp_path / "x.png", "t")
         is None
     )
+
+
+def test_objective_labels_are_the_papers_with_the_registry_name_as_fallback():
+    from r900ssl.objectives import load_all
+    from r900ssl.study.report.tables import OBJECTIVE_LABELS, objective_label
+
+    assert set(OBJECTIVE_LABELS) <= set(load_all().names())  # every label belongs to a registered objective
+    assert objective_label("moco_v3") == "MoCo" and objective_label("mae") == "MAE"
+    assert objective_label("byol") == "byol"

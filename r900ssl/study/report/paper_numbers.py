@@ -30,13 +30,13 @@ def _n(table: str, row: str, column: str, text: str) -> PaperNumber:
 # Table IV: impact of the pre-training objective, ViT-S, on random-exploration frames and ImageNet.
 # Columns "<objective>/<data>"; BC-GMM head, extended stacking, 20 trials.
 _TABLE_IV = {
-    "pe": {"mae/random": "0.158", "mae/imagenet": "0.048", "moco/random": "0.032", "moco/imagenet": "0.037",
+    "pe": {"mae/random": "0.158", "mae/imagenet": "0.048", "moco_v3/random": "0.032", "moco_v3/imagenet": "0.037",
            "dino/random": "0.114", "dino/imagenet": "0.253"},
-    "s_grasping": {"mae/random": "0", "mae/imagenet": "0.95", "moco/random": "0.8", "moco/imagenet": "0.95",
+    "s_grasping": {"mae/random": "0", "mae/imagenet": "0.95", "moco_v3/random": "0.8", "moco_v3/imagenet": "0.95",
                    "dino/random": "0", "dino/imagenet": "0"},
-    "s_one": {"mae/random": "0", "mae/imagenet": "0.95", "moco/random": "0.8", "moco/imagenet": "0.95",
+    "s_one": {"mae/random": "0", "mae/imagenet": "0.95", "moco_v3/random": "0.8", "moco_v3/imagenet": "0.95",
               "dino/random": "0", "dino/imagenet": "0"},
-    "s_two": {"mae/random": "0", "mae/imagenet": "0.45", "moco/random": "0.25", "moco/imagenet": "0.25",
+    "s_two": {"mae/random": "0", "mae/imagenet": "0.45", "moco_v3/random": "0.25", "moco_v3/imagenet": "0.25",
               "dino/random": "0", "dino/imagenet": "0"},
 }  # fmt: skip
 

@@ -34,7 +34,12 @@ ARCH_LABELS = {
     "vit_tiny": "ViT-tiny",
     "resnet_tiny": "ResNet-tiny",
 }
-OBJECTIVE_LABELS = {"mae": "MAE", "moco": "MoCo", "dino": "DINO"}
+OBJECTIVE_LABELS = {"mae": "MAE", "moco_v3": "MoCo", "dino": "DINO"}  # registry name -> the paper's label
+
+
+def objective_label(name: str) -> str:
+    """The paper's label of an objective (``moco_v3`` -> ``MoCo``); any other objective: its registry name."""
+    return OBJECTIVE_LABELS.get(name, name)
 
 
 @dataclass
@@ -60,7 +65,7 @@ class PolicyResult:
     policy: str  # bc_gmm | diffusion
     encoder: str  # architecture actually trained here, e.g. vit_tiny
     stands_for: str  # the paper architecture whose cell this fills, e.g. vit_small
-    objective: str | None = None  # mae | moco | dino; None for end-to-end policies
+    objective: str | None = None  # r900ssl.objectives registry name (mae, moco_v3, dino); None: end to end
     data: str = "random"  # random | imagenet | scratch
     end_to_end: bool = False
     task: str = "stack_extended"
@@ -173,12 +178,12 @@ def _task_notes(picked: list[PolicyResult | None]) -> list[str]:
 
 def table_iv(results: list[PolicyResult]) -> Table:
     """Table IV: MAE / MoCo / DINO on ViT-S, random-exploration frames vs ImageNet, BC-GMM head."""
-    keys = [(o, d) for o in ("mae", "moco", "dino") for d in ("random", "imagenet")]
+    keys = [(o, d) for o in ("mae", "moco_v3", "dino") for d in ("random", "imagenet")]  # the paper's columns
     picked = [
         _pick(results, objective=o, data=d, stands_for="vit_small", policy="bc_gmm", end_to_end=False)
         for o, d in keys
     ]
-    columns = [f"{OBJECTIVE_LABELS[o]} ViT-S ({'Random' if d == 'random' else 'ImageNet'})" for o, d in keys]
+    columns = [f"{objective_label(o)} ViT-S ({'Random' if d == 'random' else 'ImageNet'})" for o, d in keys]
     rows = [
         (ROW_LABELS[row], [_cell("IV", row, f"{o}/{d}", r) for (o, d), r in zip(keys, picked, strict=True)])
         for row in ("pe", *SUCCESS_ROWS)
@@ -196,7 +201,7 @@ def table_v(results: list[PolicyResult]) -> Table:
     """Table V: MoCo on random-exploration frames with ResNet18 / ResNet50 / ViT-S / ViT-B."""
     archs = ("resnet18", "resnet50", "vit_small", "vit_base")
     picked = [
-        _pick(results, objective="moco", data="random", stands_for=a, policy="bc_gmm", end_to_end=False)
+        _pick(results, objective="moco_v3", data="random", stands_for=a, policy="bc_gmm", end_to_end=False)
         for a in archs
     ]
     columns = [f"MoCo {ARCH_LABELS[a]}" for a in archs]
@@ -218,7 +223,7 @@ def table_vii(results: list[PolicyResult]) -> Table:
     picks = {
         "moco_vit_small": _pick(
             results,
-            objective="moco",
+            objective="moco_v3",
             data="random",
             stands_for="vit_small",
             policy="bc_gmm",
