@@ -27,7 +27,7 @@ def test_evaluate_writes_pe_and_success(tmp_path, monkeypatch):
     from hydra import compose, initialize_config_dir
 
     from r900ssl.cli import CONFIG_DIR
-    from r900ssl.evaluate import evaluate
+    from r900ssl.eval.evaluate import evaluate
 
     monkeypatch.syspath_prepend(str(Path(__file__).parent))  # the fake simulator
     _demos(tmp_path / "demos.hdf5")

@@ -27,9 +27,9 @@ def trained(tmp_path_factory):
 
     from r900ssl.cli import CONFIG_DIR
     from r900ssl.data.episodes import Episode, EpisodeWriter
+    from r900ssl.policies.train import train
     from r900ssl.sim import make_env
     from r900ssl.sim.actors import ScriptedExpert
-    from r900ssl.train_policy import train
 
     tmp = tmp_path_factory.mktemp("overfit")
     env = make_env("stack_two_layer", image_size=64, cameras=("top",))

@@ -22,7 +22,7 @@ def _episodes(path, n_episodes=2, n=20, size=64):
 
 def test_train_policy_diffusion_tiny_writes_a_loadable_policy(tmp_path):
     from r900ssl.policies.base import load_policy
-    from r900ssl.train_policy import train
+    from r900ssl.policies.train import train
 
     demos = _episodes(tmp_path / "demos.hdf5")
     with initialize_config_dir(CONFIG_DIR, version_base=None):
@@ -66,7 +66,7 @@ def test_default_config_is_the_original_hybrid():
 
 
 def test_encoder_group_swaps_the_vision_net(tmp_path):
-    from r900ssl.train_policy import build_from_config
+    from r900ssl.policies.train import build_from_config
 
     demos = _episodes(tmp_path / "demos.hdf5")
     with initialize_config_dir(CONFIG_DIR, version_base=None):

@@ -1,0 +1,76 @@
+"""Evaluate one policy (R900 Sec. IV-C) from a composed ``evaluate`` config: PE on held-out
+demonstrations and success rates over seeded simulator rollouts (``python -m r900ssl.evaluate``)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from r900ssl.errors import ConfigError
+
+log = logging.getLogger("r900ssl.evaluate")
+
+
+def held_out_episodes(policy, cfg: DictConfig):
+    """The PE dataset: ``pe.episodes`` if given, else the training run's validation split."""
+    from r900ssl.eval.pe import pe_dataset
+
+    meta = getattr(policy, "checkpoint_meta", {}) or {}
+    camera = meta.get("camera", "top")
+    if cfg.pe.episodes:
+        return pe_dataset(policy, str(cfg.pe.episodes), camera=camera)
+    if not meta.get("episodes") or not meta.get("val_fraction"):
+        return None
+    ds = pe_dataset(policy, meta["episodes"], camera=camera)
+    if meta.get("only_success"):
+        ds = ds.subset([i for i, ep in enumerate(ds.episodes) if ep.attrs.get("success", False)])
+    _, val = ds.split(float(meta["val_fraction"]), seed=int(meta.get("split_seed", 0)))
+    return val
+
+
+def evaluate(cfg: DictConfig) -> dict[str, Any]:
+    """Run the configured evaluation and write the results; returns the results dict."""
+    from r900ssl.eval.pe import evaluate_pe
+    from r900ssl.eval.results import write_results
+    from r900ssl.eval.runner import SimRunner
+    from r900ssl.policies.base import load_policy
+
+    policy = load_policy(cfg.policy_checkpoint)
+    meta = getattr(policy, "checkpoint_meta", {}) or {}
+    task = cfg.task.name
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
+    results: dict[str, Any] = {"policy": str(cfg.policy_checkpoint), "policy_name": policy.name,
+                               "encoder": policy.config.get("encoder"), "task": task}
+    if cfg.pe.enabled:
+        ds = held_out_episodes(policy, cfg)
+        if ds is None:
+            log.warning("no held-out demonstrations (set pe.episodes=<dir>): PE skipped")
+        else:
+            results["pe"] = evaluate_pe(policy, ds, batch_size=int(cfg.pe.batch_size))
+            log.info("PE %.4f over %d steps of %d held-out episodes (env units)", results["pe"]["pe"],
+                     results["pe"]["n"], len(ds.episodes))
+    if cfg.rollouts:
+        image_size = cfg.image_size or meta.get("data_image_size") or 128
+        runner = SimRunner(
+            task=task, n_rollouts=int(cfg.n_rollouts), seed=int(cfg.seed), workers=int(cfg.workers),
+            image_size=int(image_size), max_steps=cfg.max_steps,
+            video_dir=run_dir / "videos" if cfg.video.save else None, n_videos=int(cfg.video.n),
+            env_factory=cfg.env_factory, work_dir=run_dir, start_method=cfg.start_method,
+            env_options={k: v for k, v in cfg.task.items() if k != "name"},
+        )
+        results["success"] = runner.run(policy)
+        for name, rate in results["success"]["metrics"].items():
+            if rate is not None:
+                log.info("%s %.2f [%.2f, %.2f] (%d/%d)", name, rate["rate"], rate["ci_low"], rate["ci_high"],
+                         rate["successes"], rate["trials"])
+        for crash in results["success"]["crashed"]:
+            log.warning("rollout seed %s crashed: %s", crash["seed"], crash["error"])
+    if "pe" not in results and "success" not in results:
+        raise ConfigError("nothing to evaluate: pe.enabled and rollouts are both false (or no held-out data)")
+    results["config"] = OmegaConf.to_container(cfg, resolve=True)
+    paths = write_results(run_dir, results)
+    log.info("results: %s", paths["markdown"])
+    return results

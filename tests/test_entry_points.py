@@ -1,0 +1,37 @@
+"""Every ``python -m r900ssl.<name>`` is a Hydra main whose primary config is ``configs/<name>.yaml``."""
+
+import ast
+from pathlib import Path
+
+import r900ssl
+from r900ssl.cli import CONFIG_DIR
+
+PACKAGE = Path(r900ssl.__file__).parent
+
+
+def _hydra_config_names(path: Path) -> list[str]:
+    names = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.FunctionDef):
+            for dec in node.decorator_list:
+                if isinstance(dec, ast.Call) and getattr(dec.func, "attr", None) == "main":
+                    names += [k.value.value for k in dec.keywords if k.arg == "config_name"]
+    return names
+
+
+def test_each_entry_point_has_its_own_primary_config_and_is_thin():
+    entries = {p.stem: p for p in PACKAGE.glob("*.py") if _hydra_config_names(p)}
+    entries.update({p.parent.name: p for p in PACKAGE.glob("*/__main__.py")})
+    assert {"generate", "collect_report", "collect", "study", "saliency", "evaluate", "train_policy"} <= set(entries)
+    for name, path in entries.items():
+        assert _hydra_config_names(path) == [name], path
+        assert (Path(CONFIG_DIR) / f"{name}.yaml").is_file(), name
+    # Package code holds the work: a wrapper defines no functions besides its Hydra main.
+    for name in ("generate", "collect_report", "collect", "study", "saliency", "evaluate", "train_policy"):
+        tree = ast.parse(entries[name].read_text())
+        defs = [n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
+        assert defs == ["main"], (name, defs)
+    # No module below the top level is a Hydra main: ``python -m r900ssl.sim.generate`` only calls
+    # ``r900ssl.generate.main``.
+    nested = [p for p in PACKAGE.glob("*/**/*.py") if p.name != "__main__.py" and _hydra_config_names(p)]
+    assert not nested, nested
