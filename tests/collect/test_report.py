@@ -62,7 +62,12 @@ def test_cli_writes_the_report_and_prints_its_path(tmp_path):
     assert run.stdout.strip().endswith(str(tmp_path / "report" / "collect.md"))
     assert not (tmp_path / "report" / "fig5_S1.png").exists()
     bad = subprocess.run(
-        [*cmd[:3], f"run_dir={tmp_path / 'nothing'}"], check=False, capture_output=True, text=True, env=env
+        [*cmd[:3], f"run_dir={tmp_path / 'nothing'}"],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
     )
     assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1].startswith("error: ")
     assert "is not a collection run folder" in bad.stderr
