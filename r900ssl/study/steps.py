@@ -75,7 +75,7 @@ def frames(ctx: StepContext, rt) -> dict:
     shard_dir = ctx.out / "shards"
     source = f.get("source")
     if source is None:
-        _run(ctx, rt, "r900ssl.sim.generate", [
+        _run(ctx, rt, "r900ssl.generate", [
             "task=push", "actor=pusher", f"episodes={f['episodes']}", f"task.steps_per_episode={f['max_steps']}",
             f"image_size={f['image_size']}", "cameras=[top]", f"out={_q(shard_dir)}",
             f"workers={ctx.config['workers']}", f"seed={ctx.config['seed']}",
@@ -193,7 +193,7 @@ def demos(ctx: StepContext, rt) -> dict:
         ]  # fmt: skip
         if d.get("max_steps"):
             overrides.append(f"max_steps={d['max_steps']}")
-        _run(ctx, rt, "r900ssl.sim.generate", overrides)
+        _run(ctx, rt, "r900ssl.generate", overrides)
     return {
         "train": "train",
         "heldout": "heldout",
@@ -343,7 +343,7 @@ def _record(ctx: StepContext, step: str) -> dict:
 
 def _compute(ctx: StepContext, step: str, prices: dict) -> Any:
     from r900ssl.collect.cost import gpu_cost
-    from r900ssl.report.tables import Compute
+    from r900ssl.study.report.tables import Compute
 
     rec = _record(ctx, step)
     hours = float(rec["elapsed_s"]) * int(rec.get("devices", 1)) / 3600.0
@@ -365,9 +365,9 @@ def _machine() -> str:
 
 def report(ctx: StepContext, rt) -> dict:
     """Gather every result and write report.md / report.html with the paper's numbers beside ours."""
-    from r900ssl.report.figures import success_map, training_curves
-    from r900ssl.report.render import Figure, Report, write_report
-    from r900ssl.report.tables import PolicyResult, format_rate, study_tables
+    from r900ssl.study.report.figures import success_map, training_curves
+    from r900ssl.study.report.render import Figure, Report, write_report
+    from r900ssl.study.report.tables import PolicyResult, format_rate, study_tables
 
     c = ctx.config
     prices = c["prices"]

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from r900ssl.io import atomic_write_text
-from r900ssl.report.tables import Compute, Table, usd
+from r900ssl.study.report.tables import Compute, Table, usd
 
 
 @dataclass
