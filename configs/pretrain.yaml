@@ -5,6 +5,7 @@ defaults:
   - _self_
   - encoder: vit_small  # configs/encoder/<name>.yaml
   - objective: moco_v3  # configs/objective/<name>.yaml: mae | moco_v3 | dino
+  - recipe: moco_vit  # configs/recipe/<name>.yaml: the optimisation recipe (the `recipe` node) trainers read
   - trainer: default  # configs/trainer/<name>.yaml: default (the cell's paper recipe) | cpu_smoke
   - override hydra/job_logging: stdout  # log to the console (SLURM captures it); run_dir keeps metrics
 
@@ -15,23 +16,6 @@ seed: 0  # global seed (rank r uses seed + r); also seeds views and the loader
 device: auto  # auto | cpu | cuda
 smoke: false  # true (set by trainer=cpu_smoke): swap in encoder.smoke and objective/<name>_smoke.yaml
 smoke_overrides: {}  # config values merged on top when smoke is true (experiments set e.g. DINO's crop sizes)
-
-# The optimisation recipe of the cell (the original paper's, with R900's lr 1e-5); trainer configs read it.
-# Defaults here are MoCo v3 ViT-S (the paper's best encoder); every experiment sets all of them.
-recipe:
-  epochs: 300  # passes over num_frames in the original recipe
-  batch_size: 4096  # global batch (all GPUs together)
-  max_steps: 51000  # epochs x (num_frames // batch_size) = 300 x 170
-  warmup_steps: 6800  # 40 warm-up epochs x 170 steps
-  optimizer: adamw  # adamw | adam | lars | sgd
-  lr: 1.0e-5  # R900's only change to the original recipes (Sec. IV-C)
-  smoke_lr: 1.0e-3  # learning rate trainer=cpu_smoke uses instead (a few dozen steps must move the weights)
-  betas: [0.9, 0.999]  # AdamW betas
-  momentum: 0.9  # LARS / SGD momentum
-  weight_decay: 0.1  # MoCo v3 ViT weight decay
-  weight_decay_end: null  # cosine weight-decay target (DINO: 0.4); null = constant
-  min_lr: 0.0  # end of the cosine schedule
-  grad_clip: null  # max gradient norm (DINO: 3.0); null = no clipping
 
 frames:
   shards: null  # frame shards: a directory, brace pattern or list (python -m r900ssl.shard writes them)

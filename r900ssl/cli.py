@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import r900ssl.configs  # noqa: F401  (registers the configs' OmegaConf resolvers)
 from r900ssl.errors import R900Error
 
 # The Hydra config tree lives at the repository root (the package is installed editable).

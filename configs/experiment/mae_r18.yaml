@@ -1,27 +1,12 @@
 # @package _global_
-# MAE ResNet-18 on 300,000 random-exploration frames (R900 Sec. IV-C).
-# Recipe: MAE main_pretrain.py / PRETRAIN.md: 800 epochs, batch 4096, AdamW betas (0.9, 0.95), wd 0.05, 40 warm-up epochs, mask 0.75, normalised-pixel loss;
-# learning rate 1e-5 as R900 (its only change to the original recipes).
+# MAE ResNet-18 on 300,000 random-exploration frames (R900 Sec. IV-C); recipe: configs/recipe/mae.yaml.
 # NOTE: MAE is defined for ViTs only (masked patch tokens); R900 ran MAE on ViT-S. This cell completes the
 # 4 x 3 grid and stops at once with "objective 'mae' needs a ViT encoder" (tested).
 defaults:
-  - override /encoder: resnet18  # configs/encoder/resnet18.yaml
-  - override /objective: mae  # configs/objective/mae.yaml
+  - override /recipe: mae
+  - override /encoder: resnet18
+  - override /objective: mae
 
 name: mae_r18  # run name (run_dir, wandb)
 frames:
   num_frames: 300000  # R900 Sec. IV-C: frames for ResNet-18
-recipe:
-  epochs: 800  # original recipe's epochs
-  batch_size: 4096  # global batch
-  max_steps: 58400  # 800 epochs x (300000 // 4096 = 73 steps)
-  warmup_steps: 2920  # 40 warm-up epochs
-  optimizer: adamw  # original optimiser
-  lr: 1.0e-5  # R900
-  smoke_lr: 1.0e-3  # trainer=cpu_smoke only
-  betas: [0.9, 0.95]  # Adam(W) betas
-  momentum: 0.9  # LARS / SGD momentum
-  weight_decay: 0.05  # original weight decay
-  weight_decay_end: null  # cosine weight-decay target (null = constant)
-  min_lr: 0.0  # end of the cosine
-  grad_clip: null  # max gradient norm (null = none)

@@ -1,25 +1,10 @@
 # @package _global_
-# MoCo v3 ViT-B/16 on 1,280,000 random-exploration frames (R900 Sec. IV-C).
-# Recipe: MoCo v3 CONFIG.md ViT recipe: 300 epochs, batch 4096, AdamW, wd 0.1, 40 warm-up epochs, momentum 0.99 (cosine), tau 0.2;
-# learning rate 1e-5 as R900 (its only change to the original recipes).
+# MoCo v3 ViT-B/16 on 1,280,000 random-exploration frames (R900 Sec. IV-C); recipe: configs/recipe/moco_vit.yaml.
 defaults:
-  - override /encoder: vit_base  # configs/encoder/vit_base.yaml
-  - override /objective: moco_v3  # configs/objective/moco_v3.yaml
+  - override /recipe: moco_vit
+  - override /encoder: vit_base
+  - override /objective: moco_v3
 
 name: moco_vitb  # run name (run_dir, wandb)
 frames:
   num_frames: 1280000  # R900 Sec. IV-C: frames for ViT-B/16
-recipe:
-  epochs: 300  # original recipe's epochs
-  batch_size: 4096  # global batch
-  max_steps: 93600  # 300 epochs x (1280000 // 4096 = 312 steps)
-  warmup_steps: 12480  # 40 warm-up epochs
-  optimizer: adamw  # original optimiser
-  lr: 1.0e-5  # R900
-  smoke_lr: 1.0e-3  # trainer=cpu_smoke only
-  betas: [0.9, 0.999]  # Adam(W) betas
-  momentum: 0.9  # LARS / SGD momentum
-  weight_decay: 0.1  # original weight decay
-  weight_decay_end: null  # cosine weight-decay target (null = constant)
-  min_lr: 0.0  # end of the cosine
-  grad_clip: null  # max gradient norm (null = none)

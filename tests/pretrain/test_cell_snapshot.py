@@ -1,0 +1,35 @@
+"""Every experiment cell composes to the values recorded in ``cell_configs.json`` (default and cpu_smoke).
+
+The snapshot was written from the hand-written cells before they were reduced to recipe + differences. The
+config is composed as the entry point composes it (``compose`` then ``effective_config``, what ``run`` uses)
+and compared value for value on every key the code reads. Not compared: ``smoke``, ``smoke_overrides`` and
+``recipe``, bookkeeping that only feeds the values above (the trainer reads the recipe; its composed values
+are compared under ``trainer``).
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from r900ssl.cli import CONFIG_DIR
+
+SNAPSHOT = json.loads((Path(__file__).parent / "cell_configs.json").read_text())
+COMPARED = ("encoder", "objective", "trainer", "frames", "views", "seed", "device", "run_dir", "export", "knn",
+            "logger", "name")  # fmt: skip
+CELLS = sorted(p.stem for p in (Path(CONFIG_DIR) / "experiment").glob("*.yaml"))
+
+
+def test_the_snapshot_covers_every_cell_both_ways():
+    assert sorted(SNAPSHOT) == sorted(f"{c}/{t}" for c in CELLS for t in ("default", "cpu_smoke"))
+    assert len(CELLS) == 12
+
+
+@pytest.mark.parametrize("trainer", ["default", "cpu_smoke"])
+@pytest.mark.parametrize("cell", CELLS)
+def test_cell_composes_to_the_recorded_values(compose_pretrain_as_run, cell, trainer):
+    cfg = compose_pretrain_as_run(f"+experiment={cell}", f"trainer={trainer}")
+    want = SNAPSHOT[f"{cell}/{trainer}"]
+    got = {k: cfg[k] for k in COMPARED}
+    for key in COMPARED:
+        assert got[key] == want[key], key
