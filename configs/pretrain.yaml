@@ -1,12 +1,15 @@
 # python -m r900ssl.pretrain +experiment=<objective>_<arch>: self-supervised pre-training on frame shards
 # (R900 Sec. IV-C), then export of the trained backbone. Cells: configs/experiment/ (docs/pretrain.md).
-# `_self_` comes first so that the trainer choice (e.g. trainer=cpu_smoke) and the experiment override it.
+# Composition order: this file, encoder, vit_heads, objective, recipe, trainer, smoke (by the trainer choice), then
+# the experiment cell (+experiment= is appended last), then command-line values.
 defaults:
   - _self_
   - encoder: vit_small  # configs/encoder/<name>.yaml
+  - vit_heads: null  # configs/vit_heads/<name>.yaml: timm (6) | moco_v3 (12); the cell's ViT-S head count
   - objective: moco_v3  # configs/objective/<name>.yaml: mae | moco_v3 | dino
   - recipe: moco_vit  # configs/recipe/<name>.yaml: the optimisation recipe (the `recipe` node) trainers read
   - trainer: default  # configs/trainer/<name>.yaml: default (the cell's paper recipe) | cpu_smoke
+  - optional smoke: ${trainer}  # configs/smoke/<trainer>.yaml: cpu_smoke's tiny encoder, heads, crops, frames
   - override hydra/job_logging: stdout  # log to the console (SLURM captures it); run_dir keeps metrics
 
 name: pretrain_${objective.name}_${encoder.name}  # run name; each experiment sets its own (e.g. moco_vits)
@@ -14,8 +17,6 @@ run_dir: runs/pretrain/${name}-${hydra:runtime.choices.trainer}  # checkpoints +
 export: ${run_dir}/encoder.pt  # trained backbone: plain timm state_dict + <export>.json metadata
 seed: 0  # global seed (rank r uses seed + r); also seeds views and the loader
 device: auto  # auto | cpu | cuda
-smoke: false  # true (set by trainer=cpu_smoke): swap in encoder.smoke and objective/<name>_smoke.yaml
-smoke_overrides: {}  # config values merged on top when smoke is true (experiments set e.g. DINO's crop sizes)
 
 frames:
   shards: null  # frame shards: a directory, brace pattern or list (python -m r900ssl.shard writes them)

@@ -2,7 +2,7 @@
 
 ``${r900.steps:epochs,num_frames,batch_size}`` is ``epochs x (num_frames // batch_size)``: the optimisation
 steps of a recipe given in epochs over the cell's frame count (a partial last batch is dropped, as the
-original recipes' loaders do).
+original recipes' loaders do; fewer frames than one batch give 0 steps, which the trainer refuses).
 
 >>> from omegaconf import OmegaConf
 >>> OmegaConf.create({"s": "${r900.steps:300,700000,4096}"}).s
@@ -19,8 +19,8 @@ from r900ssl.errors import ConfigError
 def steps(epochs: int, num_frames: int, batch_size: int) -> int:
     """``epochs x (num_frames // batch_size)`` optimisation steps."""
     epochs, num_frames, batch_size = int(epochs), int(num_frames), int(batch_size)
-    if batch_size < 1 or num_frames < batch_size:
-        raise ConfigError(f"frames.num_frames {num_frames} gives no full batch of {batch_size}")
+    if batch_size < 1:
+        raise ConfigError(f"a global batch of {batch_size} samples; it must be >= 1")
     return epochs * (num_frames // batch_size)
 
 

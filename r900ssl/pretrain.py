@@ -39,39 +39,12 @@ log = logging.getLogger("r900ssl.pretrain")
 HASHED_KEYS = ("encoder", "objective", "trainer", "frames", "views", "recipe", "seed")
 
 
-def command_line_keys(overrides: list[str] | None = None) -> list[str]:
-    """Dotted keys set on the command line (``objective.out_dim=128`` -> ``objective.out_dim``)."""
-    if overrides is None:
-        from hydra.core.hydra_config import HydraConfig
-
-        overrides = list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
-    keys = [o.split("=", 1)[0].lstrip("+~") for o in overrides if "=" in o]
-    return [k for k in keys if "." in k and not k.startswith("hydra") and "/" not in k]
-
-
-def effective_config(cfg: DictConfig, overrides: list[str] | None = None) -> DictConfig:
-    """The config as run: with ``smoke`` on, ``encoder.smoke``, ``objective/<name>_smoke.yaml`` and
-    ``smoke_overrides`` replace their parts, and then values set on the command line win again.
-    Resolved, so the saved copy is the truth."""
-    cfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
-    if not cfg.get("smoke"):
-        return cfg
-    composed = cfg.copy()
-    smoke_encoder = cfg.encoder.get("smoke")
-    if smoke_encoder:
-        cfg.encoder = OmegaConf.merge({"pretrained": None}, smoke_encoder)
-    smoke_file = Path(CONFIG_DIR) / "objective" / f"{cfg.objective.name}_smoke.yaml"
-    if smoke_file.exists():
-        smoke_objective = OmegaConf.load(smoke_file)
-        smoke_objective.pop("defaults", None)
-        cfg.objective = OmegaConf.merge(cfg.objective, smoke_objective)
-    if cfg.get("smoke_overrides"):
-        cfg = OmegaConf.merge(cfg, cfg.smoke_overrides)
-    for key in command_line_keys(overrides):
-        value = OmegaConf.select(composed, key, default="__missing__")
-        if value != "__missing__":
-            OmegaConf.update(cfg, key, value, merge=False)
-    return cfg
+def effective_config(cfg: DictConfig) -> DictConfig:
+    """The config as run: resolved (recipe steps, trainer interpolations) and without Hydra's own node, so the
+    saved copy is the truth. Everything else, trainer=cpu_smoke's swaps included, Hydra has composed."""
+    values = OmegaConf.to_container(cfg, resolve=True)
+    values.pop("hydra", None)
+    return OmegaConf.create(values)
 
 
 def config_hash(cfg: DictConfig) -> str:

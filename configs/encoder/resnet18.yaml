@@ -4,4 +4,3 @@ image_size: 224  # input side (px)
 norm: batch  # batch | group (GroupNorm, 16 channels a group, as Diffusion Policy's encoder)
 drop_path_rate: 0.0  # stochastic depth
 pretrained: null  # local checkpoint to start from; never downloaded
-smoke: {name: resnet_tiny, image_size: 64}  # the CPU stand-in trainer=cpu_smoke swaps in

@@ -4,4 +4,3 @@ image_size: 64  # input side (px)
 norm: batch  # batch | group
 drop_path_rate: 0.0  # stochastic depth
 pretrained: null  # local checkpoint to start from; never downloaded
-smoke: null  # already CPU-sized

@@ -4,4 +4,3 @@ num_heads: 12  # attention heads
 image_size: 224  # input side (px)
 drop_path_rate: 0.0  # stochastic depth (DINO ViT-B: 0.1)
 pretrained: null  # local checkpoint to start from; never downloaded
-smoke: {name: vit_tiny, image_size: 64}  # the CPU stand-in trainer=cpu_smoke swaps in

@@ -5,4 +5,3 @@ num_heads: 12  # attention heads: 12 (MoCo v3) or 6 (timm / DeiT / DINO)
 image_size: 224  # input side (px)
 drop_path_rate: 0.0  # stochastic depth (DINO ViT-S: 0.1)
 pretrained: null  # local checkpoint to start from (timm / MAE / MoCo v3 / DINO / r900ssl format); never downloaded
-smoke: {name: vit_tiny, image_size: 64}  # the CPU stand-in trainer=cpu_smoke swaps in

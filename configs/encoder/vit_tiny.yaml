@@ -3,4 +3,3 @@ name: vit_tiny  # registry name in r900ssl.encoders.ENCODERS
 image_size: 64  # input side (px), a multiple of the 8-px patch
 drop_path_rate: 0.0  # stochastic depth
 pretrained: null  # local checkpoint to start from; never downloaded
-smoke: null  # already CPU-sized

@@ -6,7 +6,5 @@ defaults:
   - override /objective: dino
 
 name: dino_vitb  # run name (run_dir, wandb)
-encoder:
-  drop_path_rate: 0.1  # DINO --drop_path_rate
 frames:
   num_frames: 1280000  # R900 Sec. IV-C: frames for ViT-B/16

@@ -4,10 +4,8 @@ defaults:
   - override /recipe: dino_vit
   - override /encoder: vit_small
   - override /objective: dino
+  - override /vit_heads: timm  # DINO's ViT-S/16 = timm's vit_small: 6 heads, as its released checkpoints
 
 name: dino_vits  # run name (run_dir, wandb)
-encoder:
-  num_heads: 6  # DINO's ViT-S/16 (= timm's vit_small), as its released checkpoints
-  drop_path_rate: 0.1  # DINO --drop_path_rate
 frames:
   num_frames: 700000  # R900 Sec. IV-C: frames for ViT-S/16

@@ -4,9 +4,8 @@ defaults:
   - override /recipe: mae
   - override /encoder: vit_small
   - override /objective: mae
+  - override /vit_heads: timm  # MAE released no ViT-S; timm's ViT-S (6 heads), as third-party MAE ViT-S weights
 
 name: mae_vits  # run name (run_dir, wandb)
-encoder:
-  num_heads: 6  # MAE released no ViT-S; we use timm's ViT-S (6 heads), as third-party MAE ViT-S weights
 frames:
   num_frames: 700000  # R900 Sec. IV-C: frames for ViT-S/16

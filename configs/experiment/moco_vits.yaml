@@ -4,9 +4,8 @@ defaults:
   - override /recipe: moco_vit
   - override /encoder: vit_small
   - override /objective: moco_v3
+  - override /vit_heads: moco_v3  # MoCo v3's ViT-S: 12 heads (the vit_small default; also on a ViT chosen on the command line)
 
 name: moco_vits  # run name (run_dir, wandb)
-encoder:
-  num_heads: 12  # MoCo v3's ViT (for ViT-S: 12 heads, not timm's 6)
 frames:
   num_frames: 700000  # R900 Sec. IV-C: frames for ViT-S/16

@@ -10,6 +10,8 @@ recipe:
   smoke_lr: 3.0e-2  # trainer=cpu_smoke only
   weight_decay: 1.0e-4  # original weight decay
   weight_decay_end: 1.0e-4  # constant (the cosine from 1e-4 to 1e-4)
+encoder:
+  drop_path_rate: 0.0  # no stochastic depth in the ResNet run
 views:
   global_scale: [0.14, 1.0]  # DINO README --global_crops_scale for ResNet-50
   local_scale: [0.05, 0.14]  # DINO README --local_crops_scale for ResNet-50

@@ -1,4 +1,9 @@
 # Full-scale run: the experiment cell's recipe (the `recipe` node) on GPUs, bf16 autocast.
+# Keys and types: r900ssl.engine.trainer.TrainerConfig (stored as trainer/schema; an unknown key fails here).
+defaults:
+  - schema
+  - _self_
+
 max_steps: ${recipe.max_steps}  # optimisation steps (epochs x steps per epoch of the paper's frame count)
 batch_size: ${recipe.batch_size}  # global batch, split evenly over the processes
 optimizer: ${recipe.optimizer}  # adamw | adam | lars | sgd

@@ -31,6 +31,7 @@ import os
 import random
 import signal
 import time
+import typing
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -151,6 +152,29 @@ class TrainerConfig:
         d = dataclasses.asdict(self)
         d["betas"] = list(self.betas)
         return d
+
+
+#: The Hydra schema of the ``trainer`` config group: TrainerConfig's keys and types, without ``extra`` (free-form,
+#: set from code). ``configs/trainer/default.yaml`` starts from it, so a misspelt ``trainer.*`` key fails at compose
+#: time and a value of the wrong type is converted or refused there.
+TRAINER_SCHEMA = dataclasses.make_dataclass(
+    "TrainerSchema",
+    [
+        (f.name, typing.get_type_hints(TrainerConfig)[f.name], field(default=f.default))
+        for f in dataclasses.fields(TrainerConfig)
+        if f.name != "extra"
+    ],
+)
+
+
+def register_trainer_schema() -> None:
+    """Store :data:`TRAINER_SCHEMA` as ``trainer/schema`` in Hydra's ConfigStore (idempotent)."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(group="trainer", name="schema", node=TRAINER_SCHEMA)
+
+
+register_trainer_schema()
 
 
 def _choice(kind: str, value: str, choices: tuple[str, ...]) -> None:

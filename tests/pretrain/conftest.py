@@ -29,7 +29,7 @@ def compose_pretrain_as_run():
         HydraConfig.instance().set_config(cfg)  # ${hydra:runtime.choices.trainer} in run_dir
         with open_dict(cfg):
             cfg.pop("hydra")
-        cfg = effective_config(cfg, list(overrides))
+        cfg = effective_config(cfg)
         out = OmegaConf.to_container(cfg, resolve=True)
         out.pop("hydra", None)
         return out

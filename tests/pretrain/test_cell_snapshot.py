@@ -2,9 +2,10 @@
 
 The snapshot was written from the hand-written cells before they were reduced to recipe + differences. The
 config is composed as the entry point composes it (``compose`` then ``effective_config``, what ``run`` uses)
-and compared value for value on every key the code reads. Not compared: ``smoke``, ``smoke_overrides`` and
-``recipe``, bookkeeping that only feeds the values above (the trainer reads the recipe; its composed values
-are compared under ``trainer``).
+and compared value for value on every key the code reads. Not compared, because they only fed the hand-made
+smoke merge or the values above and the code never reads them: ``smoke``, ``smoke_overrides``, ``encoder.smoke``
+(the stand-in is now chosen by configs/smoke/) and ``recipe`` (read by the trainer config; its composed values are
+compared under ``trainer``; the node gained ``warmup_epochs``).
 """
 
 import json
@@ -30,6 +31,7 @@ def test_the_snapshot_covers_every_cell_both_ways():
 def test_cell_composes_to_the_recorded_values(compose_pretrain_as_run, cell, trainer):
     cfg = compose_pretrain_as_run(f"+experiment={cell}", f"trainer={trainer}")
     want = SNAPSHOT[f"{cell}/{trainer}"]
+    want["encoder"].pop("smoke", None)
     got = {k: cfg[k] for k in COMPARED}
     for key in COMPARED:
         assert got[key] == want[key], key

@@ -1,6 +1,7 @@
 import pytest
-from hydra.errors import MissingConfigException
+from hydra.errors import ConfigCompositionException, MissingConfigException
 
+from r900ssl.engine.trainer import TrainerConfig
 from r900ssl.errors import ConfigError
 from r900ssl.pretrain import effective_config, run
 
@@ -51,8 +52,8 @@ def test_cpu_smoke_swaps_in_tiny_parts_and_command_line_wins(compose_pretrain, t
         compose_pretrain("+experiment=dino_vitb", "trainer=cpu_smoke", f"run_dir={tmp_path}")
     )
     assert cfg.encoder.name == "vit_tiny" and cfg.encoder.image_size == 64
-    assert cfg.objective.out_dim == 64  # configs/objective/dino_smoke.yaml
-    assert cfg.views.local_size == 32 and cfg.views.n_local == 2  # the experiment's smoke_overrides
+    assert cfg.objective.out_dim == 64  # configs/smoke/objective/dino.yaml
+    assert cfg.views.local_size == 32 and cfg.views.n_local == 2  # DINO's smoke crops, same file
     assert cfg.frames.synthetic and cfg.trainer.max_steps == 40 and cfg.trainer.precision == "fp32"
     assert cfg.trainer.optimizer == "adamw" and cfg.trainer.weight_decay_end == 0.4  # the cell's optimiser
     r18 = effective_config(
@@ -86,9 +87,7 @@ def test_unknown_config_names_list_the_choices(compose_pretrain, override, liste
     assert "Available options" in str(info.value) and listed in str(info.value)
 
 
-def test_unknown_trainer_option_and_missing_frames_are_one_line_errors(compose_pretrain, tmp_path):
-    with pytest.raises(ConfigError, match=r"unknown trainer option\(s\) lr_max; choices: .*max_steps"):
-        run(compose_pretrain("+experiment=moco_vits", "+trainer.lr_max=1", f"run_dir={tmp_path}"))
+def test_unknown_optimizer_and_missing_frames_are_one_line_errors(compose_pretrain, tmp_path):
     with pytest.raises(ConfigError, match="unknown optimizer 'lamb'"):
         run(compose_pretrain("+experiment=moco_vits", "trainer.optimizer=lamb", f"run_dir={tmp_path}"))
     with pytest.raises(ConfigError, match="set frames.shards=.* or frames.synthetic=true"):
@@ -113,12 +112,58 @@ def test_slurm_launcher_config_composes(tmp_path):
     assert launcher.additional_parameters.requeue is True and launcher.max_num_timeout > 0
 
 
-def test_command_line_values_win_over_the_smoke_swap(compose_pretrain, tmp_path):
-    overrides = ["+experiment=dino_vits", "trainer=cpu_smoke", "objective.out_dim=128", "encoder.image_size=32",
-                 "views.local_size=16", f"run_dir={tmp_path}"]  # fmt: skip
-    cfg = effective_config(compose_pretrain(*overrides), overrides)
-    assert cfg.encoder.name == "vit_tiny" and cfg.encoder.image_size == 32
-    assert (
-        cfg.objective.out_dim == 128 and cfg.objective.hidden_dim == 64
-    )  # the rest of dino_smoke.yaml stays
-    assert cfg.views.local_size == 16 and cfg.views.n_local == 2
+def test_command_line_values_win_over_the_smoke_swap(compose_pretrain_as_run, tmp_path):
+    cfg = compose_pretrain_as_run(
+        "+experiment=dino_vits", "trainer=cpu_smoke", "objective.out_dim=128", "encoder.image_size=32",
+        "views.local_size=16", "trainer.max_steps=3", f"run_dir={tmp_path}",
+    )  # fmt: skip
+    assert cfg["encoder"] == {"name": "vit_tiny", "image_size": 32, "pretrained": None}
+    assert cfg["objective"]["out_dim"] == 128 and cfg["objective"]["hidden_dim"] == 64  # the rest of the smoke head
+    assert cfg["views"]["local_size"] == 16 and cfg["views"]["n_local"] == 2
+    assert cfg["trainer"]["max_steps"] == 3 and cfg["trainer"]["lr"] == 1e-3
+
+
+def test_python_compose_and_the_cli_train_with_the_same_config(compose_pretrain, compose_pretrain_as_run, tmp_path):
+    # compose() in Python gives what the entry point runs: no command-line-only merge is left to apply
+    overrides = ("+experiment=moco_r18", "trainer=cpu_smoke", "objective.out_dim=128", f"run_dir={tmp_path}")
+    from omegaconf import OmegaConf
+
+    assert OmegaConf.to_container(effective_config(compose_pretrain(*overrides))) == {
+        k: v for k, v in compose_pretrain_as_run(*overrides).items()
+    }
+
+
+def test_the_study_pretrain_overrides_compose(compose_pretrain_as_run, tmp_path):
+    """r900ssl.study.steps.pretrain passes encoder=<arch>; the cell's ViT settings apply to that encoder."""
+    quick = compose_pretrain_as_run(
+        "+experiment=moco_vits", "trainer=cpu_smoke", "encoder=vit_tiny", "frames.shards=[a.tar,b.tar]",
+        "frames.synthetic=false", f"run_dir={tmp_path}", "seed=3", "device=cpu", "frames.num_frames=640",
+        "trainer.max_steps=10",
+    )  # fmt: skip
+    assert quick["encoder"]["name"] == "vit_tiny" and quick["encoder"]["num_heads"] == 12
+    assert quick["frames"]["shards"] == ["a.tar", "b.tar"] and quick["trainer"]["max_steps"] == 10
+    paper = compose_pretrain_as_run("+experiment=dino_vits", "trainer=default", "encoder=vit_small",
+                                    "frames.num_frames=700000", f"run_dir={tmp_path}")  # fmt: skip
+    assert (paper["encoder"]["num_heads"], paper["encoder"]["drop_path_rate"]) == (6, 0.1)
+    assert paper["trainer"]["max_steps"] == 68300 and paper["objective"]["freeze_last_layer_steps"] == 683
+
+
+def test_steps_follow_the_frame_count_and_recipe_epochs(compose_pretrain_as_run, tmp_path):
+    cfg = compose_pretrain_as_run("+experiment=dino_r18", "frames.num_frames=20480", f"run_dir={tmp_path}")
+    assert (cfg["trainer"]["max_steps"], cfg["trainer"]["warmup_steps"]) == (100 * 20, 10 * 20)
+    assert cfg["objective"]["freeze_last_layer_steps"] == 20
+    few = compose_pretrain_as_run("+experiment=dino_r18", "frames.num_frames=100", f"run_dir={tmp_path}")
+    assert few["trainer"]["max_steps"] == 0  # fewer frames than one batch: TrainerConfig refuses 0 steps
+    with pytest.raises(ConfigError, match="max_steps must be >= 1"):
+        TrainerConfig.from_dict(few["trainer"])
+
+
+def test_a_misspelt_trainer_key_fails_at_compose_time(compose_pretrain, tmp_path):
+    for trainer in ("default", "cpu_smoke"):
+        with pytest.raises(ConfigCompositionException, match="lr_max"):
+            compose_pretrain("+experiment=moco_vits", f"trainer={trainer}", "trainer.lr_max=1")
+        with pytest.raises(ConfigCompositionException, match="momentun"):
+            compose_pretrain("+experiment=moco_vits", f"trainer={trainer}", "trainer.momentun=0.5")
+    # a key added on purpose (+) composes; the trainer then refuses it with the list of valid ones
+    with pytest.raises(ConfigError, match=r"unknown trainer option\(s\) lr_max; choices: .*max_steps"):
+        run(compose_pretrain("+experiment=moco_vits", "+trainer.lr_max=1", f"run_dir={tmp_path}"))
