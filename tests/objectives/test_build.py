@@ -49,8 +49,10 @@ def test_config_is_the_code_default_and_every_key_is_commented(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_smoke_configs_compose_and_build(name):
+    import r900ssl.engine.trainer  # noqa: F401  (stores the trainer schema the pretrain config starts from)
+
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
-        cfg = compose(config_name=f"objective/{name}_smoke").objective
+        cfg = compose("pretrain", [f"objective={name}", "trainer=cpu_smoke", "run_dir=unused"]).objective
     assert cfg.name == name
     objective = build_objective(cfg.name, tiny_encoder("vit_tiny"), **cfg)
     assert objective.views == name
