@@ -250,14 +250,20 @@ def cosine_momentum(step: int, max_steps: int, base: float) -> float:
 
 
 def teacher_temperature(step: int, warmup_steps: int, start: float, end: float) -> float:
-    """DINO's teacher-temperature warm-up: linear from ``start`` to ``end`` over ``warmup_steps``, then ``end``.
+    """DINO's teacher-temperature warm-up at 0-based ``step``: ``np.linspace(start, end, warmup_steps)``
+    for the first ``warmup_steps`` steps (so the last warm-up step already uses ``end``), then ``end``.
 
     DINO defaults: 0.04 -> 0.04 (no warm-up needed); its README recommends 0.04 -> 0.07 over 30 epochs
     when a larger temperature is wanted.
+
+    >>> [round(teacher_temperature(i, 4, 0.04, 0.07), 3) for i in range(5)]
+    [0.04, 0.05, 0.06, 0.07, 0.07]
     """
     if warmup_steps <= 0 or step >= warmup_steps:
         return float(end)
-    return float(start) + (float(end) - float(start)) * max(step, 0) / warmup_steps
+    if warmup_steps == 1:  # np.linspace(start, end, 1) == [start]
+        return float(start)
+    return float(start) + (float(end) - float(start)) * max(step, 0) / (warmup_steps - 1)
 
 
 @torch.no_grad()

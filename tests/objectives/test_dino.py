@@ -70,9 +70,10 @@ def test_teacher_ema_math():
 
 
 def test_teacher_temperature_warmup_is_used():
-    dino = _dino(warmup_teacher_temp=0.04, teacher_temp=0.07, warmup_teacher_temp_steps=10)
+    dino = _dino(warmup_teacher_temp=0.04, teacher_temp=0.07, warmup_teacher_temp_steps=11)
     assert float(dino.training_step(_crops(), 0)["teacher_temp"]) == pytest.approx(0.04)
     assert float(dino.training_step(_crops(), 5)["teacher_temp"]) == pytest.approx(0.055)
+    assert float(dino.training_step(_crops(), 10)["teacher_temp"]) == pytest.approx(0.07)
     assert float(dino.training_step(_crops(), 50)["teacher_temp"]) == pytest.approx(0.07)
 
 

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -227,11 +228,20 @@ def test_cosine_momentum_schedule():
 
 
 def test_teacher_temperature_warmup():
-    assert teacher_temperature(0, 10, 0.04, 0.07) == pytest.approx(0.04)
-    assert teacher_temperature(5, 10, 0.04, 0.07) == pytest.approx(0.055)
-    assert teacher_temperature(10, 10, 0.04, 0.07) == pytest.approx(0.07)
-    assert teacher_temperature(500, 10, 0.04, 0.07) == pytest.approx(0.07)
+    assert teacher_temperature(0, 11, 0.04, 0.07) == pytest.approx(0.04)
+    assert teacher_temperature(5, 11, 0.04, 0.07) == pytest.approx(0.055)
+    assert teacher_temperature(10, 11, 0.04, 0.07) == pytest.approx(0.07)
+    assert teacher_temperature(500, 11, 0.04, 0.07) == pytest.approx(0.07)
     assert teacher_temperature(0, 0, 0.04, 0.07) == pytest.approx(0.07)
+
+
+@pytest.mark.parametrize("warmup", [1, 2, 3, 10, 30])
+def test_teacher_temperature_equals_dinos_linspace_schedule(warmup):
+    # DINO main_dino.py: np.concatenate((np.linspace(warmup_temp, temp, warmup), np.ones(n - warmup) * temp))
+    n = warmup + 5
+    reference = np.concatenate((np.linspace(0.04, 0.07, warmup), np.ones(n - warmup) * 0.07))
+    ours = [teacher_temperature(i, warmup, 0.04, 0.07) for i in range(n)]
+    assert ours == pytest.approx(reference.tolist(), abs=1e-12)
 
 
 def test_ema_update_math():
