@@ -156,10 +156,9 @@ def build_data(cfg: DictConfig, cpu_transform, batch_size: int):
         )
 
         def shard_batches(position: int):
-            # A new stream order per (re)start: the loader's epoch seeds it, so a resumed run does not
-            # replay the frames it already saw.
-            loader.set_epoch(position)
-            return iter(loader)
+            # The loader's streams are a pure function of (seed, rank, worker): a resumed run starts
+            # at batch ``position`` of the same schedule, so it sees what the uninterrupted run would.
+            return loader.batches(position)
 
         return shard_batches, f"shards {frames.shards}"
     if frames.synthetic:

@@ -102,7 +102,10 @@ def _iter_tar_members(f: io.BufferedReader) -> Iterator[tuple[str, bytes]]:
             raise TarFormatError("unexpected end of file (no end-of-archive marker)")
         if header == _ZERO_BLOCK:
             return
-        stored = _octal(header[148:156])
+        try:
+            stored = _octal(header[148:156])
+        except ValueError:
+            stored = -1  # not even an octal number where the checksum belongs
         if stored != sum(header[:148]) + 256 + sum(header[156:]):  # the checksum field counts as spaces
             raise TarFormatError(f"bad tar header checksum at byte {f.tell() - _BLOCK}")
         size = _octal(header[124:136])
@@ -134,11 +137,32 @@ def _iter_tar_members(f: io.BufferedReader) -> Iterator[tuple[str, bytes]]:
         yield name, data
 
 
+class ShardReadError(DataError):
+    """A shard that cannot be read (to its end); ``reason`` is the short cause for summaries."""
+
+    def __init__(self, shard: str, after: str | None, reason: str):
+        super().__init__(f"shard {shard!r} is unreadable after key {after!r}: {reason}")
+        self.shard = shard
+        self.reason = reason
+
+
+def _short_reason(path: str, err: Exception) -> str:
+    try:
+        if os.path.getsize(path) == 0:
+            return "empty"
+    except OSError:
+        pass
+    text = str(err)
+    if text.startswith("bad tar header checksum at byte 0"):
+        return "not a tar file"
+    return text
+
+
 def iter_tar_samples(path: str) -> Iterator[dict[str, Any] | Exception]:
     """Stream the samples of one shard as ``{"__key__", "jpg", "json", "__shard__"}`` dicts.
 
     Members are grouped by key (the file name before the first dot, as webdataset does). A read
-    error is yielded as a DataError (and ends the shard) so that the caller can count it."""
+    error is yielded as a :class:`ShardReadError` (and ends the shard) so that the caller can count it."""
     current: dict[str, Any] | None = None
     try:
         with open(path, "rb", buffering=1 << 20) as f:
@@ -153,7 +177,7 @@ def iter_tar_samples(path: str) -> Iterator[dict[str, Any] | Exception]:
         if current is not None:
             yield current
         after = current["__key__"] if current is not None else None
-        yield DataError(f"shard {path!r} is unreadable after key {after!r}: {err}")
+        yield ShardReadError(path, after, _short_reason(path, err))
         return
     if current is not None:
         yield current
@@ -176,13 +200,52 @@ def _shuffled(items: Iterator[Any], bufsize: int, rng: random.Random) -> Iterato
     yield from buf
 
 
-def _stream_seed(*parts: int) -> int:
+def _stream_seed(*parts: Any) -> int:
     digest = hashlib.sha256(json.dumps(parts).encode()).digest()
     return int.from_bytes(digest[:8], "little")
 
 
+def _looks_like_jpeg(data: Any) -> bool:
+    """Start and end markers of a JPEG: the check that needs no decoding (used when skipping ahead)."""
+    return isinstance(data, bytes) and data[:2] == b"\xff\xd8" and data.rstrip(b"\0")[-2:] == b"\xff\xd9"
+
+
+class _NoSamples(Exception):
+    """A stream's pass over its shards gave no usable sample; the message is the one-line summary."""
+
+
+class _Tally:
+    """Per-stream bookkeeping: which shards gave usable samples, why the others failed, and warnings
+    limited to one per shard (a stream over bad shards must not print a line per skipped sample)."""
+
+    def __init__(self) -> None:
+        self.failures: dict[str, str] = {}
+        self.good: set[str] = set()
+        self.warned: set[str] = set()
+        self.corrupt = 0
+
+    def warn_once(self, shard: str, message: str, *args: Any) -> None:
+        if shard not in self.warned:
+            self.warned.add(shard)
+            log.warning(message + " (further skips in this shard are only counted)", *args)
+
+    def summary(self, shards: Sequence[str]) -> str:
+        names = [f"{os.path.basename(s)}: {self.failures.get(s, 'no usable sample')}" for s in shards]
+        shown = "; ".join(names[:8]) + (f"; ... {len(names) - 8} more" if len(names) > 8 else "")
+        return f"0 samples from {len(shards)} shard{'s' if len(shards) != 1 else ''}: {shown}"
+
+
 class FrameStream(IterableDataset):
-    """The per-worker pipeline (see the module docstring); yields ready batches."""
+    """The per-worker pipeline (see the module docstring); yields ready batches.
+
+    Each (rank, worker) stream is a pure function of ``(seed, epoch, rank, worker)``: its shard
+    order or shard draws, its shuffle buffer and the view randomness of its ``b``-th batch (the view
+    transform is reseeded per batch). ``start`` (a global batch position of this rank) makes the
+    stream begin there: each stream skips the batches it made before ``start`` without decoding
+    them, and DataLoader worker ``i`` plays stream ``(i + start) % workers`` so that the
+    round-robin order of the workers' batches continues where it stopped. With ``endless`` the
+    stream runs over epoch after epoch (``epoch``, ``epoch + 1``, ...) through one shuffle buffer.
+    """
 
     def __init__(
         self,
@@ -209,62 +272,143 @@ class FrameStream(IterableDataset):
         self.with_meta = with_meta
         self.drop_last = drop_last
         self.epoch = 0
+        self.start = 0
+        self.endless = False
 
-    def stream_shards(self, worker: int, num_workers: int, rng: random.Random) -> Iterator[str]:
-        if self.resampled:
-            while True:  # endless: each stream draws shards with its own seed
-                yield rng.choice(self.shards)
+    def epoch_shards(self, epoch: int, worker: int, num_workers: int) -> list[str]:
         order = list(self.shards)
         if self.shuffle > 1:
             # Same permutation on every rank and worker (seed + epoch), then disjoint slices.
-            random.Random(_stream_seed(self.seed, self.epoch)).shuffle(order)
-        yield from order[self.rank :: self.world_size][worker::num_workers]
+            random.Random(_stream_seed(self.seed, epoch)).shuffle(order)
+        return order[self.rank :: self.world_size][worker::num_workers]
+
+    def _shard_samples(self, shard: str, tally: _Tally) -> Iterator[dict[str, Any]]:
+        """The samples of one shard that pass the checks needing no decoding; the rest are counted."""
+        for sample in iter_tar_samples(shard):
+            if isinstance(sample, ShardReadError):
+                tally.corrupt += 1
+                tally.failures[shard] = sample.reason
+                tally.warn_once(shard, "skipping the rest of a shard: %s", sample)
+                continue
+            if not _looks_like_jpeg(sample.get("jpg")):
+                tally.corrupt += 1
+                what = "has no jpg" if "jpg" not in sample else "has an undecodable jpg"
+                tally.failures.setdefault(
+                    shard, f"samples without a decodable jpg (e.g. {sample['__key__']})"
+                )
+                tally.warn_once(shard, "skipping sample %s of %s: it %s", sample["__key__"], shard, what)
+                continue
+            if self.with_meta:
+                try:
+                    sample["__meta__"] = json.loads(sample.get("json", b"{}"))
+                except (ValueError, UnicodeDecodeError):
+                    tally.corrupt += 1
+                    tally.failures.setdefault(shard, f"samples with bad json (e.g. {sample['__key__']})")
+                    tally.warn_once(shard, "skipping sample %s of %s: bad json", sample["__key__"], shard)
+                    continue
+            tally.good.add(shard)
+            yield sample
+
+    def _samples(self, worker: int, num_workers: int, tally: _Tally) -> Iterator[dict[str, Any]]:
+        if self.resampled:
+            rng = random.Random(_stream_seed(self.seed, self.epoch, self.rank, worker, "shards"))
+            fruitless = 0  # consecutive draws without a usable sample
+            while True:  # endless: each stream draws shards with its own seed
+                shard = rng.choice(self.shards)
+                before = len(tally.good)
+                for sample in self._shard_samples(shard, tally):
+                    fruitless = 0
+                    yield sample
+                if shard not in tally.good and len(tally.good) == before:
+                    fruitless += 1
+                if fruitless >= len(self.shards) and not tally.good:
+                    # As many bad draws as shards: look at every shard once (its first sample only)
+                    # instead of drawing forever from a list that may hold nothing usable.
+                    for other in self.shards:
+                        if other not in tally.failures:
+                            next(self._shard_samples(other, tally), None)
+                    if not tally.good:
+                        raise _NoSamples(tally.summary(self.shards))
+                    fruitless = 0
+        epoch = self.epoch
+        while True:
+            shards = self.epoch_shards(epoch, worker, num_workers)
+            produced = False
+            for shard in shards:
+                for sample in self._shard_samples(shard, tally):
+                    produced = True
+                    yield sample
+            if not produced:
+                raise _NoSamples(tally.summary(shards))
+            if not self.endless:
+                return
+            epoch += 1
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
         info = get_worker_info()
-        worker, num_workers = (info.id, info.num_workers) if info is not None else (0, 1)
-        seed = _stream_seed(self.seed, self.epoch, self.rank, worker)
-        rng = random.Random(seed)
-        if hasattr(self.view_transform, "seed"):
-            self.view_transform.seed(seed)
+        loader_worker, num_workers = (info.id, info.num_workers) if info is not None else (0, 1)
+        worker = (loader_worker + self.start) % num_workers
+        # batches of this stream made before the global position ``start`` (global batch g came from
+        # stream g % num_workers as its (g // num_workers)-th batch)
+        skip = max(0, -(-(self.start - worker) // num_workers))
+        rng = random.Random(_stream_seed(self.seed, self.epoch, self.rank, worker))
         cv2.setNumThreads(1)
-        corrupt = 0
+        tally = _Tally()
         batch: list[tuple[Any, dict[str, Any]]] = []
+        index = 0  # this stream's batch number
+        reported = 0
 
-        def samples() -> Iterator[dict[str, Any]]:
-            nonlocal corrupt
-            for shard in self.stream_shards(worker, num_workers, rng):
-                for sample in iter_tar_samples(shard):
-                    if isinstance(sample, Exception):
-                        corrupt += 1
-                        log.warning("skipping the rest of a shard: %s", sample)
-                        continue
-                    yield sample
+        def delta() -> int:
+            nonlocal reported
+            out, reported = tally.corrupt - reported, tally.corrupt
+            return out
 
-        for sample in _shuffled(samples(), self.shuffle, rng):
-            img = decode_jpeg_rgb(sample["jpg"]) if "jpg" in sample else None
-            if img is None:
-                corrupt += 1
-                what = "has no jpg" if "jpg" not in sample else "has an undecodable jpg"
-                log.warning("skipping sample %s of %s: it %s", sample["__key__"], sample["__shard__"], what)
-                continue
-            meta: dict[str, Any] = {"__key__": sample["__key__"]}
-            if self.with_meta:
-                try:
-                    meta.update(json.loads(sample.get("json", b"{}")))
-                except (ValueError, UnicodeDecodeError):
-                    corrupt += 1
-                    log.warning("skipping sample %s of %s: bad json", sample["__key__"], sample["__shard__"])
+        def reseed() -> None:
+            if hasattr(self.view_transform, "seed"):
+                self.view_transform.seed(_stream_seed(self.seed, self.epoch, self.rank, worker, index))
+
+        try:
+            samples = _shuffled(self._samples(worker, num_workers, tally), self.shuffle, rng)
+            while index < skip:  # skip ahead: the same samples, neither decoded nor transformed
+                if sum(1 for _ in zip(range(self.batch_size), samples)) < self.batch_size:
+                    return
+                index += 1
+            delta()  # samples skipped before ``start`` were counted by the run that made those batches
+            reseed()
+            for sample in samples:
+                img = decode_jpeg_rgb(sample["jpg"])
+                if img is None:
+                    tally.corrupt += 1
+                    tally.warn_once(
+                        sample["__shard__"],
+                        "skipping sample %s of %s: it has an undecodable jpg",
+                        sample["__key__"],
+                        sample["__shard__"],
+                    )
                     continue
-            batch.append((self.view_transform(img), meta))
-            if len(batch) == self.batch_size:
-                yield self._collate(batch, corrupt, worker)
-                batch, corrupt = [], 0
+                meta: dict[str, Any] = {"__key__": sample["__key__"]}
+                if self.with_meta:
+                    meta.update(sample["__meta__"])
+                batch.append((self.view_transform(img), meta))
+                if len(batch) == self.batch_size:
+                    yield self._collate(batch, delta(), worker)
+                    batch = []
+                    index += 1
+                    reseed()
+        except _NoSamples as err:
+            yield {"error": f"{err} (rank {self.rank}, stream {worker})" if self.world_size > 1 else str(err)}
+            return
         if batch and not self.drop_last:
-            yield self._collate(batch, corrupt, worker)
-            corrupt = 0
+            yield self._collate(batch, delta(), worker)
+        corrupt = delta()
         if corrupt:  # nothing left to carry the count: an empty batch that FrameLoader drops
-            yield {"views": [], "key": [], "corrupt": corrupt, "stream": (self.rank, worker)}
+            yield {
+                "views": [],
+                "key": [],
+                "corrupt": corrupt,
+                "skipped_samples": corrupt,
+                "stream": (self.rank, worker),
+            }
 
     def _collate(self, batch: list[tuple[Any, dict[str, Any]]], corrupt: int, worker: int) -> dict[str, Any]:
         first = batch[0][0]
@@ -276,6 +420,7 @@ class FrameStream(IterableDataset):
             "views": views,
             "key": [m["__key__"] for _, m in batch],
             "corrupt": corrupt,
+            "skipped_samples": corrupt,
             "stream": (self.rank, worker),
         }
         if self.with_meta:
@@ -285,9 +430,13 @@ class FrameStream(IterableDataset):
 
 class FrameLoader:
     """Iterable of dict batches: ``views`` (list of uint8 ``(B, 3, S, S)`` tensors, one per view),
-    ``key`` (sample keys), ``meta`` (with ``with_meta=True``), ``corrupt`` (samples skipped since the
-    worker's previous batch). ``corrupt`` on the loader is the running total. Each ``iter()`` is a
-    new epoch (a new shard/sample order); ``set_epoch`` sets it explicitly."""
+    ``key`` (sample keys), ``meta`` (with ``with_meta=True``), ``corrupt`` and its synonym
+    ``skipped_samples`` (samples skipped since the worker's previous batch). ``corrupt`` on the
+    loader is the running total. Each ``iter()`` is a new epoch (a new shard/sample order);
+    ``set_epoch`` sets it explicitly. ``batches(position)`` is the endless, resumable form.
+
+    A stream whose shards give no usable sample at all ends the iteration with one DataError line
+    (``0 samples from 2 shards: frames-000000.tar: not a tar file; frames-000001.tar: empty``)."""
 
     def __init__(self, stream: FrameStream, num_workers: int, pin_memory: bool, prefetch_factor: int | None):
         self.stream = stream
@@ -303,6 +452,20 @@ class FrameLoader:
     def __iter__(self) -> Iterator[dict[str, Any]]:
         self.stream.epoch = self._next_epoch
         self._next_epoch += 1
+        self.stream.start, self.stream.endless = 0, False
+        return self._run()
+
+    def batches(self, position: int = 0) -> Iterator[dict[str, Any]]:
+        """Endless batches of epoch 0 onwards, starting at this rank's global batch ``position``:
+        the batches an uninterrupted iteration would give from there (exact unless a skipped-over
+        sample has intact JPEG markers but does not decode). Corrupt samples before ``position`` are
+        not counted again."""
+        if isinstance(position, bool) or not isinstance(position, int) or position < 0:
+            raise ConfigError(f"position={position!r}, expected a non-negative integer")
+        self.stream.epoch, self.stream.start, self.stream.endless = 0, position, True
+        return self._run()
+
+    def _run(self) -> Iterator[dict[str, Any]]:
         kwargs: dict[str, Any] = {}
         if self.num_workers > 0 and self.prefetch_factor is not None:
             kwargs["prefetch_factor"] = self.prefetch_factor
@@ -310,6 +473,8 @@ class FrameLoader:
             self.stream, batch_size=None, num_workers=self.num_workers, pin_memory=self.pin_memory, **kwargs
         )
         for batch in loader:
+            if "error" in batch:
+                raise DataError(batch["error"])
             self.corrupt += int(batch["corrupt"])
             if batch["views"]:
                 yield batch

@@ -187,3 +187,68 @@ def test_reads_tars_written_by_tarfile_with_long_names(tmp_path):
     loader = make_frame_loader(path, cpu, batch_size=4, shuffle=0, with_meta=True)
     (batch,) = list(loader)
     assert batch["key"] == ["a" * 120, "short"] and batch["meta"][0]["frame"] == 1 and loader.corrupt == 0
+
+
+def _bad_shards(tmp_path):
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "frames-000000.tar").write_bytes(np.random.default_rng(0).bytes(100_000))
+    (d / "frames-000001.tar").write_bytes(b"")
+    return d
+
+
+@pytest.mark.parametrize("resampled", [False, True])
+@pytest.mark.parametrize("workers", [0, 1])
+def test_shards_without_any_sample_fail_with_one_line_naming_them(tmp_path, caplog, resampled, workers):
+    loader = make_frame_loader(
+        _bad_shards(tmp_path), small_moco(), batch_size=2, num_workers=workers, resampled=resampled
+    )
+    with pytest.raises(DataError) as info:
+        next(iter(loader.batches(0) if resampled else loader))
+    message = str(info.value)
+    assert "\n" not in message
+    assert message == "0 samples from 2 shards: frames-000000.tar: not a tar file; frames-000001.tar: empty"
+    if workers == 0:  # one warning per shard, not one per draw or sample
+        assert caplog.text.count("skipping the rest of a shard") == 2
+
+
+def test_endless_stream_over_bad_shards_fails_instead_of_looping(tmp_path):
+    # two workers: each stream has one bad shard of its own and would otherwise cycle over it forever
+    loader = make_frame_loader(_bad_shards(tmp_path), small_moco(), batch_size=2, shuffle=0, num_workers=2)
+    with pytest.raises(DataError, match=r"^0 samples from 1 shard: frames-000000.tar: not a tar file$"):
+        next(loader.batches(0))
+
+
+def test_corrupt_samples_are_counted_in_each_batch(shard_dir):
+    corrupt_member(shard_dir / "frames-000002.tar")
+    loader = make_frame_loader(shard_dir, small_moco(), batch_size=8, shuffle=0)
+    batches = list(loader)
+    assert sum(b["skipped_samples"] for b in batches) == 1 == loader.corrupt
+    assert [b["skipped_samples"] for b in batches] == [b["corrupt"] for b in batches]
+
+
+def _fingerprint(batch):
+    return batch["key"], [v.sum(dim=(1, 2, 3)).tolist() for v in batch["views"]]
+
+
+@pytest.mark.parametrize(
+    "workers,resampled,shuffle", [(0, False, 7), (2, False, 7), (2, True, 7), (0, True, 0), (3, False, 0)]
+)
+def test_batches_from_a_position_equal_the_uninterrupted_ones(shard_dir, workers, resampled, shuffle):
+    def loader():
+        return make_frame_loader(
+            shard_dir,
+            small_moco(),
+            batch_size=3,
+            shuffle=shuffle,
+            num_workers=workers,
+            resampled=resampled,
+            drop_last=True,
+        )
+
+    it = loader().batches(0)
+    reference = [_fingerprint(next(it)) for _ in range(30)]  # 90 samples: more than one epoch of 40
+    assert len({tuple(k) for k, _ in reference}) > 1
+    for position in (1, 5, 17):
+        resumed = loader().batches(position)
+        assert [_fingerprint(next(resumed)) for _ in range(30 - position)] == reference[position:]

@@ -1,0 +1,106 @@
+"""Pre-training on frame shards: unreadable shards end with one line, a resumed run equals the
+uninterrupted one batch for batch."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from r900ssl import pretrain
+from r900ssl.data.shards import ShardWriter
+
+
+def _losses(run_dir):
+    return [
+        (r["step"], r["loss"])
+        for r in map(json.loads, (Path(run_dir) / "metrics.jsonl").read_text().splitlines())
+    ]
+
+
+@pytest.fixture(scope="module")
+def six_shards(tmp_path_factory):
+    """600 frames of 64 px in 6 shards: a coloured square at a random place on a noisy plate."""
+    out = tmp_path_factory.mktemp("frames") / "shards"
+    rng = np.random.default_rng(0)
+    with ShardWriter(out, frames_per_shard=100) as w:
+        for i in range(600):
+            img = rng.integers(0, 40, (64, 64, 3), dtype=np.uint8)
+            y, x = rng.integers(0, 48, 2)
+            img[y : y + 16, x : x + 16] = rng.integers(80, 256, 3, dtype=np.uint8)
+            w.add(img, {"source": "synthetic", "frame": i})
+    return out
+
+
+@pytest.mark.parametrize("workers", [0, 1])
+def test_all_shards_unreadable_ends_with_one_line_and_exit_2(tmp_path, workers):
+    shards = tmp_path / "d"
+    shards.mkdir()
+    (shards / "frames-000000.tar").write_bytes(np.random.default_rng(0).bytes(100_000))
+    (shards / "frames-000001.tar").write_bytes(b"")
+    cmd = [
+        sys.executable,
+        "-m",
+        "r900ssl.pretrain",
+        "+experiment=moco_vits",
+        "trainer=cpu_smoke",
+        f"frames.shards={shards}",
+        f"trainer.num_workers={workers}",
+        f"run_dir={tmp_path / 'run'}",
+        f"export={tmp_path / 'encoder.pt'}",
+    ]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    # the timeout only guards against the hang this test is about; it is not a speed assertion
+    proc = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "error: 0 samples from 2 shards: frames-000000.tar: not a tar file; frames-000001.tar: empty"
+    ]
+    assert len(proc.stdout.splitlines()) < 10  # a warning per shard, not one per draw
+    assert not (tmp_path / "encoder.pt").exists()
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_resumed_run_on_shards_equals_the_uninterrupted_one(
+    compose_pretrain, six_shards, tmp_path, monkeypatch, workers
+):
+    args = (
+        "+experiment=moco_vits",
+        "trainer=cpu_smoke",
+        f"frames.shards={six_shards}",
+        "frames.shuffle=50",
+        "trainer.max_steps=40",
+        "trainer.log_every=1",
+        "trainer.ckpt_every=100",
+        f"trainer.num_workers={workers}",
+    )
+    pretrain.run(compose_pretrain(*args, f"run_dir={tmp_path / 'ref'}", f"export={tmp_path / 'ref.pt'}"))
+    reference = _losses(tmp_path / "ref")
+    assert [s for s, _ in reference] == list(range(1, 41))
+
+    original = pretrain.build_data
+
+    def preempted_at_step_16(cfg, cpu_transform, batch_size):
+        data, desc = original(cfg, cpu_transform, batch_size)
+
+        def factory(position):
+            for i, batch in enumerate(data(position), start=position):
+                if i == 15:  # SIGTERM while step 16 trains: the trainer saves after it and exits 75
+                    os.kill(os.getpid(), signal.SIGTERM)
+                yield batch
+
+        return factory, desc
+
+    run = (f"run_dir={tmp_path / 'run'}", f"export={tmp_path / 'run.pt'}")
+    monkeypatch.setattr(pretrain, "build_data", preempted_at_step_16)
+    with pytest.raises(SystemExit) as info:
+        pretrain.run(compose_pretrain(*args, *run))
+    assert info.value.code == 75
+    assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 17))
+    monkeypatch.setattr(pretrain, "build_data", original)
+    pretrain.run(compose_pretrain(*args, *run))
+    assert _losses(tmp_path / "run") == reference
