@@ -1,6 +1,6 @@
 """The sharding pipeline: sources -> resized JPEG frames -> ``frames-%06d.tar`` shards + ``index.json``.
 
-How it stays deterministic and resumable (issue 2, item 3):
+How it stays deterministic and resumable:
 
 1. **Plan.** Inputs are discovered in sorted order and each source's frame count is read from its
    header (videos), the directory (image folders) or the dataset shape (episodes). With the stride,
@@ -11,8 +11,10 @@ How it stays deterministic and resumable (issue 2, item 3):
    belongs to exactly one part, so SLURM array tasks never write the same file.
 3. **Jobs.** A job is one source, restricted to this part's shards. A worker process decodes it
    (streaming, one frame in memory) and writes one *segment* per shard it touches under
-   ``.r900ssl-shard/segments/``, then a job marker. A source that turns out corrupt or truncated is
-   skipped as a whole (its slots stay empty, so the other shards do not move) unless ``strict``.
+   ``.r900ssl-shard/segments/``, then a job marker. A source that turns out corrupt is skipped as a
+   whole (its slots stay empty, so the other shards do not move); a video that stops mid-stream
+   keeps the frames that decoded (the slots of the missing ones stay empty) and is listed under
+   ``truncated`` in the index. With ``strict`` either stops the run.
 4. **Assembly.** When every job touching shard ``k`` is done, its segments are concatenated into
    ``.frames-k.tar.partial``, fsynced, its sidecar ``.r900ssl-shard/done/frames-k.json`` (sha256,
    frames) is written atomically, and the partial is renamed to ``frames-k.tar``.
@@ -54,7 +56,7 @@ from r900ssl.data.shards import (
     tar_trailer,
     write_index,
 )
-from r900ssl.data.sources import CorruptInput, Skipped, Source, discover, iter_frames
+from r900ssl.data.sources import CorruptInput, Skipped, Source, discover, iter_frames, truncation_reason
 from r900ssl.errors import ConfigError, DataError
 
 log = logging.getLogger(__name__)
@@ -206,10 +208,11 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
     files: dict[int, HashingFile] = {}
     counts: dict[int, int] = {}
     image_skips: list[Skipped] = []
+    video: dict[str, Any] = {}
     pending = 0
     try:
         for frame_index, bgr, timestamp in iter_frames(
-            job.source, wanted, image_skips, job.threads, resize=st.resize
+            job.source, wanted, image_skips, job.threads, resize=st.resize, status=video
         ):
             gslot = job.offset + frame_index // st.stride
             shard, slot = divmod(gslot, f)
@@ -236,6 +239,11 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
                 pending = 0
         report(pending)
         status, reason = "ok", None
+        if video.get("truncated"):
+            reason = truncation_reason(job.source.label, video["claimed"], video["decoded"])
+            if job.strict:
+                raise CorruptInput(reason)
+            status = "truncated"  # its decoded frames stay; the slots of the missing ones stay empty
     except CorruptInput as err:
         for hf in files.values():
             hf.close(fsync=False)
@@ -255,6 +263,8 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
         "status": status,
         "reason": reason,
         "frames": {str(k): v for k, v in sorted(counts.items())},
+        "claimed": video.get("claimed"),
+        "decoded": video.get("decoded"),
         "skipped_images": [s.to_dict() for s in image_skips],
     }
     atomic_write_json(job.marker, marker)
@@ -443,6 +453,8 @@ class ShardingRun:
             for job, marker in self._execute(jobs, bar):
                 if marker["status"] == "skipped":
                     log.warning("skipping %s: %s", job.source.label, marker["reason"])
+                elif marker["status"] == "truncated":
+                    log.warning("keeping the decoded frames of %s", marker["reason"])
                 for s in marker["skipped_images"]:
                     log.warning("skipping %s: %s", s["input"], s["reason"])
                 for k in job.shards:
@@ -493,13 +505,18 @@ class ShardingRun:
 
     def _write_indexes(self, plan: Plan, infos: dict[int, ShardInfo], elapsed: float) -> dict[str, Any]:
         skipped = [s.to_dict() for s in plan.skipped]
+        truncated = []
         for s in range(len(plan.sources)):
             marker_path = self._job_marker(s)
             if marker_path.exists():
                 marker = json.loads(marker_path.read_text())
+                label = marker["source"] + (f":{marker['episode']}" if marker["episode"] else "")
                 if marker["status"] == "skipped":
-                    label = marker["source"] + (f":{marker['episode']}" if marker["episode"] else "")
                     skipped.append({"input": label, "reason": marker["reason"]})
+                elif marker["status"] == "truncated":
+                    truncated.append(
+                        {"input": label, "claimed": marker["claimed"], "decoded": marker["decoded"]}
+                    )
                 skipped.extend(marker["skipped_images"])
         part_index = {
             "part": self.part,
@@ -507,6 +524,7 @@ class ShardingRun:
             "plan_id": plan.plan_id,
             "shards": [infos[k].to_dict() for k in sorted(infos)],
             "skipped": skipped,
+            "truncated": truncated,
             "seconds": round(elapsed, 3),
         }
         atomic_write_json(self.state / f"index.part-{self.part}-of-{self.num_parts}.json", part_index)
@@ -538,6 +556,13 @@ def merge_indexes(
             if key not in seen:  # a source on a part boundary is read by both parts
                 seen.add(key)
                 skipped.append(s)
-    write_index(output, shards, config=config, skipped=sorted(skipped, key=lambda s: s["input"]))
+    truncated = {t["input"]: t for p in parts for t in p.get("truncated", [])}  # boundary sources twice
+    write_index(
+        output,
+        shards,
+        config=config,
+        skipped=sorted(skipped, key=lambda s: s["input"]),
+        truncated=[truncated[k] for k in sorted(truncated)],
+    )
     with open(Path(output) / "index.json") as f:
         return json.load(f)

@@ -295,8 +295,10 @@ def write_index(
     shards: list[ShardInfo],
     config: dict[str, Any] | None = None,
     skipped: list[dict[str, Any]] | None = None,
+    truncated: list[dict[str, Any]] | None = None,
 ) -> Path:
-    """Write ``index.json`` atomically: frames and sha256 per shard, skipped inputs, the config."""
+    """Write ``index.json`` atomically: frames and sha256 per shard, skipped inputs, truncated videos
+    (``{"input", "claimed", "decoded"}``: kept with the frames that decoded), the config."""
     output_dir = Path(output_dir)
     ordered = sorted(shards, key=lambda s: s.index)
     index = {
@@ -308,6 +310,7 @@ def write_index(
             for s in ordered
         ],
         "skipped": list(skipped or []),
+        "truncated": list(truncated or []),
         "config": dict(config or {}),
     }
     path = output_dir / INDEX_NAME

@@ -1,11 +1,19 @@
-"""Frame sources for sharding: videos (OpenCV), image folders and episode files.
+"""Frame sources for sharding: videos (PyAV, OpenCV as a fallback), image folders and episode files.
 
 Every source yields ``(frame_index, bgr_uint8_HWC, timestamp_s)`` for the frames it is asked for,
 streaming (one frame in memory at a time). Discovery is deterministic: inputs and the files under
 a directory are sorted, so the same input always gives the same sources in the same order.
 
-A source whose header cannot be read is reported at discovery; a video that decodes fewer frames
-than its header announces is *truncated* and raises :class:`CorruptInput` when read to its end.
+Videos are decoded with PyAV (FFmpeg's own bindings): the frame count of a video is the number of
+frames in its container index (mp4/mov) or, where there is none (mkv, webm, fragmented mp4), the
+number of video packets found by demuxing the file (no decoding), and a frame's timestamp is its
+presentation time (pts x time base), so variable-frame-rate files keep their true times. Without
+PyAV, or when PyAV cannot open a file, OpenCV reads it (count from ``CAP_PROP_FRAME_COUNT``, an
+estimate for files without an index; timestamps ``i / fps``).
+
+A source whose header cannot be read is reported at discovery. A video that stops before its
+announced frames (a cut or crashed recording) keeps the frames that decoded; :func:`iter_frames`
+reports it in ``status`` as truncated with both counts.
 """
 
 from __future__ import annotations
@@ -19,6 +27,11 @@ from typing import Any
 
 import cv2
 import h5py
+
+try:
+    import av
+except ImportError:  # OpenCV decodes videos instead
+    av = None
 import numpy as np
 
 from r900ssl.data.episodes import CAMERAS, EpisodeReader
@@ -69,19 +82,70 @@ def open_video(path: str, threads: int | None = None) -> cv2.VideoCapture:
     return cv2.VideoCapture(path, cv2.CAP_FFMPEG, params)
 
 
-def _video_source(path: Path, label: str) -> Source | Skipped:
-    cap = open_video(str(path))
+def _av_open(path: str) -> Any | None:
+    """The PyAV container of a file with a video stream, or ``None`` (no PyAV, or it cannot open it)."""
+    if av is None:
+        return None
     try:
-        if not cap.isOpened():
-            return Skipped(label, "corrupt: OpenCV cannot open the video")
-        frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-        fps = float(cap.get(cv2.CAP_PROP_FPS))
-    finally:
-        cap.release()
+        container = av.open(path)
+    except (av.FFmpegError, OSError, ValueError):
+        return None
+    if not container.streams.video:
+        container.close()
+        return None
+    return container
+
+
+def _av_frame_count(container: Any) -> int:
+    """Frames of the first video stream: the container index's count, else its demuxed packets."""
+    stream = container.streams.video[0]
+    if stream.frames > 0:
+        return int(stream.frames)
+    count = 0
+    try:
+        for packet in container.demux(stream):
+            if packet.size:
+                count += 1
+    except av.FFmpegError:
+        pass  # a file cut inside a packet: the packets before it count
+    return count
+
+
+def _video_source(path: Path, label: str) -> Source | Skipped:
+    container = _av_open(str(path))
+    if container is not None:
+        try:
+            stream = container.streams.video[0]
+            rate = stream.average_rate or stream.guessed_rate
+            fps = float(rate) if rate else None
+            frames = _av_frame_count(container)
+        finally:
+            container.close()
+    else:
+        cap = open_video(str(path))
+        try:
+            if not cap.isOpened():
+                return Skipped(label, "corrupt: neither PyAV nor OpenCV can open the video")
+            frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            fps = float(cap.get(cv2.CAP_PROP_FPS))
+        finally:
+            cap.release()
     if frames <= 0:
-        return Skipped(label, "corrupt: the video header announces no frames")
-    fps = fps if math.isfinite(fps) and fps > 0 else None
+        return Skipped(label, "corrupt: the video holds no frames")
+    fps = fps if fps is not None and math.isfinite(fps) and fps > 0 else None
     return Source("video", str(path), label, frames, fps=fps, bytes=path.stat().st_size)
+
+
+def count_video_frames(path: str | os.PathLike) -> tuple[int, int]:
+    """``(announced, decoded)`` frames of a video, decoding all of it (what ffprobe's
+    ``-count_frames`` reports as ``nb_read_frames`` is ``decoded``)."""
+    found = _video_source(Path(path), str(path))
+    if isinstance(found, Skipped):
+        raise CorruptInput(f"video {str(path)!r}: {found.reason}")
+    status: dict[str, Any] = {}
+    for _ in _iter_video(found, set(), None, status):
+        pass
+    return found.frames, status["decoded"]
 
 
 def _image_files(folder: Path) -> list[Path]:
@@ -218,18 +282,20 @@ def iter_frames(
     skipped: list[Skipped] | None = None,
     threads: int | None = None,
     resize: int | None = None,
+    status: dict[str, Any] | None = None,
 ) -> Iterator[tuple[int, np.ndarray, float | None]]:
     """Yield ``(frame_index, bgr, timestamp)`` for the sorted frame indices ``wanted``, resized to
     short side ``resize`` (``None``: original size).
 
     A video is always decoded to its end (frames not wanted are only decoded, not converted) so
-    that truncation is detected the same way whichever frames a caller wants; it raises
-    :class:`CorruptInput` if it ends early. An unreadable image is skipped and appended to
-    ``skipped``.
+    that truncation is detected the same way whichever frames a caller wants. When it is done,
+    ``status`` (if given) holds ``claimed`` (``source.frames``), ``decoded`` and ``truncated``
+    (decoded < claimed: the file stops mid-stream; its decoded frames were yielded). An unreadable
+    image is skipped and appended to ``skipped``.
     """
     wanted_set = set(wanted)
     if source.kind == "video":
-        for i, img, t in _iter_video(source, wanted_set, threads):
+        for i, img, t in _iter_video(source, wanted_set, threads, status):
             yield i, resize_short_side(img, resize), t
     elif source.kind == "images":
         files = _image_files(Path(source.path))
@@ -260,12 +326,77 @@ def iter_frames(
         raise AssertionError(source.kind)
 
 
-def _truncated(source: Source, decoded: int) -> CorruptInput:
-    return CorruptInput(f"video {source.label!r} is truncated: decoded {decoded} of {source.frames} frames")
+def truncation_reason(label: str, claimed: int, decoded: int) -> str:
+    return f"video {label!r} is truncated: decoded {decoded} of {claimed} frames"
 
 
 def _iter_video(
-    source: Source, wanted: set[int], threads: int | None
+    source: Source, wanted: set[int], threads: int | None, status: dict[str, Any] | None = None
+) -> Iterator[tuple[int, np.ndarray, float | None]]:
+    status = {} if status is None else status
+    status.update(claimed=source.frames, decoded=0, truncated=False)
+    container = _av_open(source.path)
+    frames = (
+        _iter_av(container, source, wanted, threads, status)
+        if container is not None
+        else _iter_cv(source, wanted, threads, status)
+    )
+    yield from frames
+    status["truncated"] = status["decoded"] < source.frames
+
+
+def _iter_av(
+    container: Any, source: Source, wanted: set[int], threads: int | None, status: dict[str, Any]
+) -> Iterator[tuple[int, np.ndarray, float | None]]:
+    """Decode every frame of the first video stream in presentation order; an error in the data
+    (a cut file) ends the stream after the frames decoded so far."""
+    stream = container.streams.video[0]
+    # FFmpeg's default slice threading: frame threading drops the frames in flight when a cut file
+    # fails to decode, so counts would fall short of what the file holds
+    if threads is not None:
+        stream.thread_count = int(threads)
+    time_base = stream.time_base
+    i = 0
+    last: float | None = None
+
+    def decoded(frames: Any) -> Iterator[tuple[int, np.ndarray, float | None]]:
+        nonlocal i, last
+        for frame in frames:
+            if i >= source.frames:  # more than the index announced: the plan has no slot for it
+                continue
+            if frame.pts is not None and time_base is not None:
+                t = float(frame.pts * time_base)
+            elif last is not None and source.fps:
+                t = last + 1.0 / source.fps
+            else:
+                t = i / source.fps if source.fps else None
+            last = t
+            if i in wanted:
+                yield i, frame.to_ndarray(format="bgr24"), t
+            i += 1
+            status["decoded"] = i
+
+    try:
+        for packet in container.demux(stream):
+            try:
+                yield from decoded(packet.decode())
+            except av.FFmpegError:
+                if packet.size == 0:
+                    break  # the final flush failed: nothing more to decode
+                continue  # a damaged packet: later packets (and the decoder's buffer) may still decode
+    except av.FFmpegError:
+        pass  # the demuxer hit the cut: flush what the decoder holds
+    finally:
+        try:
+            yield from decoded(stream.codec_context.decode(None))
+        except av.FFmpegError:
+            pass
+        finally:
+            container.close()
+
+
+def _iter_cv(
+    source: Source, wanted: set[int], threads: int | None, status: dict[str, Any]
 ) -> Iterator[tuple[int, np.ndarray, float | None]]:
     cap = open_video(source.path, threads)
     if not cap.isOpened():
@@ -277,7 +408,8 @@ def _iter_video(
             else:
                 ok, frame = cap.grab(), None
             if not ok:
-                raise _truncated(source, i)
+                return
+            status["decoded"] = i + 1
             if frame is not None:
                 yield i, frame, (i / source.fps if source.fps else None)
     finally:

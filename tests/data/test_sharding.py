@@ -1,6 +1,5 @@
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -157,16 +156,18 @@ def truncated_avi(path, keep=0.6):
     return path
 
 
-def test_corrupt_and_truncated_videos_are_skipped_and_counted(inputs, tmp_path):
+def test_corrupt_video_is_skipped_and_a_truncated_one_keeps_its_decoded_frames(inputs, tmp_path):
     (inputs / "garbage.mp4").write_bytes(b"\0not a video" * 100)
     truncated_avi(inputs / "cut.avi")
     index = shard(inputs, tmp_path / "out")
-    skipped = {s["input"]: s["reason"] for s in index["skipped"]}
-    assert skipped.keys() == {"in/cut.avi", "in/garbage.mp4"}
-    assert skipped["in/garbage.mp4"] == "corrupt: OpenCV cannot open the video"
-    assert re.fullmatch(r"video 'in/cut.avi' is truncated: decoded \d+ of 13 frames", skipped["in/cut.avi"])
-    assert index["total_frames"] == 55  # the good inputs are all there
-    assert not any(m["source"] == "in/cut.avi" for _, _, m in samples(tmp_path / "out"))
+    assert index["skipped"] == [
+        {"input": "in/garbage.mp4", "reason": "corrupt: neither PyAV nor OpenCV can open the video"}
+    ]
+    [cut] = index["truncated"]
+    assert cut["input"] == "in/cut.avi" and cut["claimed"] == 13 and 0 < cut["decoded"] < 13
+    assert index["total_frames"] == 55 + cut["decoded"]  # the good inputs are all there, and the cut's start
+    kept = [m["frame"] for _, _, m in samples(tmp_path / "out") if m["source"] == "in/cut.avi"]
+    assert kept == list(range(cut["decoded"]))
 
 
 def test_strict_stops_with_the_file_name(inputs, tmp_path):
@@ -178,7 +179,8 @@ def test_strict_stops_with_the_file_name(inputs, tmp_path):
     (inputs / "cut.avi").unlink()
     (inputs / "garbage.mp4").write_bytes(b"junk")
     with pytest.raises(
-        DataError, match=r"input 'in/garbage.mp4': corrupt: OpenCV cannot open the video \(strict=true\)"
+        DataError,
+        match=r"input 'in/garbage.mp4': corrupt: neither PyAV nor OpenCV can open the video \(strict=true\)",
     ):
         shard(inputs, tmp_path / "out2", strict=True)
 
