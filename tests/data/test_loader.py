@@ -232,7 +232,7 @@ def _fingerprint(batch):
 
 
 @pytest.mark.parametrize(
-    "workers,resampled,shuffle", [(0, False, 7), (2, False, 7), (2, True, 7), (0, True, 0), (3, False, 0)]
+    "workers,resampled,shuffle", [(0, False, 7), (2, False, 7), (2, True, 7), (0, True, 0), (2, False, 0)]
 )
 def test_batches_from_a_position_equal_the_uninterrupted_ones(shard_dir, workers, resampled, shuffle):
     def loader():

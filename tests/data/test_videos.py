@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from r900ssl.data import sources
-from r900ssl.data.sharding import ShardingRun, ShardSettings
 from r900ssl.data.loader import iter_tar_samples
+from r900ssl.data.sharding import ShardingRun, ShardSettings
 from r900ssl.data.sources import count_video_frames, discover, iter_frames
 from r900ssl.errors import DataError
 
