@@ -64,6 +64,7 @@ def test_all_shards_unreadable_ends_with_one_line_and_exit_2(tmp_path, workers):
     assert not (tmp_path / "encoder.pt").exists()
 
 
+@pytest.mark.timeout(900)  # three 40-step runs; minutes on a loaded 2-core machine
 @pytest.mark.parametrize("workers", [0, 2])
 def test_resumed_run_on_shards_equals_the_uninterrupted_one(
     compose_pretrain, six_shards, tmp_path, monkeypatch, workers
@@ -103,4 +104,44 @@ def test_resumed_run_on_shards_equals_the_uninterrupted_one(
     assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 17))
     monkeypatch.setattr(pretrain, "build_data", original)
     pretrain.run(compose_pretrain(*args, *run))
+    assert _losses(tmp_path / "run") == reference
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_resumed_two_rank_gloo_run_on_shards_equals_the_uninterrupted_one(six_shards, tmp_path):
+    import torch.multiprocessing as mp
+    from pretrain_ddp_worker import run_rank
+
+    def launch(run_dir, preempt_at=None):
+        overrides = [
+            "+experiment=moco_vits",
+            "trainer=cpu_smoke",
+            f"frames.shards={six_shards}",
+            "frames.shuffle=50",
+            "trainer.max_steps=16",
+            "trainer.log_every=1",
+            "trainer.ckpt_every=100",
+            "device=cpu",
+            f"run_dir={run_dir}",
+            f"export={run_dir}.pt",
+        ]
+        args = (2, _free_port(), overrides, preempt_at, str(tmp_path))
+        mp.spawn(run_rank, args=args, nprocs=2, join=True)
+        return [json.loads((tmp_path / f"exit{r}.json").read_text()) for r in range(2)]
+
+    assert launch(tmp_path / "ref") == [0, 0]
+    reference = _losses(tmp_path / "ref")
+    assert [s for s, _ in reference] == list(range(1, 17))
+    assert launch(tmp_path / "run", preempt_at=6) == [75, 75]
+    assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 7))
+    assert launch(tmp_path / "run") == [0, 0]
     assert _losses(tmp_path / "run") == reference
