@@ -207,7 +207,9 @@ def _stream_seed(*parts: Any) -> int:
 
 def _looks_like_jpeg(data: Any) -> bool:
     """Start and end markers of a JPEG: the check that needs no decoding (used when skipping ahead)."""
-    return isinstance(data, bytes) and data[:2] == b"\xff\xd8" and data.rstrip(b"\0")[-2:] == b"\xff\xd9"
+    if not isinstance(data, bytes) or data[:2] != b"\xff\xd8":
+        return False
+    return data[-2:] == b"\xff\xd9" or data.rstrip(b"\0")[-2:] == b"\xff\xd9"  # some writers pad with zeros
 
 
 class _NoSamples(Exception):

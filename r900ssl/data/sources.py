@@ -88,7 +88,7 @@ def _av_open(path: str) -> Any | None:
         return None
     try:
         container = av.open(path)
-    except (av.FFmpegError, OSError, ValueError):
+    except (av.error.FFmpegError, OSError, ValueError):
         return None
     if not container.streams.video:
         container.close()
@@ -106,7 +106,7 @@ def _av_frame_count(container: Any) -> int:
         for packet in container.demux(stream):
             if packet.size:
                 count += 1
-    except av.FFmpegError:
+    except av.error.FFmpegError:
         pass  # a file cut inside a packet: the packets before it count
     return count
 
@@ -380,16 +380,16 @@ def _iter_av(
         for packet in container.demux(stream):
             try:
                 yield from decoded(packet.decode())
-            except av.FFmpegError:
+            except av.error.FFmpegError:
                 if packet.size == 0:
                     break  # the final flush failed: nothing more to decode
                 continue  # a damaged packet: later packets (and the decoder's buffer) may still decode
-    except av.FFmpegError:
+    except av.error.FFmpegError:
         pass  # the demuxer hit the cut: flush what the decoder holds
     finally:
         try:
             yield from decoded(stream.codec_context.decode(None))
-        except av.FFmpegError:
+        except av.error.FFmpegError:
             pass
         finally:
             container.close()
