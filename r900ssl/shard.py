@@ -53,8 +53,8 @@ def main(cfg: DictConfig) -> None:
     if "total_frames" in index:
         print(
             f"{index['total_frames']} frames in {len(index['shards'])} shards, "
-            f"{len(index['skipped'])} inputs skipped, {len(index.get('truncated', []))} cut videos kept "
-            f"in part -> {cfg.output}/index.json"
+            f"{len(index['skipped'])} inputs skipped, {len(index.get('truncated', []))} cut videos partly kept "
+            f"-> {cfg.output}/index.json"
         )
     else:
         print(
