@@ -218,7 +218,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     cpu_transform, batch_augment = build_views(
         objective.views,
         image_size=encoder.image_size,
-        seed=int(cfg.seed),
+        seed=int(cfg.seed) + dist.rank(),  # rank r: views from seed + r, batch augmentation from seed + 1 + r
         **OmegaConf.to_container(cfg.views),
     )
     batch_size = per_rank_batch(trainer_cfg.batch_size)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import inspect
+import logging
 import os
 import random
 import signal
@@ -452,6 +453,7 @@ class Trainer:
         self.step = int(state["step"])
         self.data_position = int(state["data_position"])
         self._last_good_step = self.step
+        logging.getLogger("r900ssl.trainer").info("resumed from %s at step %d", self.ckpt_path, self.step)
         rngs = state["rng"]
         if len(rngs) == dist.world_size():
             self._set_rng_state(rngs[dist.rank()])
