@@ -1,25 +1,32 @@
-"""Pre-training benchmark (issue 4, item 7): training images/s of each objective on one encoder, through
-the toolkit (``r900ssl.engine.Trainer`` + ``r900ssl.objectives``) and through a plain reference loop
-written inline below (timm model + the textbook loss + ``torch.optim``, no r900ssl), side by side.
+"""Pre-training benchmark: training images/s of each objective on one encoder, through the toolkit
+(``r900ssl.engine.Trainer`` + ``r900ssl.objectives``) and through a plain reference loop written inline
+below (timm model + the textbook loss + ``torch.optim``, no r900ssl), side by side, with MFU on CUDA.
 
     .venv/bin/python bench/bench_pretrain.py                       # CPU: vit_tiny, 64 px, ~2 min quiet
     .venv/bin/python bench/bench_pretrain.py --encoder resnet_tiny --objectives moco_v3 dino
     python bench/bench_pretrain.py --device cuda --encoder vit_small --batch-size 256 --precision bf16 \
         --compile --full-heads                                      # GPU: MFU column
+    .venv/bin/python bench/bench_pretrain.py --loader-plan          # CPU cores and /dev/shm one GPU needs
 
 Columns, per objective:
-  reference      plain loop on pre-made normalised views (in memory)
-  toolkit        Trainer + objective on the same views: the overhead ratio toolkit / reference (target >= 0.95)
-  +augment       Trainer with the objective's batch augmentation (r900ssl.data.views) on the device
-  +shards        Trainer on frames decoded from webdataset shards by r900ssl.data.loader (loader stalls show)
+  reference      plain loop on pre-made normalised views, already on the device
+  toolkit        Trainer + objective on the same device-resident views: the overhead ratio toolkit / reference
+  +augment       Trainer with the objective's batch augmentation (r900ssl.data.views) on device-resident uint8 views
+  +loader        Trainer on frames decoded from webdataset shards by r900ssl.data.loader (host -> device copies,
+                 loader stalls show)
+  GF/img         FLOPs of one training step per image, counted (see below), and the formula's value beside it
 Rates are images (samples, each with all its views) per second of wall time and per second of this
 process's CPU time ("cpu" columns: fairer on a shared machine; the loader's worker processes are not in
 them). Reference and toolkit alternate in rounds and the median round is reported.
 
-MFU (CUDA only) = F x multiplier x images/s / peak, F = the backbone's forward FLOPs per image (timm GMACs
-x 2, counted with torch.utils.flop_counter), multiplier: MoCo v3 8 (2 views x (fwd + bwd = 3F) + 2 momentum
-forwards), DINO 8 for the 2 global crops + 3 x (local FLOPs / F) per local crop, MAE 3 x (1 - mask ratio)
-(the encoder only; the decoder is not counted). Peak: bf16 dense tensor-core FLOP/s of the GPU model.
+FLOPs: ``torch.utils.flop_counter.FlopCounterMode`` over one real training step (forward + backward, heads,
+momentum/teacher forwards, MAE's decoder) of the objective, with the math attention kernel so that
+attention matmuls are counted. The formulas printed beside it, with F = the backbone's forward FLOPs per
+image: MoCo v3 8F (2 views x fwd+bwd 3F + 2 momentum forwards), DINO 8F + 3 x n_local x F_local (teacher
+on the 2 global crops, student on all crops), MAE 3 x (1 - mask ratio) x F for the encoder alone (its
+decoder runs on all tokens and is not in the formula: counted, MAE's step is several F).
+MFU (CUDA only) = counted FLOPs per image x images/s / peak, the peak being the bf16 dense tensor-core
+FLOP/s of the exact GPU model (PEAK_BF16, keyed by ``torch.cuda.get_device_name``; --peak-tflops otherwise).
 """
 
 from __future__ import annotations
@@ -42,7 +49,21 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-PEAK_BF16 = {"H100": 989e12, "H200": 989e12, "A100": 312e12, "L40S": 362e12, "A10": 125e12, "V100": 125e12}
+# bf16 dense tensor-core peak FLOP/s by the exact name torch.cuda.get_device_name reports (NVIDIA data sheets;
+# the sparse figures there are twice these). An H100 is not always an SXM: PCIe and NVL parts are slower.
+PEAK_BF16 = {
+    "NVIDIA H100 80GB HBM3": 989e12,  # H100 SXM5
+    "NVIDIA H100 PCIe": 756e12,
+    "NVIDIA H100 NVL": 835e12,
+    "NVIDIA H200": 989e12,  # H200 SXM
+    "NVIDIA H200 NVL": 835e12,
+    "NVIDIA GH200 480GB": 989e12,
+    "NVIDIA A100-SXM4-40GB": 312e12,
+    "NVIDIA A100-SXM4-80GB": 312e12,
+    "NVIDIA A100-PCIE-40GB": 312e12,
+    "NVIDIA A100 80GB PCIe": 312e12,
+    "NVIDIA L40S": 362e12,
+}
 SMOKE_HEADS = {
     "moco_v3": {"hidden_dim": 64, "out_dim": 32},
     "dino": {"out_dim": 64, "hidden_dim": 64, "bottleneck_dim": 16},
@@ -353,29 +374,141 @@ def make_shards(folder: Path, frames: int, size: int) -> str:
 # FLOPs / MFU
 
 
-def forward_flops(backbone: nn.Module, size: int, device) -> float:
+def count_flops(fn) -> float:
+    """FLOPs of everything ``fn()`` runs (forward and any backward it calls), counted by
+    ``FlopCounterMode`` with the math attention kernel (fused kernels hide their matmuls from the count
+    on some devices)."""
+    from torch.nn.attention import SDPBackend, sdpa_kernel
     from torch.utils.flop_counter import FlopCounterMode
 
-    x = torch.zeros(1, 3, size, size, device=device)
-    backbone.eval()  # BatchNorm needs eval mode for a batch of one
-    with torch.no_grad(), FlopCounterMode(display=False) as counter:
-        backbone(x)
+    with sdpa_kernel(SDPBackend.MATH), FlopCounterMode(display=False) as counter:
+        fn()
     return float(counter.get_total_flops())
 
 
-def multiplier(objective, views_cfg, f_global, f_local, mask_ratio=0.75):
+def forward_flops(backbone: nn.Module, size: int, device) -> float:
+    """F: the backbone's forward FLOPs for one image of ``size`` px."""
+    x = torch.zeros(1, 3, size, size, device=device)
+    backbone.eval()  # BatchNorm needs eval mode for a batch of one
+    with torch.no_grad():
+        return count_flops(lambda: backbone(x))
+
+
+def step_flops(objective: nn.Module, views: list[torch.Tensor]) -> float:
+    """FLOPs per sample of one real training step of ``objective`` (forward + backward) on ``views``
+    (normalised float views, the batch the trainer feeds it). Gradients are cleared afterwards."""
+    objective.train()
+
+    def step():
+        objective.training_step({"views": views}, 0)["loss"].backward()
+
+    flops = count_flops(step)
+    objective.zero_grad(set_to_none=True)
+    return flops / views[0].shape[0]
+
+
+def formula_flops(objective, views_cfg, f_global, f_local, mask_ratio=0.75) -> tuple[float, str]:
+    """(FLOPs per image, formula) of the usual back-of-envelope estimate."""
     if objective == "moco_v3":
-        return 8.0
+        return 8.0 * f_global, "8F"
     if objective == "dino":
-        return 8.0 + 3.0 * views_cfg.get("n_local", 8) * (f_local / f_global)
-    return 3.0 * (1.0 - mask_ratio)
+        n = views_cfg.get("n_local", 8)
+        return 8.0 * f_global + 3.0 * n * f_local, f"8F+3x{n}xF_local"
+    return 3.0 * (1.0 - mask_ratio) * f_global, f"3x{1 - mask_ratio:g}xF (encoder only)"
 
 
-def peak_flops(device) -> float | None:
+def peak_flops(device, override_tflops: float | None = None) -> float | None:
+    """The GPU's bf16 dense peak FLOP/s: ``override_tflops`` if given, else PEAK_BF16 by exact name."""
+    if override_tflops:
+        return override_tflops * 1e12
     if device.type != "cuda":
         return None
     name = torch.cuda.get_device_name(device)
-    return next((v for k, v in PEAK_BF16.items() if k in name), None)
+    if name not in PEAK_BF16:
+        print(f"# no bf16 peak known for {name!r}: MFU not shown (pass --peak-tflops)")
+    return PEAK_BF16.get(name)
+
+
+# ------------------------------------------------------------------------------------------------
+# Loader plan: CPU cores and shared memory one GPU needs
+
+
+def view_bytes(objective: str, views_cfg: dict, size: int) -> int:
+    """Bytes of one sample's uint8 views as the loader hands them over (3 x S x S per view)."""
+    if objective == "moco_v3":
+        return 2 * 3 * size * size
+    if objective == "dino":
+        local = views_cfg.get("local_size", 96)
+        return 2 * 3 * size * size + views_cfg.get("n_local", 8) * 3 * local * local
+    return 3 * size * size
+
+
+def loader_rate_per_core(shards: str, cpu_transform, batch_size: int, samples: int) -> float:
+    """Samples per second of this process's CPU time through the whole loader (tar, shuffle, decode,
+    crops, collate) in the main process (no workers): the rate one loader core sustains."""
+    from r900ssl.data.loader import make_frame_loader
+
+    loader = make_frame_loader(
+        shards, cpu_transform, batch_size, shuffle=256, num_workers=0, resampled=True, seed=0, drop_last=True
+    )
+    it = iter(loader)
+    next(it)  # warm-up: open the first shards
+    t0, n = time.process_time(), 0
+    while n < samples:
+        n += len(next(it)["views"][0])
+    return n / max(time.process_time() - t0, 1e-9)
+
+
+def loader_plan(args) -> int:
+    """Per objective at the paper's sizes: the loader's measured per-core rate, the rate one GPU needs at a
+    target MFU (counted FLOPs), the loader cores that takes, and /dev/shm = workers x prefetch x batch bytes."""
+    from r900ssl.data.views import build_views
+    from r900ssl.encoders import build_encoder
+    from r900ssl.objectives import build_objective
+
+    peak = PEAK_BF16[args.plan_gpu]
+    size, batch = 224, args.plan_batch
+    tmp = tempfile.TemporaryDirectory()
+    shards = make_shards(Path(tmp.name) / "shards", 512, 256)
+    print(
+        f"# loader plan: {args.plan_gpu} ({peak / 1e12:.0f} TFLOP/s bf16) at {args.plan_mfu:.0%} MFU, ViT-S/16 224 px,"
+        f" batch {batch} per GPU, prefetch {args.plan_prefetch}; loader rates measured on"
+        f" {platform.processor() or platform.machine()} from 256-px shards (one core, no photometric on the CPU)"
+    )
+    header = (
+        f"{'objective':<9} {'GF/img':>7} {'img/s/GPU':>9} {'loader/core':>11} {'cores':>5}"
+        f" {'MB/batch':>8} {'shm GB':>6}"
+    )
+    print(header)
+    print("-" * len(header))
+    plan = {}
+    for objective in args.objectives:
+        views_cfg = {"n_local": 8, "local_size": 96} if objective == "dino" else {}
+        placement = {} if objective == "mae" else {"photometric": "batch"}
+        cpu_tf, _ = build_views(objective, image_size=size, seed=0, **views_cfg, **placement)
+        torch.manual_seed(0)
+        obj = build_objective(objective, build_encoder("vit_small", num_heads=12), **_full_heads(objective))
+        probe_views = [torch.randn(2, 3, size, size)] * (1 if objective == "mae" else 2)
+        if objective == "dino":
+            probe_views += [torch.randn(2, 3, 96, 96)] * 8
+        flops = step_flops(obj, probe_views)
+        del obj
+        rate = loader_rate_per_core(shards, cpu_tf, 32, args.plan_samples)
+        need = args.plan_mfu * peak / flops
+        cores = math.ceil(need / rate)
+        mb = view_bytes(objective, views_cfg, size) * batch / 1e6
+        shm = cores * args.plan_prefetch * mb / 1e3
+        plan[objective] = {"gflops": flops / 1e9, "need": need, "rate": rate, "cores": cores, "shm_gb": shm}
+        print(
+            f"{objective:<9} {flops / 1e9:>7.1f} {need:>9.0f} {rate:>11.0f} {cores:>5d} {mb:>8.0f} {shm:>6.1f}"
+        )
+        sys.stdout.flush()
+    tmp.cleanup()
+    print(
+        "# cores = loader workers per GPU (plus one for the training process); shm GB = workers x prefetch x"
+        " MB/batch: the /dev/shm the workers' batches occupy (docker: --ipc=host or --shm-size)"
+    )
+    return 0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -407,8 +540,21 @@ def main(argv=None) -> int:
         "--full-heads", action="store_true", help="the papers' head sizes (default on CPU: smoke sizes)"
     )
     ap.add_argument("--workers", type=int, default=0, help="loader workers for the shard column")
-    ap.add_argument("--no-shards", action="store_true", help="skip the shard column")
+    ap.add_argument("--no-shards", action="store_true", help="skip the +loader column")
+    ap.add_argument(
+        "--peak-tflops", type=float, default=None, help="bf16 dense peak of a GPU not in PEAK_BF16"
+    )
+    ap.add_argument("--loader-plan", action="store_true", help="only the CPU cores / /dev/shm plan per GPU")
+    ap.add_argument(
+        "--plan-gpu", default="NVIDIA H100 80GB HBM3", choices=sorted(PEAK_BF16), help="plan's GPU"
+    )
+    ap.add_argument("--plan-mfu", type=float, default=0.35, help="plan's MFU target")
+    ap.add_argument("--plan-batch", type=int, default=512, help="plan's batch per GPU")
+    ap.add_argument("--plan-prefetch", type=int, default=2, help="plan's batches prefetched per worker")
+    ap.add_argument("--plan-samples", type=int, default=512, help="samples timed per loader rate")
     args = ap.parse_args(argv)
+    if args.loader_plan:
+        return loader_plan(args)
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
 
     from r900ssl.data.loader import make_frame_loader
@@ -424,7 +570,7 @@ def main(argv=None) -> int:
     )
     f_global = forward_flops(probe.backbone, size, device)
     f_local = forward_flops(build_encoder(args.encoder, image_size=local).backbone.to(device), local, device)
-    peak = peak_flops(device)
+    peak = peak_flops(device, args.peak_tflops)
     print(
         f"# bench_pretrain: encoder {args.encoder} ({size} px, {f_global / 1e9:.3f} GFLOPs/img fwd), batch {args.batch_size},"
         f" {args.steps} timed steps x {args.rounds} rounds, device {device}"
@@ -432,7 +578,10 @@ def main(argv=None) -> int:
         f" {args.precision}{', compile' if args.compile else ''}, torch {torch.__version__}, threads {torch.get_num_threads()}"
     )
     print("# the machine may be shared: compare columns of one run, not runs with each other")
-    header = f"{'objective':<9} {'reference':>10} {'toolkit':>9} {'ratio':>6} {'ratio(cpu)':>10} {'+augment':>9} {'+shards':>9} {'data_wait':>9} {'MFU':>6}"
+    header = (
+        f"{'objective':<9} {'reference':>10} {'toolkit':>9} {'ratio':>6} {'ratio(cpu)':>10} {'+augment':>9}"
+        f" {'+loader':>9} {'data_wait':>9} {'GF/img':>7} {'formula':>24} {'MFU':>6}"
+    )
     print(header)
     print("-" * len(header))
     shard_dir = None
@@ -454,8 +603,15 @@ def main(argv=None) -> int:
         for b in range(2):
             per_image = [cpu_tf(f) for f in frames[b * args.batch_size : (b + 1) * args.batch_size]]
             per_image = [v if isinstance(v, (tuple, list)) else (v,) for v in per_image]
-            uint8_batches.append([torch.stack([v[j] for v in per_image]) for j in range(len(per_image[0]))])
-        float_batches = [augment([v.clone() for v in views]) for views in uint8_batches]
+            uint8_batches.append(
+                [torch.stack([v[j] for v in per_image]).to(device) for j in range(len(per_image[0]))]
+            )
+        # Views live on the device from here on: the toolkit and reference columns time training alone.
+        augment = augment.to(device)
+        with torch.no_grad():
+            float_batches = [augment([v.clone() for v in views]) for views in uint8_batches]
+        counted = _counted_flops(objective, args.encoder, enc_kwargs, heads, float_batches[0], device)
+        formula, formula_text = formula_flops(objective, views_cfg, f_global, f_local)
         ref_model_args = (
             objective,
             probe.timm_name,
@@ -533,20 +689,31 @@ def main(argv=None) -> int:
                 args.compile,
                 batch_transform=augment,
             )
-        mfu = "n/a"
-        if peak:
-            mfu = f"{f_global * multiplier(objective, views_cfg, f_global, f_local) * tk_wall / peak:.1%}"
+        mfu = f"{counted * tk_wall / peak:.1%}" if peak else "n/a"
+        formula_col = f"{formula_text}={formula / 1e9:.3g}"
         print(
             f"{objective:<9} {ref_wall:>10.1f} {tk_wall:>9.1f} {tk_wall / ref_wall:>6.2f} {tk_cpu / ref_cpu:>10.2f}"
-            f" {aug_wall:>9.1f} {shard_wall:>9.1f} {wait:>9.2f} {mfu:>6}"
+            f" {aug_wall:>9.1f} {shard_wall:>9.1f} {wait:>9.2f} {counted / 1e9:>7.3g} {formula_col:>24} {mfu:>6}"
         )
         sys.stdout.flush()
     tmp.cleanup()
     print(
         "# images/s (wall). ratio = toolkit / reference; ratio(cpu) from process CPU time."
         " data_wait: the trainer's fraction of step time spent waiting for the shard loader."
+        " GF/img: counted GFLOPs of one training step per image (MFU uses it); formula: the estimate, F ="
+        f" {f_global / 1e9:.3g} GFLOPs (backbone forward), F_local = {f_local / 1e9:.3g}."
     )
     return 0
+
+
+def _counted_flops(objective, encoder_name, enc_kwargs, heads, views, device) -> float:
+    """Counted FLOPs per image of one training step of a fresh objective on two samples of ``views``."""
+    from r900ssl.encoders import build_encoder
+    from r900ssl.objectives import build_objective
+
+    torch.manual_seed(0)
+    obj = build_objective(objective, build_encoder(encoder_name, **enc_kwargs), **heads).to(device)
+    return step_flops(obj, [v[:2] for v in views])
 
 
 def _full_heads(objective):
