@@ -9,7 +9,7 @@ export PYOPENGL_PLATFORM ?= egl
 # Keep each test process on one BLAS thread: the suite runs two processes on two cores.
 TEST_ENV := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 LP_NUM_THREADS=1 WANDB_MODE=offline
 
-.PHONY: quickstart test setup sysdeps bench lint clean
+.PHONY: quickstart test setup sysdeps bench gpu-check lint clean
 
 setup: sysdeps $(STAMP)
 
@@ -34,6 +34,11 @@ bench: setup
 	$(BIN)/python bench/bench_sim.py
 	$(BIN)/python bench/bench_pretrain.py
 	$(BIN)/python bench/bench_policy.py
+
+# One GPU, at most ~8 minutes, no downloads: training images/s and MFU of the paper cells, the batch
+# augmentation, the 8-worker loader and an NCCL DDP step, printed and written to gpu_check.json.
+gpu-check: setup
+	$(BIN)/python bench/gpu_check.py --out gpu_check.json
 
 lint: setup
 	$(BIN)/ruff check r900ssl tests bench
