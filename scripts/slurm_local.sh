@@ -61,7 +61,7 @@ start_munge() {
 write_conf() {  # write_conf FILE
     local out=$1 host cpus mem
     host=$(hostname -s)
-    cpus=$(nproc)
+    cpus=$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc)  # nproc alone honours OMP_NUM_THREADS
     # RealMemory in MB, a little under the total so that slurmd's own check never drains the node
     mem=$(free -m | awk '/^Mem:/ {print int($2 * 0.9)}')
     mkdir -p "$DIR/state" "$DIR/spool" "$DIR/log"
@@ -151,7 +151,7 @@ slurmctld -f "$CONF"
 slurmd -f "$CONF"
 for _ in $(seq 300); do
     if cluster_up; then
-        say "node $(hostname -s) idle in partition debug ($(nproc) CPUs); SLURM_CONF=$CONF"
+        say "node $(hostname -s) idle in partition debug ($(env -u OMP_NUM_THREADS nproc) CPUs); SLURM_CONF=$CONF"
         exit 0
     fi
     # a node left down by an earlier, unclean stop comes back with an explicit resume

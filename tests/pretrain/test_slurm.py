@@ -75,14 +75,15 @@ def _rows(run_dir):
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
-def _job_logs(sweep):
-    return sorted(Path(sweep).glob(".submitit/*/*_log.out"))
-
-
 def _job_id(sweep):
-    """The SLURM id of the one job of a one-cell sweep (``<array id>_<task>``)."""
-    logs = _job_logs(sweep)
-    return logs[0].name.rsplit("_", 2)[0] if logs else None
+    """The SLURM id of the one job of a one-cell sweep: submitit's folder for it exists from submission on."""
+    folder = Path(sweep) / ".submitit"
+    ids = (
+        sorted(p.name for p in folder.iterdir() if re.fullmatch(r"\d+(_\d+)?", p.name))
+        if folder.exists()
+        else []
+    )
+    return ids[0] if ids else None
 
 
 def _log_text(sweep):
@@ -125,32 +126,50 @@ def test_two_cell_sweep_runs_as_one_job_array_and_writes_both_encoders(slurm, tm
     assert {t.split("_")[1] for t in tasks} == {"0", "1"}
 
 
+# Two long runs (far more steps than they get through): one with a 2-minute limit for the timeout test,
+# one for the preemption test; both start when the first of those tests needs them and run side by side.
+LONG = (
+    "+experiment=moco_vits",
+    "trainer.max_steps=100000",
+    "trainer.log_every=1",
+    "trainer.ckpt_every=100000",
+)
+# submitit asks SLURM for SIGUSR2 60 s before the limit. slurmctld checks limits every 30 s, so the signal
+# comes 60-90 s into the job (well after the trainer started, even on a busy machine) and always at least
+# one check before the limit itself.
+TIMEOUT = ("hydra.launcher.timeout_min=2", "hydra.launcher.signal_delay_s=60")
+
+
+@pytest.fixture(scope="module")
+def long_runs(slurm, tmp_path_factory):
+    folders = {"timeout": tmp_path_factory.mktemp("timeout"), "preempt": tmp_path_factory.mktemp("preempt")}
+    procs = {
+        "timeout": _sweep(slurm, folders["timeout"], *LONG, *TIMEOUT, wait=False),
+        "preempt": _sweep(slurm, folders["preempt"], *LONG, "hydra.launcher.timeout_min=10", wait=False),
+    }
+    jobs = {}
+    try:
+        for name, folder in folders.items():
+            jobs[name] = _wait(lambda f=folder: _job_id(f), 90, "job", folder)
+        yield folders, jobs
+    finally:
+        for name, proc in procs.items():
+            _stop(proc, slurm, jobs.get(name) or _job_id(folders[name]))
+
+
 @pytest.mark.slow
 def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_uninterrupted_one(
-    slurm, tmp_path, compose_pretrain, monkeypatch
+    slurm, long_runs, compose_pretrain, monkeypatch, tmp_path
 ):
-    # A 1-minute limit; submitit asks SLURM for SIGUSR2 30 s before it. slurmctld checks limits every
-    # 30 s, so the signal comes 30-60 s into the job (after the trainer started, long before 200 steps)
-    # and always one check before the limit itself.
-    overrides = (
-        "+experiment=moco_vits",
-        "trainer.max_steps=200",
-        "trainer.log_every=1",
-        "trainer.ckpt_every=1000",
-    )
-    timing = ("hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=30")
-    proc = _sweep(slurm, tmp_path, *overrides, *timing, wait=False)
-    run_dir = tmp_path / "runs" / "moco_vits"
-    job = None
-    try:
-        job = _wait(lambda: _job_id(tmp_path), 60, "job", tmp_path)
-        resumed = _wait(lambda: _resumed_at(tmp_path), 240, "resumed attempt", tmp_path)
-        _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", tmp_path)
-    finally:
-        _stop(proc, slurm, job)
-    text = _log_text(tmp_path)
-    # The trainer finished its step, saved (checkpoints come only from the signal: ckpt_every=1000), then
-    # called submitit's handler, which requeued the job as timed out.
+    folders, jobs = long_runs
+    sweep = folders["timeout"]
+    run_dir = sweep / "runs" / "moco_vits"
+    resumed = _wait(lambda: _resumed_at(sweep), 300, "resumed attempt", sweep)
+    _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", sweep)
+    subprocess.run(["scancel", jobs["timeout"]], env=slurm, check=False, capture_output=True)
+    text = _log_text(sweep)
+    # The trainer finished its step and saved (the only checkpoints come from the signal:
+    # ckpt_every=100000), then called submitit's handler, which requeued the job as timed out.
     assert "Caught signal SIGUSR2" in text and "this job is timed-out" in text and "Requeued job" in text
     rows = _rows(run_dir)
     steps = [r["step"] for r in rows]
@@ -169,35 +188,26 @@ def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_unin
 
     monkeypatch.setattr(pretrain.SyntheticFrames, "batch", stop_after)
     with pytest.raises(SystemExit):
-        pretrain.run(compose_pretrain(*overrides, *SMOKE, f"run_dir={tmp_path / 'ref'}"))
+        pretrain.run(compose_pretrain(*LONG, *SMOKE, f"run_dir={tmp_path / 'ref'}"))
     reference = _rows(tmp_path / "ref")
     assert [r["step"] for r in reference] == steps
     assert [r["loss"] for r in rows] == [r["loss"] for r in reference]
 
 
 @pytest.mark.slow
-def test_scontrol_requeue_preempts_and_the_job_resumes_from_its_checkpoint(slurm, tmp_path):
-    overrides = (
-        "+experiment=moco_vits",
-        "trainer.max_steps=200",
-        "trainer.log_every=1",
-        "trainer.ckpt_every=1000",
+def test_scontrol_requeue_preempts_and_the_job_resumes_from_its_checkpoint(slurm, long_runs):
+    folders, jobs = long_runs
+    sweep = folders["preempt"]
+    run_dir = sweep / "runs" / "moco_vits"
+    _wait(lambda: len(_rows(run_dir)) >= 3, 180, "three steps", sweep)
+    requeue = subprocess.run(
+        ["scontrol", "requeue", jobs["preempt"]], env=slurm, check=False, capture_output=True, text=True
     )
-    proc = _sweep(slurm, tmp_path, *overrides, "hydra.launcher.timeout_min=10", wait=False)
-    run_dir = tmp_path / "runs" / "moco_vits"
-    job = None
-    try:
-        job = _wait(lambda: _job_id(tmp_path), 60, "job", tmp_path)
-        _wait(lambda: len(_rows(run_dir)) >= 3, 120, "three steps", tmp_path)
-        requeue = subprocess.run(
-            ["scontrol", "requeue", job], env=slurm, check=False, capture_output=True, text=True
-        )
-        assert requeue.returncode == 0, requeue.stderr
-        resumed = _wait(lambda: _resumed_at(tmp_path), 180, "resumed attempt", tmp_path)
-        _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", tmp_path)
-    finally:
-        _stop(proc, slurm, job)
-    text = _log_text(tmp_path)
+    assert requeue.returncode == 0, requeue.stderr
+    resumed = _wait(lambda: _resumed_at(sweep), 180, "resumed attempt", sweep)
+    _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", sweep)
+    text = _log_text(sweep)
+    # SLURM's SIGTERM: the trainer saved after its step and exited 75; the requeued job resumed there
     assert f"stopped by SIGTERM after step {resumed}" in text and resumed >= 3
     steps = [r["step"] for r in _rows(run_dir)]
     assert steps == list(range(1, len(steps) + 1))
