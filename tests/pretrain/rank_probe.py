@@ -4,7 +4,7 @@ recorders, for the launcher tests.
 * ``BatchAugment``'s first call on each rank also augments one fixed batch (the same pixels on every rank)
   with a copy of its random state and writes a checksum of the result to ``$PROBE_DIR/augment-rank<r>.txt``:
   equal inputs, so different checksums mean different augmentation parameters per rank.
-* every ``torch.save`` to a file appends the file's name to ``$PROBE_DIR/saves-rank<r>.txt``.
+* every ``torch.save`` to a path and every rename onto a ``*.pt`` file appends the file's name to ``$PROBE_DIR/saves-rank<r>.txt``.
 """
 
 import os
@@ -17,7 +17,7 @@ from r900ssl.data.views import BatchAugment
 
 PROBE = Path(os.environ["PROBE_DIR"])
 RANK = int(os.environ.get("RANK", "0"))
-_call, _save = BatchAugment.__call__, torch.save
+_call, _save, _replace = BatchAugment.__call__, torch.save, os.replace
 
 
 def probed_call(self, views, *args, **kwargs):
@@ -34,11 +34,23 @@ def probed_call(self, views, *args, **kwargs):
 
 def probed_save(obj, f, *args, **kwargs):
     if isinstance(f, (str, os.PathLike)):  # files only (not the in-memory buffers of collectives)
-        with open(PROBE / f"saves-rank{RANK}.txt", "a") as log:
-            log.write(f"{Path(f).name}\n")
+        _record(f)
     return _save(obj, f, *args, **kwargs)
 
 
+def _record(path) -> None:
+    with open(PROBE / f"saves-rank{RANK}.txt", "a") as log:
+        log.write(f"{Path(path).name}\n")
+
+
+def probed_replace(src, dst, *args, **kwargs):
+    # r900ssl.io's atomic writer saves into an open temporary file, then renames it onto the target
+    if str(dst).endswith(".pt"):
+        _record(dst)
+    return _replace(src, dst, *args, **kwargs)
+
+
 BatchAugment.__call__ = probed_call
+os.replace = probed_replace
 torch.save = probed_save
 runpy.run_module("r900ssl.pretrain", run_name="__main__", alter_sys=True)

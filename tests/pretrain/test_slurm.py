@@ -177,8 +177,9 @@ def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_unin
 
     # The same run without interruption (in this process, stopped after the same number of steps).
     from r900ssl import pretrain
+    from r900ssl.data import synthetic
 
-    original = pretrain.SyntheticFrames.batch
+    original = synthetic.SyntheticFrames.batch
     last = len(rows)
 
     def stop_after(self, position):
@@ -186,7 +187,7 @@ def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_unin
             os.kill(os.getpid(), signal.SIGTERM)
         return original(self, position)
 
-    monkeypatch.setattr(pretrain.SyntheticFrames, "batch", stop_after)
+    monkeypatch.setattr(synthetic.SyntheticFrames, "batch", stop_after)
     with pytest.raises(SystemExit):
         pretrain.run(compose_pretrain(*LONG, *SMOKE, f"run_dir={tmp_path / 'ref'}"))
     reference = _rows(tmp_path / "ref")
