@@ -36,6 +36,7 @@ Recipes (``build_views(name)``):
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -51,6 +52,7 @@ from r900ssl.registry import Registry
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 VIEWS = Registry("view recipe")
+log = logging.getLogger(__name__)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -229,10 +231,6 @@ def _gray(x: torch.Tensor) -> torch.Tensor:
     return (0.299 * r + 0.587 * g + 0.114 * b).unsqueeze(1)
 
 
-def _blend(a: torch.Tensor, b: torch.Tensor, ratio: torch.Tensor) -> torch.Tensor:
-    return (ratio * a + (1 - ratio) * b).clamp_(0, 1)
-
-
 def adjust_hue(x: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
     """Rotate the hue of (B, 3, H, W) images in [0, 1] by ``shift`` (B,) turns, in HSV as torchvision's
     ``adjust_hue`` (RGB -> HSV, h += shift mod 1, HSV -> RGB)."""
@@ -277,6 +275,52 @@ def gaussian_blur(x: torch.Tensor, sigma: torch.Tensor, radius: int | None = Non
     return y.view(bsz, ch, hgt, wid)
 
 
+def augment_kernel(
+    x: torch.Tensor,
+    table: torch.Tensor,
+    mean: torch.Tensor,
+    std: torch.Tensor,
+    *,
+    scale: float,
+    jitter: bool,
+    gray: bool,
+    blur: bool,
+    solarize: bool,
+    radius: int,
+    channels_last: bool = False,
+) -> torch.Tensor:
+    """The photometric augmentation of a ``(B, 3, H, W)`` view with per-sample parameters ``table``
+    (:meth:`BatchAugment.pack`), then normalisation: a fixed sequence of tensor operations.
+
+    Every sample goes through every operation; a sample that does not take one gets it with identity
+    factors or keeps its input through ``torch.where``. So nothing depends on the drawn values (no
+    boolean-mask gathers, no ``nonzero``, no host synchronisation) and ``torch.compile`` sees one graph.
+    ``jitter`` / ``gray`` / ``blur`` / ``solarize`` say whether the recipe has the operation at all.
+    Runs in float32: bf16's 8 significant bits are coarser than the 256 input levels above 0.5.
+    """
+
+    def col(j: int) -> torch.Tensor:
+        return table[:, j].view(-1, 1, 1, 1)
+
+    x = x.float() * scale if scale != 1.0 else x.float()
+    if jitter:
+        hue = table[:, BatchAugment._HUE]
+        for step in range(4):
+            g = _gray(x)
+            blended = col(3 * step) * x + col(3 * step + 1) * g
+            blended = (blended + col(3 * step + 2) * g.mean(dim=(1, 2, 3), keepdim=True)).clamp(0, 1)
+            x = torch.where(col(BatchAugment._HUE_AT + step) > 0, adjust_hue(blended, hue), blended)
+    if gray:
+        x = torch.where(col(BatchAugment._GRAY) > 0, _gray(x).expand_as(x), x)
+    if blur:
+        x = torch.where(col(BatchAugment._BLUR) > 0, gaussian_blur(x, table[:, BatchAugment._SIGMA], radius), x)
+    if solarize:
+        # PIL's solarize inverts pixels >= 128 (of 255).
+        x = torch.where((col(BatchAugment._SOLAR) > 0) & (x >= 128 / 255), 1.0 - x, x)
+    x = (x - mean) / std
+    return x.contiguous(memory_format=torch.channels_last) if channels_last else x
+
+
 class BatchAugment(nn.Module):
     """The batch part: a list of uint8 (or float in [0, 1]) ``(B, 3, S, S)`` views -> list of float
     views, photometrically augmented with per-sample random parameters and normalised.
@@ -303,6 +347,7 @@ class BatchAugment(nn.Module):
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1), persistent=False)
         self.generator = torch.Generator()
         self.generator.manual_seed(seed if seed is not None else int(torch.randint(0, 2**62, (1,)).item()))
+        self._kernel = augment_kernel
 
     def seed(self, seed: int) -> None:
         self.generator.manual_seed(seed)
@@ -335,6 +380,49 @@ class BatchAugment(nn.Module):
             "solarize": self._coin(n, aug.solarize_p),
         }
 
+    # Columns of the packed per-sample parameter table (``pack``): for each of the four jitter steps the
+    # blend coefficients (a, c, d), then one hue flag per step, the hue shift, the grayscale, blur and
+    # solarize flags and the blur sigma.
+    _HUE_AT, _HUE, _GRAY, _BLUR, _SIGMA, _SOLAR = 12, 16, 17, 18, 19, 20
+    _COLUMNS = 21
+
+    @staticmethod
+    def pack(p: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The drawn parameters (``draw``) as one float32 ``(n, 21)`` CPU table, which one copy moves to
+        the device.
+
+        The jitter becomes per-sample factors. At each of the four steps the three linear operations
+        are one blend ``clamp(a x + c gray(x) + d mean(gray(x)), 0, 1)``: ``(a, c, d)`` is ``(f, 0, 0)``
+        for brightness, ``(f, 0, 1 - f)`` for contrast, ``(f, 1 - f, 0)`` for saturation, and
+        ``(1, 0, 0)``, exactly the identity, where the step is the sample's hue rotation or the sample
+        has no jitter; the hue flag of a step marks the samples whose hue rotation runs there."""
+        # (n, 4): the operation of each sample at each step; -1 (identity) for samples without jitter
+        op = torch.where(p["jitter"].view(-1, 1), p["order"], -1)
+        bri, con, sat = op == 0, op == 1, op == 2
+        b, c, s = (p[k].view(-1, 1) for k in ("brightness", "contrast", "saturation"))
+        linear = (
+            torch.where(bri, b, torch.where(con, c, torch.where(sat, s, 1.0))),
+            torch.where(sat, 1 - s, 0.0),
+            torch.where(con, 1 - c, 0.0),
+        )
+        flags = torch.stack([p["gray"], p["blur"]], 1).float()
+        return torch.cat(
+            [
+                torch.stack(linear, 2).flatten(1),  # columns 3 s .. 3 s + 2: (a, c, d) of step s
+                (op == 3).float(),
+                p["hue"].view(-1, 1),
+                flags,
+                p["sigma"].view(-1, 1),
+                p["solarize"].float().view(-1, 1),
+            ],
+            1,
+        )
+
+    def compile(self, **kwargs) -> None:  # type: ignore[override]
+        """Run the tensor part of every call (``augment_kernel``) under ``torch.compile(**kwargs)``; the
+        random draws stay eager on the CPU generator, so a seed gives the same views compiled or not."""
+        self._kernel = torch.compile(augment_kernel, **kwargs)
+
     def augment_view(self, x: torch.Tensor, aug: ColorAugment) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 3:
             raise DataError(f"batch view has shape {tuple(x.shape)}, expected (B, 3, H, W)")
@@ -342,56 +430,38 @@ class BatchAugment(nn.Module):
         if aug.jitter_p == aug.grayscale_p == aug.blur_p == aug.solarize_p == 0.0:
             # Normalisation only (MAE, or photometric="cpu"): one fused pass after the float copy.
             # torch.mul promotes uint8 to float in the same pass and never writes to ``x``.
-            return torch.mul(x, scale / self.std).sub_(self.mean / self.std)
-        params = self.draw(x.shape[0], aug)
-        if x.device.type != "cpu" or x.shape[0] <= self.cpu_chunk:
-            return self._augment(x, params, scale, aug)
+            out = torch.mul(x, scale / self.std).sub_(self.mean / self.std)
+            return out.contiguous(memory_format=torch.channels_last) if x.is_cuda else out
+        table = self.pack(self.draw(x.shape[0], aug))
+        if x.device.type != "cpu":
+            # One asynchronous copy of every parameter of the view (from pinned memory on CUDA).
+            table = table.pin_memory() if x.is_cuda else table
+            return self._augment(x, table.to(x.device, non_blocking=True), scale, aug)
+        if x.shape[0] <= self.cpu_chunk:
+            return self._augment(x, table, scale, aug)
         out = torch.empty(x.shape, dtype=torch.float32)
         for lo in range(0, x.shape[0], self.cpu_chunk):
             hi = lo + self.cpu_chunk
-            out[lo:hi] = self._augment(x[lo:hi], {k: v[lo:hi] for k, v in params.items()}, scale, aug)
+            out[lo:hi] = self._augment(x[lo:hi], table[lo:hi], scale, aug)
         return out
 
-    def _augment(
-        self, x: torch.Tensor, p: dict[str, torch.Tensor], scale: float, aug: ColorAugment
-    ) -> torch.Tensor:
-        # A copy either way: the views are changed in place below.
-        x = x.float().mul_(scale) if scale != 1.0 else x.float().clone()
-        dev = x.device
-        jit = p["jitter"].to(dev)
-        order = p["order"].to(dev)
-        if bool(p["jitter"].any()):
-            ops = ("brightness", "contrast", "saturation", "hue")
-            for step in range(4):
-                for op_index, op in enumerate(ops):
-                    sel = (order[:, step] == op_index) & jit
-                    if not bool(sel.any()):
-                        continue
-                    xs, fs = x[sel], p[op].to(dev)[sel].view(-1, 1, 1, 1)
-                    if op == "brightness":
-                        xs = (xs * fs).clamp_(0, 1)
-                    elif op == "contrast":
-                        xs = _blend(xs, _gray(xs).mean(dim=(1, 2, 3), keepdim=True), fs)
-                    elif op == "saturation":
-                        xs = _blend(xs, _gray(xs), fs)
-                    else:
-                        xs = adjust_hue(xs, fs.view(-1))
-                    x[sel] = xs
-        if bool(p["gray"].any()):
-            g = p["gray"].to(dev)
-            x[g] = _gray(x[g]).expand(-1, 3, -1, -1)
-        if bool(p["blur"].any()):
-            b = p["blur"].to(dev)
+    def _augment(self, x: torch.Tensor, table: torch.Tensor, scale: float, aug: ColorAugment) -> torch.Tensor:
+        """``x`` augmented with the packed parameters ``table`` (on ``x``'s device)."""
+        return self._kernel(
+            x,
+            table,
+            self.mean,
+            self.std,
+            scale=scale,
+            jitter=aug.jitter_p > 0,
+            gray=aug.grayscale_p > 0,
+            blur=aug.blur_p > 0,
+            solarize=aug.solarize_p > 0,
             # One kernel size for the recipe (3 x its largest sigma), whatever sigmas a batch drew:
             # the result of an image must not depend on the other images in its batch or chunk.
-            radius = max(1, math.ceil(3.0 * aug.blur_sigma[1]))
-            x[b] = gaussian_blur(x[b], p["sigma"][p["blur"]].to(dev), radius)
-        if bool(p["solarize"].any()):
-            s = p["solarize"].to(dev)
-            xs = x[s]
-            # PIL's solarize inverts pixels >= 128 (of 255).
-            x[s] = torch.where(xs >= 128 / 255, 1.0 - xs, xs)
-        return x.sub_(self.mean).div_(self.std)
+            radius=max(1, math.ceil(3.0 * aug.blur_sigma[1])),
+            channels_last=x.is_cuda,
+        )
 
     def forward(self, views):
         if isinstance(views, dict):
@@ -410,7 +480,7 @@ class BatchAugment(nn.Module):
 # recipes
 
 
-PHOTOMETRIC = ("batch", "cpu")
+PHOTOMETRIC = ("auto", "batch", "cpu")
 _NORMALISE_ONLY = ColorAugment(jitter_p=0.0, grayscale_p=0.0, blur_p=0.0, solarize_p=0.0)
 
 
@@ -419,8 +489,8 @@ def _split(
 ) -> tuple[MultiView, BatchAugment]:
     """Place the photometric augmentations in the batch part (``batch``: any device, GPU) or in
     the CPU part (``cpu``: per image in uint8 with OpenCV; the batch part then only normalises)."""
-    if photometric not in PHOTOMETRIC:
-        raise unknown_choice("photometric placement", photometric, PHOTOMETRIC)
+    if photometric not in ("batch", "cpu"):
+        raise unknown_choice("photometric placement", photometric, ("batch", "cpu"))
     batch_seed = None if seed is None else seed + 1
     if photometric == "cpu":
         return MultiView(crops, seed=seed, photometric=augments), BatchAugment(
@@ -466,19 +536,52 @@ def dino_views(
 
 
 @VIEWS.register("mae")
-def mae_views(image_size: int = 224, seed: int | None = None, scale: tuple[float, float] = (0.2, 1.0)):
-    """MAE's single view: random-resized crop (0.2, 1), flip, normalise (``mae/main_pretrain.py``)."""
+def mae_views(
+    image_size: int = 224,
+    seed: int | None = None,
+    scale: tuple[float, float] = (0.2, 1.0),
+    photometric: str = "batch",
+):
+    """MAE's single view: random-resized crop (0.2, 1), flip, normalise (``mae/main_pretrain.py``).
+    There are no photometric augmentations to place, so ``photometric`` changes nothing."""
     return MultiView([CropView(image_size, tuple(scale))], seed=seed), BatchAugment(
         [_NORMALISE_ONLY], seed=None if seed is None else seed + 1
     )
 
 
-def build_views(name: str, image_size: int = 224, **kw) -> tuple[MultiView, BatchAugment]:
+def resolve_photometric(photometric: str, device: str = "auto") -> str:
+    """``batch`` or ``cpu`` for the ``photometric`` option; ``auto`` is ``cpu`` when training runs on
+    the CPU (``device``: ``auto`` | ``cpu`` | ``cuda``, ``auto`` meaning CUDA when available, as the
+    trainer decides), where the OpenCV uint8 path is about 3x faster, and ``batch`` otherwise."""
+    if photometric not in PHOTOMETRIC:
+        raise unknown_choice("photometric placement", photometric, PHOTOMETRIC)
+    if photometric != "auto":
+        return photometric
+    if device not in ("auto", "cpu", "cuda"):
+        raise unknown_choice("training device", device, ("auto", "cpu", "cuda"))
+    on_gpu = device == "cuda" or (device == "auto" and torch.cuda.is_available())
+    return "batch" if on_gpu else "cpu"
+
+
+def build_views(
+    name: str, image_size: int = 224, photometric: str = "batch", device: str = "auto", **kw
+) -> tuple[MultiView, BatchAugment]:
     """``(cpu_transform, batch_augment)`` of the recipe ``name`` (``moco_v3``, ``dino``, ``mae``).
 
     ``cpu_transform(frame_uint8_HWC_RGB)`` -> uint8 view tensor(s), for the frame loader;
     ``batch_augment(list_of_BCHW_views)`` -> float normalised views, on the training device.
+    ``photometric``: where colour jitter, grayscale, blur and solarize run: ``batch`` (the batch part,
+    on the training device), ``cpu`` (the CPU part) or ``auto`` (:func:`resolve_photometric` with the
+    training ``device``); the choice is logged.
     """
     if isinstance(image_size, bool) or not isinstance(image_size, int) or image_size < 8:
         raise ConfigError(f"image_size={image_size!r}, expected an integer >= 8")
-    return VIEWS.build(name, image_size=image_size, **kw)
+    placement = resolve_photometric(photometric, device)
+    if photometric == "auto":
+        log.info(
+            "views %s: photometric augmentations in the %s part (photometric=auto, training device %s)",
+            name,
+            placement,
+            device,
+        )
+    return VIEWS.build(name, image_size=image_size, photometric=placement, **kw)

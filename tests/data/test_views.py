@@ -207,7 +207,7 @@ def test_cpu_photometric_placement_gives_augmented_uint8_views():
     assert a[0].shape == (3, 32, 32) and a[0].dtype == torch.uint8 and not torch.equal(a[0], b[0])
     again, _ = build_views("moco_v3", image_size=32, seed=0, photometric="cpu")
     assert all(torch.equal(x, y) for x, y in zip(a, again(img)))
-    with pytest.raises(ConfigError, match="unknown photometric placement 'gpu'; choices: batch, cpu"):
+    with pytest.raises(ConfigError, match="unknown photometric placement 'gpu'; choices: auto, batch, cpu"):
         build_views("dino", photometric="gpu")
     solar = ColorAugment(**{**OFF.__dict__, "solarize_p": 1.0})
     from r900ssl.data.views import photometric_uint8
