@@ -313,7 +313,9 @@ def augment_kernel(
     if gray:
         x = torch.where(col(BatchAugment._GRAY) > 0, _gray(x).expand_as(x), x)
     if blur:
-        x = torch.where(col(BatchAugment._BLUR) > 0, gaussian_blur(x, table[:, BatchAugment._SIGMA], radius), x)
+        x = torch.where(
+            col(BatchAugment._BLUR) > 0, gaussian_blur(x, table[:, BatchAugment._SIGMA], radius), x
+        )
     if solarize:
         # PIL's solarize inverts pixels >= 128 (of 255).
         x = torch.where((col(BatchAugment._SOLAR) > 0) & (x >= 128 / 255), 1.0 - x, x)

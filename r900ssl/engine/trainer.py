@@ -389,10 +389,14 @@ class Trainer:
         if cfg.compile:
             caller = torch.compile(caller)
         self._caller = caller
+        if self.device.type == "cuda":
+            torch.backends.cudnn.benchmark = True  # fixed input sizes: autotuned convolutions pay off
         if isinstance(self.batch_transform, nn.Module):
             tensors = [*self.batch_transform.parameters(), *self.batch_transform.buffers()]
             if any(t.device != self.device for t in tensors):
                 self.batch_transform.to(self.device)
+            if cfg.compile:  # BatchAugment compiles its tensor kernel; its random draws stay eager
+                self.batch_transform.compile()
 
     def _set_schedules(self, step: int) -> tuple[float, float]:
         cfg = self.cfg
@@ -515,6 +519,12 @@ class Trainer:
             previous(sig, getattr(self, "_stop_frame", None))
 
     def _stop_requested(self) -> bool:
+        """Whether a preemption signal arrived here or, under DDP, on any rank.
+
+        Called at log steps only (and at the last step): the collective that tells every rank about one
+        rank's signal costs a host-device synchronisation, so a signal is acted on at the next log step
+        (at most ``log_every - 1`` steps late; SLURM's and submitit's grace periods are minutes).
+        """
         flag = self._stop_signal is not None
         if dist.world_size() > 1:  # one rank's signal stops all ranks at the same step
             t = torch.tensor(
@@ -582,15 +592,18 @@ class Trainer:
                     self.data_position = stream.position
                     if bar is not None:
                         bar.update(1)
-                    stop = self._stop_requested()
-                    log_now = self.step % cfg.log_every == 0 or self.step == cfg.max_steps or stop
+                    # Nothing above reads a value back from the device: the metrics stay device tensors
+                    # until a log step, and the stop flag (a collective under DDP) is read at log steps.
+                    log_now = self.step % cfg.log_every == 0 or self.step == cfg.max_steps
+                    stop = log_now and self._stop_requested()
                     ckpt_now = self.step % cfg.ckpt_every == 0 or self.step == cfg.max_steps or stop
                     if log_now or ckpt_now:
                         self._check_finite(window["loss"], first_step=self.step - len(window["loss"]))
                     if log_now:
                         elapsed = max(time.perf_counter() - t_window, 1e-9)
                         keys = ["loss", *(k for k in window if k != "loss")]  # loss is the first column
-                        metrics = {k: torch.stack(window[k]).mean().item() for k in keys}
+                        means = torch.stack([torch.stack(window[k]).mean() for k in keys]).tolist()
+                        metrics = dict(zip(keys, means))  # one device read for all the metrics
                         metrics.update(
                             lr=lr,
                             weight_decay=wd,
