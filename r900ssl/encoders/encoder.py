@@ -79,8 +79,11 @@ class Encoder(nn.Module):
         """Pooled features ``(B, feature_dim)`` of float images ``(B, 3, H, W)`` normalised by ``preprocess``.
 
         ViTs return the final-normed class token (timm ``global_pool='token'``, as MoCo v3 and DINO
-        evaluate); ResNets the global average pool.
+        evaluate); ResNets the global average pool, on channels_last images (a no-op for the views
+        ``BatchAugment`` makes on CUDA, which are channels_last already).
         """
+        if not self.is_vit:
+            images = images.contiguous(memory_format=torch.channels_last)
         return self.backbone(images)
 
     def forward_tokens(self, images: torch.Tensor) -> torch.Tensor:

@@ -40,32 +40,43 @@ class LARS(Optimizer):
 
     @torch.no_grad()
     def step(self, closure=None):  # type: ignore[override]
+        """One update of every parameter with a gradient, with ``torch._foreach_*`` kernels over each
+        group's tensors (a few launches a group instead of about ten per parameter)."""
         loss = None
         if closure is not None:
             with torch.enable_grad():
                 loss = closure()
         for group in self.param_groups:
-            for p in group["params"]:
-                if p.grad is None:
-                    continue
-                update = p.grad
-                if p.ndim > 1 and not group.get("lars_exclude", False):
-                    update = update.add(p, alpha=group["weight_decay"])
-                    param_norm = torch.linalg.vector_norm(p)
-                    update_norm = torch.linalg.vector_norm(update)
-                    one = torch.ones_like(param_norm)
-                    trust = torch.where(
-                        (param_norm > 0) & (update_norm > 0),
-                        group["trust_coefficient"] * param_norm / update_norm,
-                        one,
-                    )
-                    update = update.mul(trust)
+            params = [p for p in group["params"] if p.grad is not None]
+            if not params:
+                continue
+            exclude = group.get("lars_exclude", False)
+            adapt = [i for i, p in enumerate(params) if p.ndim > 1 and not exclude]
+            updates = [p.grad for p in params]
+            if adapt:
+                weights = [params[i] for i in adapt]
+                adapted = torch._foreach_add(
+                    [updates[i] for i in adapt], weights, alpha=group["weight_decay"]
+                )
+                param_norm = torch.stack(torch._foreach_norm(weights))
+                update_norm = torch.stack(torch._foreach_norm(adapted))
+                trust = torch.where(
+                    (param_norm > 0) & (update_norm > 0),
+                    group["trust_coefficient"] * param_norm / update_norm,
+                    torch.ones_like(param_norm),
+                )
+                torch._foreach_mul_(adapted, list(trust.unbind(0)))
+                for i, u in zip(adapt, adapted):
+                    updates[i] = u
+            mus = []
+            for p in params:
                 state = self.state[p]
                 if "mu" not in state:
                     state["mu"] = torch.zeros_like(p)
-                mu = state["mu"]
-                mu.mul_(group["momentum"]).add_(update)
-                p.add_(mu, alpha=-group["lr"])
+                mus.append(state["mu"])
+            torch._foreach_mul_(mus, group["momentum"])
+            torch._foreach_add_(mus, updates)
+            torch._foreach_add_(params, mus, alpha=-group["lr"])
         return loss
 
 

@@ -1,4 +1,5 @@
 import argparse
+import copy
 import json
 
 import pytest
@@ -273,3 +274,21 @@ def test_export_records_the_head_count_that_build_encoder_restores(tmp_path):
         build_encoder("vit_tiny", pretrained=str(path), num_heads=3)
     with pytest.raises(ConfigError, match="holds encoder 'vit_tiny', not 'resnet_tiny'"):
         build_encoder("resnet_tiny", pretrained=str(path))
+
+
+@pytest.mark.parametrize("norm", ["batch", "group"])
+def test_resnets_run_channels_last_with_the_features_of_the_plain_layout(norm):
+    torch.manual_seed(0)
+    enc = build_encoder("resnet_tiny", norm=norm)
+    conv = enc.backbone.conv1.weight
+    assert conv.is_contiguous(memory_format=torch.channels_last) and not conv.is_contiguous()
+    enc.backbone.load_state_dict(_perturbed(enc, 3))
+    plain = copy.deepcopy(enc.backbone).to(memory_format=torch.contiguous_format)
+    assert plain.conv1.weight.is_contiguous()
+    x = enc.preprocess(_images(3))
+    for mode in (False, True):  # eval (running statistics) and train (batch statistics)
+        enc.train(mode)
+        plain.train(mode)
+        with torch.no_grad():
+            torch.testing.assert_close(enc(x), plain(x), atol=1e-5, rtol=1e-4)
+    assert build_encoder("vit_tiny").backbone.patch_embed.proj.weight.is_contiguous()  # ViTs unchanged

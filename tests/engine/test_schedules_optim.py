@@ -80,3 +80,70 @@ def test_build_optimizer_choices():
         build_optimizer("lamb", params, lr=1e-3)
     with pytest.raises(ConfigError, match="no trainable parameters"):
         build_optimizer("adamw", [{"params": []}], lr=1e-3)
+
+
+class _LoopLARS(torch.optim.Optimizer):
+    """The previous per-parameter LARS.step, transcribed (the reference of the foreach version)."""
+
+    def __init__(self, params, lr=0.0, weight_decay=0.0, momentum=0.9, trust_coefficient=0.001):
+        defaults = {"lr": lr, "weight_decay": weight_decay, "momentum": momentum}
+        super().__init__(params, {**defaults, "trust_coefficient": trust_coefficient})
+
+    @torch.no_grad()
+    def step(self):
+        for group in self.param_groups:
+            for p in group["params"]:
+                if p.grad is None:
+                    continue
+                update = p.grad
+                if p.ndim > 1 and not group.get("lars_exclude", False):
+                    update = update.add(p, alpha=group["weight_decay"])
+                    param_norm = torch.linalg.vector_norm(p)
+                    update_norm = torch.linalg.vector_norm(update)
+                    one = torch.ones_like(param_norm)
+                    trust = torch.where(
+                        (param_norm > 0) & (update_norm > 0),
+                        group["trust_coefficient"] * param_norm / update_norm,
+                        one,
+                    )
+                    update = update.mul(trust)
+                state = self.state[p]
+                if "mu" not in state:
+                    state["mu"] = torch.zeros_like(p)
+                mu = state["mu"]
+                mu.mul_(group["momentum"]).add_(update)
+                p.add_(mu, alpha=-group["lr"])
+
+
+def test_foreach_lars_equals_the_per_parameter_loop():
+    def model():
+        torch.manual_seed(0)
+        net = nn.Sequential(nn.Conv2d(3, 8, 3), nn.BatchNorm2d(8), nn.Flatten(), nn.Linear(8 * 36, 4))
+        with torch.no_grad():
+            net[0].weight[0].zero_()  # a filter of zeros: not a whole tensor, so the trust ratio applies
+        return net
+
+    def groups(net):
+        decay = [p for p in net.parameters() if p.ndim > 1]
+        rest = [p for p in net.parameters() if p.ndim <= 1]
+        zero = nn.Parameter(torch.zeros(3, 3))  # ||w|| = 0: trust ratio 1
+        no_grad = nn.Parameter(torch.ones(2, 2))  # skipped
+        return [
+            {"params": decay + [zero, no_grad], "weight_decay": 0.1},
+            {"params": rest, "weight_decay": 0.0, "lars_exclude": True},
+        ], zero
+
+    nets = [model(), model()]
+    (g_new, zero_new), (g_old, zero_old) = groups(nets[0]), groups(nets[1])
+    opts = [LARS(g_new, lr=0.3, momentum=0.9), _LoopLARS(g_old, lr=0.3, momentum=0.9)]
+    x = torch.randn(5, 3, 8, 8, generator=torch.Generator().manual_seed(1))
+    for _ in range(5):
+        for net, opt, zero in zip(nets, opts, (zero_new, zero_old)):
+            opt.zero_grad()
+            net(x).square().mean().backward()
+            zero.grad = torch.ones(3, 3)
+            opt.step()
+    for a, b in zip(nets[0].parameters(), nets[1].parameters()):
+        torch.testing.assert_close(a, b, atol=1e-6, rtol=0)
+    torch.testing.assert_close(zero_new, zero_old, atol=1e-6, rtol=0)
+    assert not torch.equal(zero_new, torch.zeros(3, 3))
