@@ -43,7 +43,9 @@ frames:
   resampled: true  # endless random shard draws per stream (no epoch ends; safe with fewer shards than streams)
   prefetch_factor: null  # batches each loader worker prepares ahead; null = torch's default
 
-views: {}  # extra keyword arguments of r900ssl.data.views.build_views for the objective's recipe
+views:  # keyword arguments of r900ssl.data.views.build_views for the objective's recipe (experiments add more)
+  photometric: auto  # where colour jitter/grayscale/blur/solarize run: batch (training device) | cpu (loader, OpenCV uint8) | auto (cpu when training on the CPU, else batch; logged)
+  device: ${trainer.device}  # the training device photometric=auto decides on
 
 knn:  # after training: k-NN accuracy of the exported encoder vs a random one (BatchNorm stats re-estimated) on frames with known cube bins
   enabled: false  # run it (adds a few seconds with squares, ~1 min with sim frames on a CPU)

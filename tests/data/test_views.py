@@ -239,3 +239,37 @@ def test_batch_augment_moves_between_devices_like_any_module():
         _, batch_augment = build_views(name, image_size=32)
         assert batch_augment.to(torch.device("cpu")) is batch_augment
         batch_augment.to(torch.float32)
+
+
+def test_photometric_auto_follows_the_training_device(caplog, monkeypatch):
+    import logging
+
+    from r900ssl.data.views import resolve_photometric
+
+    assert resolve_photometric("auto", "cpu") == "cpu" and resolve_photometric("auto", "cuda") == "batch"
+    assert resolve_photometric("batch", "cpu") == "batch" and resolve_photometric("cpu", "cuda") == "cpu"
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert resolve_photometric("auto", "auto") == "cpu"
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert resolve_photometric("auto", "auto") == "batch"
+    with pytest.raises(ConfigError, match="unknown training device 'tpu'; choices: auto, cpu, cuda"):
+        resolve_photometric("auto", "tpu")
+    with caplog.at_level(logging.INFO, logger="r900ssl.data.views"):
+        cpu, batch = build_views("moco_v3", image_size=16, seed=0, photometric="auto", device="cpu")
+    assert cpu.photometric is not None and batch.augments[0].jitter_p == 0.0
+    assert "photometric augmentations in the cpu part (photometric=auto, training device cpu)" in caplog.text
+    cpu, batch = build_views(
+        "dino", image_size=16, n_local=1, local_size=8, photometric="auto", device="cuda"
+    )
+    assert cpu.photometric is None and batch.augments[0].jitter_p == 0.8
+    cpu, batch = build_views("mae", image_size=16, photometric="auto", device="cpu")  # nothing to place
+    assert cpu.photometric is None and batch.augments[0].jitter_p == 0.0
+
+
+def test_pretrain_config_defaults_to_photometric_auto_on_the_trainer_device():
+    from omegaconf import OmegaConf
+
+    from r900ssl.cli import CONFIG_DIR
+
+    views = OmegaConf.load(f"{CONFIG_DIR}/pretrain.yaml").views
+    assert views.photometric == "auto" and OmegaConf.to_container(views)["device"] == "${trainer.device}"
