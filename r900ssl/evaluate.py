@@ -53,31 +53,57 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     policy = load_policy(cfg.policy_checkpoint)
     meta = getattr(policy, "checkpoint_meta", {}) or {}
     task = cfg.task.name
-    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
-    results: dict[str, Any] = {"policy": str(cfg.policy_checkpoint), "policy_name": policy.name,
-                               "encoder": policy.config.get("encoder"), "task": task}
+    run_dir = (
+        Path(cfg.run_dir)
+        if cfg.run_dir
+        else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
+    )
+    results: dict[str, Any] = {
+        "policy": str(cfg.policy_checkpoint),
+        "policy_name": policy.name,
+        "encoder": policy.config.get("encoder"),
+        "task": task,
+    }
     if cfg.pe.enabled:
         ds = held_out_episodes(policy, cfg)
         if ds is None:
             log.warning("no held-out demonstrations (set pe.episodes=<dir>): PE skipped")
         else:
             results["pe"] = evaluate_pe(policy, ds, batch_size=int(cfg.pe.batch_size))
-            log.info("PE %.4f over %d steps of %d held-out episodes (env units)", results["pe"]["pe"],
-                     results["pe"]["n"], len(ds.episodes))
+            log.info(
+                "PE %.4f over %d steps of %d held-out episodes (env units)",
+                results["pe"]["pe"],
+                results["pe"]["n"],
+                len(ds.episodes),
+            )
     if cfg.rollouts:
         image_size = cfg.image_size or meta.get("data_image_size") or 128
         runner = SimRunner(
-            task=task, n_rollouts=int(cfg.n_rollouts), seed=int(cfg.seed), workers=int(cfg.workers),
-            image_size=int(image_size), max_steps=cfg.max_steps,
-            video_dir=run_dir / "videos" if cfg.video.save else None, n_videos=int(cfg.video.n),
-            env_factory=cfg.env_factory, work_dir=run_dir, start_method=cfg.start_method,
+            task=task,
+            n_rollouts=int(cfg.n_rollouts),
+            seed=int(cfg.seed),
+            workers=int(cfg.workers),
+            image_size=int(image_size),
+            max_steps=cfg.max_steps,
+            video_dir=run_dir / "videos" if cfg.video.save else None,
+            n_videos=int(cfg.video.n),
+            env_factory=cfg.env_factory,
+            work_dir=run_dir,
+            start_method=cfg.start_method,
             env_options={k: v for k, v in cfg.task.items() if k != "name"},
         )
         results["success"] = runner.run(policy)
         for name, rate in results["success"]["metrics"].items():
             if rate is not None:
-                log.info("%s %.2f [%.2f, %.2f] (%d/%d)", name, rate["rate"], rate["ci_low"], rate["ci_high"],
-                         rate["successes"], rate["trials"])
+                log.info(
+                    "%s %.2f [%.2f, %.2f] (%d/%d)",
+                    name,
+                    rate["rate"],
+                    rate["ci_low"],
+                    rate["ci_high"],
+                    rate["successes"],
+                    rate["trials"],
+                )
         for crash in results["success"]["crashed"]:
             log.warning("rollout seed %s crashed: %s", crash["seed"], crash["error"])
     if "pe" not in results and "success" not in results:

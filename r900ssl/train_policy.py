@@ -33,7 +33,9 @@ log = logging.getLogger("r900ssl.train_policy")
 _ENCODER_META_KEYS = ("name", "pretrained", "smoke", "checkpoint", "freeze")
 
 
-def merge_encoder_spec(policy_encoder: dict[str, Any] | None, override: dict[str, Any] | None) -> dict[str, Any]:
+def merge_encoder_spec(
+    policy_encoder: dict[str, Any] | None, override: dict[str, Any] | None
+) -> dict[str, Any]:
     """The policy's own encoder node, with the top-level ``encoder`` group / overrides applied.
 
     ``encoder=<name>`` (a configs/encoder file) replaces name and build arguments; ``encoder.checkpoint``
@@ -62,36 +64,60 @@ def build_from_config(cfg: DictConfig | dict):
     policy_cfg = OmegaConf.to_container(cfg.policy, resolve=True)
     name = policy_cfg.pop("name")
     policy_cfg.pop("train", None)
-    enc_override = OmegaConf.to_container(cfg.encoder, resolve=True) if cfg.get("encoder") is not None else None
+    enc_override = (
+        OmegaConf.to_container(cfg.encoder, resolve=True) if cfg.get("encoder") is not None else None
+    )
     policy_cfg["encoder"] = merge_encoder_spec(policy_cfg.get("encoder"), enc_override)
     policy = build_policy(name, **policy_cfg)
 
     n_obs, n_act = int(policy.n_obs_steps), int(policy.n_action_steps)
     horizon = int(getattr(policy, "horizon", n_obs - 1 + n_act))
     data = cfg.data
-    episodes = OmegaConf.to_container(data.episodes) if OmegaConf.is_list(data.episodes) else str(data.episodes)
+    episodes = (
+        OmegaConf.to_container(data.episodes) if OmegaConf.is_list(data.episodes) else str(data.episodes)
+    )
     skip_idle = data.get("skip_idle_steps")
     # auto: a one-step policy (BC-GMM) cannot tell a pause from the moment it ends; a history can
     skip_idle = (n_obs == 1 and n_act == 1) if skip_idle is None else bool(skip_idle)
-    full = DemoDataset(episodes, n_obs_steps=n_obs, horizon=horizon, camera=data.camera,
-                       image_size=data.image_size, pad_after=n_act - 1, only_success=bool(data.only_success),
-                       skip_idle=skip_idle)
+    full = DemoDataset(
+        episodes,
+        n_obs_steps=n_obs,
+        horizon=horizon,
+        camera=data.camera,
+        image_size=data.image_size,
+        pad_after=n_act - 1,
+        only_success=bool(data.only_success),
+        skip_idle=skip_idle,
+    )
     if data.max_episodes:
         full = full.subset(range(min(int(data.max_episodes), len(full.episodes))))
-    info: dict[str, Any] = {"n_episodes": len(full.episodes), "frame_size": None, "cached_features": False,
-                            "skip_idle_steps": skip_idle}
+    info: dict[str, Any] = {
+        "n_episodes": len(full.episodes),
+        "frame_size": None,
+        "cached_features": False,
+        "skip_idle_steps": skip_idle,
+    }
     if getattr(policy, "supports_cached_features", False) and cfg.features.cache:
         cache = FeatureCache(cfg.features.cache_dir, batch_size=cfg.features.batch_size)
         t0 = time.perf_counter()
         full.attach_features(cache.get(policy.encoder, full))
-        info.update(cached_features=True, cache_hit=cache.last_hit, cache_s=round(time.perf_counter() - t0, 2))
-        log.info("features %s in %.1f s (%s)", "loaded" if cache.last_hit else "computed", info["cache_s"],
-                 cache.dir)
+        info.update(
+            cached_features=True, cache_hit=cache.last_hit, cache_s=round(time.perf_counter() - t0, 2)
+        )
+        log.info(
+            "features %s in %.1f s (%s)",
+            "loaded" if cache.last_hit else "computed",
+            info["cache_s"],
+            cache.dir,
+        )
     train_set, val_set = full.split(float(data.val_fraction), seed=int(data.split_seed))
     mode = getattr(policy, "config", {}).get("normalizer_mode", "minmax")
     policy.set_normalizer(train_set.get_normalizer(mode))
-    info.update(n_train_episodes=len(train_set.episodes), n_val_episodes=len(val_set.episodes) if val_set else 0,
-                n_train_windows=len(train_set))
+    info.update(
+        n_train_episodes=len(train_set.episodes),
+        n_val_episodes=len(val_set.episodes) if val_set else 0,
+        n_train_windows=len(train_set),
+    )
     first = full.episodes[0]
     info["frame_size"] = int(first.frames.shape[1]) if first.frames is not None else _frame_size(full)
     return policy, train_set, val_set, info
@@ -116,10 +142,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     seed_everything(int(cfg.seed))
     run_dir = Path(cfg.run_dir)
     policy, train_set, val_set, info = build_from_config(cfg)
-    log.info("%s: %s | train %s | val %s", cfg.name, type(policy).__name__, train_set,
-             f"{len(val_set.episodes)} episodes" if val_set else "none")
+    log.info(
+        "%s: %s | train %s | val %s",
+        cfg.name,
+        type(policy).__name__,
+        train_set,
+        f"{len(val_set.episodes)} episodes" if val_set else "none",
+    )
     tcfg = TrainerConfig.from_dict(OmegaConf.to_container(cfg.trainer, resolve=True))
-    batches = RandomBatches(train_set, tcfg.batch_size, seed=int(cfg.seed), num_workers=int(cfg.data.num_workers))
+    batches = RandomBatches(
+        train_set, tcfg.batch_size, seed=int(cfg.seed), num_workers=int(cfg.data.num_workers)
+    )
 
     def on_log(step: int, metrics: dict[str, float]) -> dict[str, float] | None:
         every = int(cfg.eval.val_every)
@@ -134,18 +167,33 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     t0 = time.perf_counter()
     fit = Trainer(policy, tcfg, run_dir, batches, on_log=on_log).fit()
     train_s = time.perf_counter() - t0
-    summary: dict[str, Any] = {"name": cfg.name, "policy": policy.name, "steps": int(fit["step"]),
-                               "train_s": round(train_s, 2), "data": {**info, "episodes": str(cfg.data.episodes)},
-                               "encoder": policy.config.get("encoder"),
-                               "last_train_metrics": {k: v for k, v in fit.items() if k != "step"}}
+    summary: dict[str, Any] = {
+        "name": cfg.name,
+        "policy": policy.name,
+        "steps": int(fit["step"]),
+        "train_s": round(train_s, 2),
+        "data": {**info, "episodes": str(cfg.data.episodes)},
+        "encoder": policy.config.get("encoder"),
+        "last_train_metrics": {k: v for k, v in fit.items() if k != "step"},
+    }
     if val_set is not None:
         summary["val_pe"] = evaluate_pe(policy, val_set, batch_size=int(cfg.eval.val_batch_size))
-        log.info("validation PE %.4f (env units; per dim %s)", summary["val_pe"]["pe"],
-                 {k: round(v, 4) for k, v in summary["val_pe"]["per_dim"].items()})
-    meta = {"run_dir": str(run_dir), "steps": summary["steps"], "data_image_size": info["frame_size"],
-            "episodes": str(cfg.data.episodes), "val_pe": summary.get("val_pe", {}).get("pe"),
-            "camera": cfg.data.camera, "split_seed": int(cfg.data.split_seed), "only_success": bool(cfg.data.only_success),
-            "val_fraction": float(cfg.data.val_fraction)}
+        log.info(
+            "validation PE %.4f (env units; per dim %s)",
+            summary["val_pe"]["pe"],
+            {k: round(v, 4) for k, v in summary["val_pe"]["per_dim"].items()},
+        )
+    meta = {
+        "run_dir": str(run_dir),
+        "steps": summary["steps"],
+        "data_image_size": info["frame_size"],
+        "episodes": str(cfg.data.episodes),
+        "val_pe": summary.get("val_pe", {}).get("pe"),
+        "camera": cfg.data.camera,
+        "split_seed": int(cfg.data.split_seed),
+        "only_success": bool(cfg.data.only_success),
+        "val_fraction": float(cfg.data.val_fraction),
+    }
     summary["policy_path"] = str(policy.save(run_dir / "policy.pt", meta=meta))
     (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     log.info("policy written to %s", summary["policy_path"])

@@ -79,12 +79,20 @@ class Encoder(nn.Module):
         """Pooled features ``(B, feature_dim)`` of float images ``(B, 3, H, W)`` normalised by ``preprocess``.
 
         ViTs return the final-normed class token (timm ``global_pool='token'``, as MoCo v3 and DINO
-        evaluate); ResNets the global average pool, on channels_last images (a no-op for the views
-        ``BatchAugment`` makes on CUDA, which are channels_last already).
+        evaluate); ResNets the global average pool. A ResNet whose weights are channels_last (the
+        trainer converts modules on CUDA, where cuDNN's fastest convolutions take NHWC) gets its images
+        in that layout too (a no-op for the views ``BatchAugment`` makes on CUDA).
         """
-        if not self.is_vit:
+        if not self.is_vit and self.channels_last:
             images = images.contiguous(memory_format=torch.channels_last)
         return self.backbone(images)
+
+    @property
+    def channels_last(self) -> bool:
+        """Whether the backbone's stem convolution holds channels_last (NHWC) weights."""
+        stem = getattr(self.backbone, "conv1", None)
+        weight = getattr(stem, "weight", None)
+        return weight is not None and weight.is_contiguous(memory_format=torch.channels_last)
 
     def forward_tokens(self, images: torch.Tensor) -> torch.Tensor:
         """All final-normed ViT tokens ``(B, 1 + N, D)`` (class token first); ResNets have none."""

@@ -14,7 +14,6 @@ from collections.abc import Callable
 from typing import Any
 
 import timm
-import torch
 from torch import nn
 
 from r900ssl.encoders.encoder import Encoder
@@ -75,9 +74,7 @@ def _resnet(
     size = int(image_size or default_size)
     timm_kwargs = dict(fixed, drop_path_rate=float(drop_path_rate))
     extra = {"norm_layer": norms[norm]} if norm != "batch" else {}
-    # channels_last (NHWC) weights: cuDNN's fastest convolutions (tensor cores) and oneDNN's on the CPU
-    # take that layout, and without it every convolution converts to it and back.
-    backbone = _timm_backbone(timm_name, timm_kwargs, extra).to(memory_format=torch.channels_last)
+    backbone = _timm_backbone(timm_name, timm_kwargs, extra)
     build = {"image_size": size, "norm": norm, "drop_path_rate": float(drop_path_rate)}
     return Encoder(
         backbone, name=name, image_size=size, timm_name=timm_name, timm_kwargs=timm_kwargs, build_kwargs=build

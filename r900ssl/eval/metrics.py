@@ -31,7 +31,9 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     ``z`` the two-sided normal quantile of ``confidence`` (1.96 for 95 %).
     """
     if trials <= 0 or not 0 <= successes <= trials:
-        raise R900Error(f"success count {successes} of {trials} trials is not a valid proportion; expected 0 <= k <= n, n > 0")
+        raise R900Error(
+            f"success count {successes} of {trials} trials is not a valid proportion; expected 0 <= k <= n, n > 0"
+        )
     if not 0.0 < confidence < 1.0:
         raise R900Error(f"confidence must be in (0, 1); found {confidence}")
     z = NormalDist().inv_cdf(0.5 + confidence / 2)
@@ -45,7 +47,13 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
 def success_rate(successes: int, trials: int) -> dict[str, float | int]:
     """``{"rate", "ci_low", "ci_high", "successes", "trials"}`` with the 95 % Wilson interval."""
     lo, hi = wilson_interval(successes, trials)
-    return {"rate": successes / trials, "ci_low": lo, "ci_high": hi, "successes": int(successes), "trials": int(trials)}
+    return {
+        "rate": successes / trials,
+        "ci_low": lo,
+        "ci_high": hi,
+        "successes": int(successes),
+        "trials": int(trials),
+    }
 
 
 def prediction_error(predicted: np.ndarray, target: np.ndarray, scale: np.ndarray | None = None) -> dict:
@@ -57,7 +65,9 @@ def prediction_error(predicted: np.ndarray, target: np.ndarray, scale: np.ndarra
     predicted = np.asarray(predicted, dtype=np.float64).reshape(-1, ACTION_DIM)
     target = np.asarray(target, dtype=np.float64).reshape(-1, ACTION_DIM)
     if predicted.shape != target.shape or predicted.shape[0] == 0:
-        raise R900Error(f"PE needs equal, non-empty (n, 5) arrays; found {predicted.shape} and {target.shape}")
+        raise R900Error(
+            f"PE needs equal, non-empty (n, 5) arrays; found {predicted.shape} and {target.shape}"
+        )
     err = np.abs(predicted - target)
     out = {
         "pe": float(err.mean()),

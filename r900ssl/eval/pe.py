@@ -22,8 +22,9 @@ from r900ssl.policies.dataset import DemoDataset
 def pe_dataset(policy, episodes, camera: str = "top", image_size: int | None = None) -> DemoDataset:
     """Windows aligned so that window ``i``'s actions ``[o-1:]`` are what the policy predicts."""
     o, a = int(policy.n_obs_steps), int(policy.n_action_steps)
-    return DemoDataset(episodes, n_obs_steps=o, horizon=o - 1 + a, camera=camera, image_size=image_size,
-                       pad_after=a - 1)
+    return DemoDataset(
+        episodes, n_obs_steps=o, horizon=o - 1 + a, camera=camera, image_size=image_size, pad_after=a - 1
+    )
 
 
 def _has_batched(policy) -> bool:
@@ -41,14 +42,18 @@ def evaluate_pe(policy, dataset: DemoDataset, batch_size: int = 256, seed: int =
     preds, targets = [], []
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
     for batch in tqdm(loader, desc="PE", unit="batch", disable=None):
-        target = batch["action"][:, o - 1 : o - 1 + int(policy.n_action_steps)]  # longer windows: the executed part
+        target = batch["action"][
+            :, o - 1 : o - 1 + int(policy.n_action_steps)
+        ]  # longer windows: the executed part
         if _has_batched(policy):
             pred = policy.predict_action_batch(batch["obs"]).cpu()
         else:  # one observation at a time through the public interface
             rows = []
             for i in range(target.shape[0]):
                 policy.reset(seed=seed)
-                rows.append(torch.as_tensor(policy.predict_action({k: v[i].numpy() for k, v in batch["obs"].items()})))
+                rows.append(
+                    torch.as_tensor(policy.predict_action({k: v[i].numpy() for k, v in batch["obs"].items()}))
+                )
             pred = torch.stack(rows)
         preds.append(pred.reshape(-1, 5).numpy())
         targets.append(target.reshape(-1, 5).numpy())

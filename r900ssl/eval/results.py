@@ -29,19 +29,33 @@ def markdown_table(results: dict[str, Any]) -> str:
     lines = [f"# Evaluation: {results.get('policy', 'policy')}", ""]
     pe = results.get("pe")
     if pe:
-        lines += ["## Prediction error (held-out demonstrations)", "",
-                  f"PE = mean |predicted - demonstrated action| over {pe['n']} steps, in {pe['units']}.", "",
-                  "| PE | " + " | ".join(ACTION_NAMES) + (" | PE (normalised) |" if "pe_normalized" in pe else " |"),
-                  "|---" * (len(ACTION_NAMES) + 1 + ("pe_normalized" in pe)) + "|",
-                  f"| {pe['pe']:.4f} | " + " | ".join(f"{pe['per_dim'][n]:.4f}" for n in ACTION_NAMES)
-                  + (f" | {pe['pe_normalized']:.4f} |" if "pe_normalized" in pe else " |"), ""]
+        lines += [
+            "## Prediction error (held-out demonstrations)",
+            "",
+            f"PE = mean |predicted - demonstrated action| over {pe['n']} steps, in {pe['units']}.",
+            "",
+            "| PE | "
+            + " | ".join(ACTION_NAMES)
+            + (" | PE (normalised) |" if "pe_normalized" in pe else " |"),
+            "|---" * (len(ACTION_NAMES) + 1 + ("pe_normalized" in pe)) + "|",
+            f"| {pe['pe']:.4f} | "
+            + " | ".join(f"{pe['per_dim'][n]:.4f}" for n in ACTION_NAMES)
+            + (f" | {pe['pe_normalized']:.4f} |" if "pe_normalized" in pe else " |"),
+            "",
+        ]
     succ = results.get("success")
     if succ:
         names = list(succ["metrics"])
-        lines += [f"## Success ({succ['task']}, {succ['n_completed']} rollouts, seed {succ.get('seed')})", "",
-                  "Rate [95 % Wilson interval] (successes/trials).", "",
-                  "| " + " | ".join(names) + " |", "|---" * len(names) + "|",
-                  "| " + " | ".join(_fmt_rate(succ["metrics"][n]) for n in names) + " |", ""]
+        lines += [
+            f"## Success ({succ['task']}, {succ['n_completed']} rollouts, seed {succ.get('seed')})",
+            "",
+            "Rate [95 % Wilson interval] (successes/trials).",
+            "",
+            "| " + " | ".join(names) + " |",
+            "|---" * len(names) + "|",
+            "| " + " | ".join(_fmt_rate(succ["metrics"][n]) for n in names) + " |",
+            "",
+        ]
         if succ["crashed"]:
             lines += [f"{succ['n_crashed']} rollout(s) crashed and are excluded from the rates:", ""]
             lines += [f"- seed {c['seed']}: {c['error']}" for c in succ["crashed"]] + [""]
@@ -73,10 +87,18 @@ def plot_success_map(success: dict[str, Any], path: str | os.PathLike) -> Path:
         ax.plot([0], [0], marker="+", color="k", ms=8)
         rate = success["metrics"][name]
         title = name if rate is None else f"{name}: {rate['successes']}/{rate['trials']}"
-        ax.set(title=title, xlim=(-half * 1.08, half * 1.08), ylim=(-half * 1.08, half * 1.08), aspect="equal",
-               xlabel="x (cm)", ylabel="y (cm)")
-    fig.suptitle(f"{success['task']}: starts (o green cube, \u25a1 red cube); green = success, red = failure",
-                 fontsize=8)
+        ax.set(
+            title=title,
+            xlim=(-half * 1.08, half * 1.08),
+            ylim=(-half * 1.08, half * 1.08),
+            aspect="equal",
+            xlabel="x (cm)",
+            ylabel="y (cm)",
+        )
+    fig.suptitle(
+        f"{success['task']}: starts (o green cube, \u25a1 red cube); green = success, red = failure",
+        fontsize=8,
+    )
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -50,10 +50,16 @@ def resolve_factory(path: str) -> Callable[..., Any]:
 
 def start_options(start: dict[str, Any]) -> dict[str, Any]:
     """The ``reset(options=...)`` part of a start: explicit cube positions, if given."""
-    return {k: tuple(float(v) for v in start[k][:2]) for k in ("green_start", "red_start") if start.get(k) is not None}
+    return {
+        k: tuple(float(v) for v in start[k][:2])
+        for k in ("green_start", "red_start")
+        if start.get(k) is not None
+    }
 
 
-def run_rollout(policy, env, task: str, start: dict[str, Any], video_path: str | Path | None = None) -> dict[str, Any]:
+def run_rollout(
+    policy, env, task: str, start: dict[str, Any], video_path: str | Path | None = None
+) -> dict[str, Any]:
     """Roll ``policy`` out once from ``start`` (``{"seed": int, "green_start"?: (x, y), "red_start"?: (x, y)}``).
 
     Returns the start positions the simulator used, the latched flags, ``success``, each task metric

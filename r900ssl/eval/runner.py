@@ -134,8 +134,12 @@ class SimRunner:
         self.starts = [dict(s) for s in starts] if starts else rollout_starts(n_rollouts, seed, positions)
         self.seed = int(seed)
         self.workers = min(int(workers), len(self.starts))
-        self.env_kwargs = {**dict(env_options or {}), "image_size": int(image_size), "cameras": ("top",),
-                           "max_steps": max_steps}
+        self.env_kwargs = {
+            **dict(env_options or {}),
+            "image_size": int(image_size),
+            "cameras": ("top",),
+            "max_steps": max_steps,
+        }
         self.video_dir = Path(video_dir) if video_dir else None
         self.n_videos = int(n_videos) if self.video_dir else 0
         self.env_factory = env_factory
@@ -154,8 +158,15 @@ class SimRunner:
             rollouts, crashes = self._run_inline(policy)
         else:
             rollouts, crashes = self._run_workers(policy)
-        return summarise(self.task, self.metrics, rollouts, crashes, seed=self.seed,
-                         wall_s=time.perf_counter() - t0, workers=self.workers)
+        return summarise(
+            self.task,
+            self.metrics,
+            rollouts,
+            crashes,
+            seed=self.seed,
+            wall_s=time.perf_counter() - t0,
+            workers=self.workers,
+        )
 
     def _run_inline(self, policy) -> tuple[list[dict], list[dict]]:
         from r900ssl.policies.base import load_policy
@@ -166,11 +177,17 @@ class SimRunner:
         env = resolve_factory(self.env_factory)(self.task, **self.env_kwargs)
         rollouts, crashes = [], []
         try:
-            for i, start in enumerate(tqdm(self.starts, desc=f"rollouts {self.task}", unit="ep", disable=None)):
+            for i, start in enumerate(
+                tqdm(self.starts, desc=f"rollouts {self.task}", unit="ep", disable=None)
+            ):
                 try:
-                    rollouts.append({"index": i, **run_rollout(policy, env, self.task, start, self._video_path(i))})
+                    rollouts.append(
+                        {"index": i, **run_rollout(policy, env, self.task, start, self._video_path(i))}
+                    )
                 except Exception as err:  # noqa: BLE001
-                    crashes.append({"index": i, "seed": start["seed"], "error": f"{type(err).__name__}: {err}"})
+                    crashes.append(
+                        {"index": i, "seed": start["seed"], "error": f"{type(err).__name__}: {err}"}
+                    )
         finally:
             env.close()
         return rollouts, crashes
@@ -184,8 +201,13 @@ class SimRunner:
             else:
                 policy_path = str(policy.save(Path(tmp) / "policy.pt"))
             preload = [] if isinstance(policy, (str, os.PathLike)) else [type(policy).__module__]
-            spec = {"policy_path": policy_path, "task": self.task, "env_kwargs": self.env_kwargs,
-                    "env_factory": self.env_factory, "preload": preload}
+            spec = {
+                "policy_path": policy_path,
+                "task": self.task,
+                "env_kwargs": self.env_kwargs,
+                "env_factory": self.env_factory,
+                "preload": preload,
+            }
             return self._pool(spec)
 
     def _pool(self, spec: dict[str, Any]) -> tuple[list[dict], list[dict]]:
@@ -193,7 +215,9 @@ class SimRunner:
         if self.start_method == "forkserver":
             # The server imports torch once; each worker (and each replacement) is a cheap fork of it
             # that shares no MuJoCo / OpenGL / CUDA state with this process.
-            ctx.set_forkserver_preload(["torch", "r900ssl.eval.rollout", "r900ssl.policies.base", *spec["preload"]])
+            ctx.set_forkserver_preload(
+                ["torch", "r900ssl.eval.rollout", "r900ssl.policies.base", *spec["preload"]]
+            )
         pending = collections.deque(range(len(self.starts)))
         workers: dict[int, tuple[Any, Any]] = {}  # slot -> (process, parent end of its pipe)
         assigned: dict[int, int | None] = {}  # slot -> rollout index it is running
@@ -225,7 +249,9 @@ class SimRunner:
 
         for slot in range(self.workers):
             spawn(slot)
-        bar = tqdm(total=total, desc=f"rollouts {self.task} ({self.workers} workers)", unit="ep", disable=None)
+        bar = tqdm(
+            total=total, desc=f"rollouts {self.task} ({self.workers} workers)", unit="ep", disable=None
+        )
         try:
             while len(rollouts) + len(crashes) < total:
                 if not workers:
@@ -261,7 +287,9 @@ class SimRunner:
                     else:
                         idle_deaths += 1
                         if idle_deaths >= _MAX_IDLE_DEATHS:
-                            raise R900Error(f"evaluation workers keep dying before a rollout (exit code {p.exitcode})")
+                            raise R900Error(
+                                f"evaluation workers keep dying before a rollout (exit code {p.exitcode})"
+                            )
                     if pending:
                         spawn(slot)
         finally:
@@ -279,7 +307,9 @@ class SimRunner:
         return [rollouts[i] for i in sorted(rollouts)], [crashes[i] for i in sorted(crashes)]
 
 
-def summarise(task: str, metrics: dict[str, str], rollouts: list[dict], crashes: list[dict], **extra: Any) -> dict:
+def summarise(
+    task: str, metrics: dict[str, str], rollouts: list[dict], crashes: list[dict], **extra: Any
+) -> dict:
     """Success rates (95 % Wilson intervals) over completed rollouts, plus the per-rollout records."""
     n = len(rollouts)
     rates = {name: (success_rate(sum(r[name] for r in rollouts), n) if n else None) for name in metrics}

@@ -76,7 +76,9 @@ class Policy(TrainModule):
         """Raise a one-line :class:`DataError` if ``obs`` does not have this policy's layout."""
         for key in ("top_rgb", "proprio"):
             if key not in obs:
-                raise DataError(f"observation lacks {key!r}; expected keys top_rgb, proprio, found {sorted(obs)}")
+                raise DataError(
+                    f"observation lacks {key!r}; expected keys top_rgb, proprio, found {sorted(obs)}"
+                )
         rgb, prop = np.asarray(obs["top_rgb"]), np.asarray(obs["proprio"])
         if rgb.ndim != 4 or rgb.shape[0] != self.n_obs_steps or rgb.shape[-1] != 3:
             raise DataError(
@@ -147,7 +149,9 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     except Exception as err:  # noqa: BLE001 - any unpickling failure is the user's file
         raise R900Error(f"cannot read policy checkpoint {str(path)!r}: {str(err).splitlines()[0]}") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        found = ckpt.get("format", f"keys {sorted(ckpt)[:5]}") if isinstance(ckpt, dict) else type(ckpt).__name__
+        found = (
+            ckpt.get("format", f"keys {sorted(ckpt)[:5]}") if isinstance(ckpt, dict) else type(ckpt).__name__
+        )
         raise R900Error(
             f"{str(path)!r} is not a policy checkpoint: expected format {CHECKPOINT_FORMAT!r}, found {found!r}"
         )

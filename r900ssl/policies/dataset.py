@@ -90,7 +90,9 @@ def read_demo_episodes(
             out.append(demo)
     if not out:
         what = "successful episodes" if only_success else "episodes"
-        raise DataError(f"the demonstration set {_describe(episodes)} is empty: found 0 {what} in {len(files)} file(s)")
+        raise DataError(
+            f"the demonstration set {_describe(episodes)} is empty: found 0 {what} in {len(files)} file(s)"
+        )
     return out
 
 
@@ -99,11 +101,15 @@ def _validate(ep: DemoEpisode) -> None:
     for label, arr, dim in (("actions", ep.actions, ACTION_DIM), ("proprio", ep.proprio, PROPRIO_DIM)):
         if arr.ndim != 2 or arr.shape[1] != dim:
             found = arr.shape[1] if arr.ndim == 2 else f"shape {tuple(arr.shape)}"
-            raise DataError(f"{where}: {label} have size {found} per step; expected {dim} [x, y, z, yaw, gripper]")
+            raise DataError(
+                f"{where}: {label} have size {found} per step; expected {dim} [x, y, z, yaw, gripper]"
+            )
     if len(ep.actions) == 0:
         raise DataError(f"{where} has 0 steps; expected at least 1")
     if len(ep.proprio) != len(ep.actions):
-        raise DataError(f"{where}: {len(ep.proprio)} proprio steps but {len(ep.actions)} actions; expected equal")
+        raise DataError(
+            f"{where}: {len(ep.proprio)} proprio steps but {len(ep.actions)} actions; expected equal"
+        )
 
 
 def idle_steps(proprio: np.ndarray, tolerance: np.ndarray = IDLE_TOLERANCE) -> np.ndarray:
@@ -142,17 +148,31 @@ class RandomBatches:
     def __init__(self, dataset: DemoDataset, batch_size: int, seed: int = 0, num_workers: int = 0):
         if len(dataset) == 0:
             raise DataError("the training set has 0 windows; expected at least 1")
-        self.dataset, self.batch_size, self.seed, self.num_workers = dataset, int(batch_size), int(seed), int(num_workers)
+        self.dataset, self.batch_size, self.seed, self.num_workers = (
+            dataset,
+            int(batch_size),
+            int(seed),
+            int(num_workers),
+        )
         self._tensors = dataset.window_tensors() if dataset.feature_dim is not None else None
 
     def __call__(self, position: int):
         g = torch.Generator().manual_seed(self.seed * 1_000_003 + int(position))
         if self._tensors is not None:
             return self._from_tensors(g)
-        sampler = torch.utils.data.RandomSampler(self.dataset, replacement=True, num_samples=10**9, generator=g)
-        return iter(torch.utils.data.DataLoader(
-            self.dataset, batch_size=self.batch_size, sampler=sampler, num_workers=self.num_workers,
-            persistent_workers=False, drop_last=True))
+        sampler = torch.utils.data.RandomSampler(
+            self.dataset, replacement=True, num_samples=10**9, generator=g
+        )
+        return iter(
+            torch.utils.data.DataLoader(
+                self.dataset,
+                batch_size=self.batch_size,
+                sampler=sampler,
+                num_workers=self.num_workers,
+                persistent_workers=False,
+                drop_last=True,
+            )
+        )
 
     def _from_tensors(self, g: torch.Generator):
         t = self._tensors
@@ -334,7 +354,9 @@ class DemoDataset(Dataset):
         if val_fraction == 0.0:
             return self, None
         if n < 2:
-            raise DataError(f"cannot split {n} episode into train and validation; expected at least 2 episodes")
+            raise DataError(
+                f"cannot split {n} episode into train and validation; expected at least 2 episodes"
+            )
         n_val = min(n - 1, max(1, round(n * val_fraction)))
         order = np.random.default_rng(seed).permutation(n)
         val_idx, train_idx = sorted(order[:n_val].tolist()), sorted(order[n_val:].tolist())
@@ -350,7 +372,9 @@ class DemoDataset(Dataset):
     def window_tensors(self) -> dict[str, Any]:
         """Every window stacked into tensors (cached-feature datasets only: images would not fit)."""
         if self._features is None:
-            raise DataError("window_tensors() needs attached features (attach_features); image windows are loaded lazily")
+            raise DataError(
+                "window_tensors() needs attached features (attach_features); image windows are loaded lazily"
+            )
         feats, props, acts = [], [], []
         for i in range(len(self)):
             e, steps = self.window(i)
@@ -358,7 +382,10 @@ class DemoDataset(Dataset):
             feats.append(self._features[e][obs_steps])
             props.append(torch.from_numpy(self.episodes[e].proprio[steps[: self.n_obs_steps]]))
             acts.append(torch.from_numpy(self.episodes[e].actions[steps]))
-        return {"obs": {"feature": torch.stack(feats), "proprio": torch.stack(props)}, "action": torch.stack(acts)}
+        return {
+            "obs": {"feature": torch.stack(feats), "proprio": torch.stack(props)},
+            "action": torch.stack(acts),
+        }
 
     def __repr__(self) -> str:
         return (

@@ -56,15 +56,21 @@ def cache_key(encoder: PolicyEncoder, dataset: DemoDataset) -> str:
         "std": list(enc.std),
     }
     blob = json.dumps(
-        {"format": CACHE_FORMAT, "encoder": encoder.fingerprint(), "data": data_fingerprint(dataset),
-         "preprocessing": preprocessing},
+        {
+            "format": CACHE_FORMAT,
+            "encoder": encoder.fingerprint(),
+            "data": data_fingerprint(dataset),
+            "preprocessing": preprocessing,
+        },
         sort_keys=True,
     )
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
 @torch.no_grad()
-def compute_features(encoder: PolicyEncoder, dataset: DemoDataset, batch_size: int = 64) -> list[torch.Tensor]:
+def compute_features(
+    encoder: PolicyEncoder, dataset: DemoDataset, batch_size: int = 64
+) -> list[torch.Tensor]:
     """Encoder features of every frame, one ``(n_e, D)`` float32 CPU tensor per episode."""
     was_training = encoder.training
     encoder.eval()
@@ -72,8 +78,10 @@ def compute_features(encoder: PolicyEncoder, dataset: DemoDataset, batch_size: i
     try:
         for e in tqdm(range(len(dataset.episodes)), desc="encoding frames", unit="episode", disable=None):
             frames = dataset.frames(e)
-            chunks = [encoder.encode_uint8(torch.from_numpy(frames[i : i + batch_size])).float().cpu()
-                      for i in range(0, len(frames), batch_size)]
+            chunks = [
+                encoder.encode_uint8(torch.from_numpy(frames[i : i + batch_size])).float().cpu()
+                for i in range(0, len(frames), batch_size)
+            ]
             out.append(torch.cat(chunks))
     finally:
         encoder.train(was_training)
@@ -120,8 +128,12 @@ class FeatureCache:
 
     def _write(self, path: Path, key: str, features: list[torch.Tensor], dataset: DemoDataset) -> None:
         self.dir.mkdir(parents=True, exist_ok=True)
-        entry = {"format": CACHE_FORMAT, "key": key, "features": features,
-                 "episodes": [ep.key for ep in dataset.episodes]}
+        entry = {
+            "format": CACHE_FORMAT,
+            "key": key,
+            "features": features,
+            "episodes": [ep.key for ep in dataset.episodes],
+        }
         fd, tmp = tempfile.mkstemp(prefix=path.name + ".tmp-", dir=self.dir)
         os.close(fd)
         try:

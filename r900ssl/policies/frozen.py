@@ -33,7 +33,9 @@ from r900ssl.errors import ConfigError
 def encoder_spec(spec: dict[str, Any] | None) -> dict[str, Any]:
     """Fill defaults and check the keys of an encoder spec."""
     if spec is None:
-        raise ConfigError("the policy needs an encoder spec; expected {'name': ..., 'checkpoint': ..., 'freeze': ...}")
+        raise ConfigError(
+            "the policy needs an encoder spec; expected {'name': ..., 'checkpoint': ..., 'freeze': ...}"
+        )
     spec = dict(spec)
     known = {"name", "checkpoint", "freeze", "kwargs"}
     extra = sorted(set(spec) - known)

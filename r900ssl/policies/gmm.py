@@ -34,7 +34,9 @@ def gmm_scales(raw: torch.Tensor, min_std: float = MIN_STD) -> torch.Tensor:
     return F.softplus(raw) + min_std
 
 
-def gmm_log_prob(means: torch.Tensor, scales: torch.Tensor, logits: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+def gmm_log_prob(
+    means: torch.Tensor, scales: torch.Tensor, logits: torch.Tensor, x: torch.Tensor
+) -> torch.Tensor:
     """Log-density of ``x`` (B, D) under the diagonal mixture ``means, scales`` (B, K, D), ``logits`` (B, K)."""
     z = (x.unsqueeze(1) - means) / scales
     log_normal = -0.5 * z.pow(2) - scales.log() - 0.5 * math.log(2 * math.pi)  # (B, K, D)

@@ -277,18 +277,24 @@ def test_export_records_the_head_count_that_build_encoder_restores(tmp_path):
 
 
 @pytest.mark.parametrize("norm", ["batch", "group"])
-def test_resnets_run_channels_last_with_the_features_of_the_plain_layout(norm):
+def test_a_channels_last_resnet_gives_the_features_of_the_plain_layout(norm):
     torch.manual_seed(0)
     enc = build_encoder("resnet_tiny", norm=norm)
-    conv = enc.backbone.conv1.weight
-    assert conv.is_contiguous(memory_format=torch.channels_last) and not conv.is_contiguous()
     enc.backbone.load_state_dict(_perturbed(enc, 3))
-    plain = copy.deepcopy(enc.backbone).to(memory_format=torch.contiguous_format)
-    assert plain.conv1.weight.is_contiguous()
-    x = enc.preprocess(_images(3))
+    plain = copy.deepcopy(enc.backbone)
+    assert not enc.channels_last
+    enc.to(memory_format=torch.channels_last)  # what the trainer does on CUDA
+    assert enc.channels_last and enc.backbone.conv1.weight.is_contiguous(memory_format=torch.channels_last)
+    seen = []
+    enc.backbone.conv1.register_forward_pre_hook(
+        lambda m, args: seen.append(args[0].is_contiguous(memory_format=torch.channels_last))
+    )
+    x = enc.preprocess(_images(3)).contiguous()
     for mode in (False, True):  # eval (running statistics) and train (batch statistics)
         enc.train(mode)
         plain.train(mode)
         with torch.no_grad():
-            torch.testing.assert_close(enc(x), plain(x), atol=1e-5, rtol=1e-4)
-    assert build_encoder("vit_tiny").backbone.patch_embed.proj.weight.is_contiguous()  # ViTs unchanged
+            torch.testing.assert_close(enc(x), plain(x), atol=1e-5, rtol=1e-3)  # features ~1e6
+    assert seen == [True, True]  # the images were converted to the weights' layout
+    vit = build_encoder("vit_tiny").to(memory_format=torch.channels_last)
+    assert not vit.channels_last  # ViTs take their images as they come
