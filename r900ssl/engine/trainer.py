@@ -359,6 +359,12 @@ class Trainer:
         dist.init_distributed(self.device)
         seed_everything(cfg.seed + dist.rank())
         module = self.module.to(self.device)
+        if self.device.type == "cuda":
+            torch.backends.cudnn.benchmark = True  # fixed input sizes: autotuned convolutions pay off
+            # NHWC convolution weights, the layout of cuDNN's tensor-core kernels (ResNets); CPU-only
+            # runs keep NCHW: on PyTorch 2.14's CPU kernels, bf16 autocast with channels_last ResNets
+            # gave NaN BatchNorm statistics within three DINO steps.
+            module.to(memory_format=torch.channels_last)
         if dist.world_size() > 1 and self.device.type == "cuda" and cfg.sync_batchnorm:
             module = nn.SyncBatchNorm.convert_sync_batchnorm(module)
             self.module = module
@@ -389,12 +395,6 @@ class Trainer:
         if cfg.compile:
             caller = torch.compile(caller)
         self._caller = caller
-        if self.device.type == "cuda":
-            torch.backends.cudnn.benchmark = True  # fixed input sizes: autotuned convolutions pay off
-            # NHWC convolution weights, the layout of cuDNN's tensor-core kernels (ResNets); CPU-only
-            # runs keep NCHW: on PyTorch 2.14's CPU kernels, bf16 autocast with channels_last ResNets
-            # gave NaN BatchNorm statistics within three DINO steps.
-            module.to(memory_format=torch.channels_last)
         if isinstance(self.batch_transform, nn.Module):
             tensors = [*self.batch_transform.parameters(), *self.batch_transform.buffers()]
             if any(t.device != self.device for t in tensors):
