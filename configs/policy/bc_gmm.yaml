@@ -9,6 +9,7 @@ encoder:  # the image encoder under the head; `encoder=<name>` and encoder.* on 
 num_modes: 5  # mixture components ("five kernels")
 hidden_dims: [1024, 1024]  # MLP widths (robomimic actor_layer_dims default)
 min_std: 1.0e-4  # added to the softplus scales (robomimic min_std)
+mean_activation: tanh  # tanh: component means squashed into (-1, 1), the normalised action range (robomimic GMMActorNetwork, use_tanh=false) | none: unbounded
 low_noise_eval: true  # at evaluation every std becomes min_std (robomimic low_noise_eval)
 eval_sampling: sample  # sample: draw a component by its weight, take its mean (+1e-4 noise), as robomimic | mode: mean of the most probable component
 feature_dim: null  # expected encoder feature size; null = take the encoder's (set it to catch a wrong encoder)

@@ -8,8 +8,10 @@ L2 weight decay of 1e-4 and 50,000 iterations", following robomimic's BC-GMM (Ma
   fitted on the training set (a fixed affine map, like the affine-free BatchNorm of MAE's linear probe:
   differences between frames in a random or pre-trained feature space are often tiny next to its offsets);
 - an MLP (ReLU) to ``num_modes`` mixture logits, means and raw scales over the normalised 5-D action;
-  scales are ``softplus(raw) + min_std`` (min_std 1e-4), means are not squashed by tanh (robomimic's
-  BC-GMM default ``use_tanh=False``);
+  scales are ``softplus(raw) + min_std`` (min_std 1e-4); means are squashed, ``tanh(raw)``, into (-1, 1),
+  the min-max normalised action range, as robomimic's ``GMMActorNetwork.forward_train`` does when
+  ``use_tanh=False`` (BC-GMM's default: no tanh-wrapped *distribution*, so the means themselves are
+  squashed); ``mean_activation="none"`` leaves them unbounded;
 - loss: mean negative log-likelihood of the demonstrated action (:mod:`r900ssl.policies.gmm`);
 - evaluation (``low_noise_eval``, robomimic's default): every component's std is set to 1e-4, then
   ``eval_sampling="sample"`` (default, robomimic) draws a component from the mixture weights and takes
@@ -35,6 +37,7 @@ from r900ssl.policies.gmm import MIN_STD, gmm_mode, gmm_nll, gmm_sample, gmm_sca
 from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
 
 EVAL_SAMPLING = ("sample", "mode")
+MEAN_ACTIVATIONS = ("tanh", "none")
 
 
 class GMMHead(nn.Module):
@@ -82,6 +85,7 @@ class BCGMMPolicy(Policy):
         feature_norm: bool = False,
         n_obs_steps: int = 1,
         n_action_steps: int = 1,
+        mean_activation: str = "tanh",
     ):
         if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
             raise ConfigError(
@@ -90,6 +94,10 @@ class BCGMMPolicy(Policy):
             )
         if eval_sampling not in EVAL_SAMPLING:
             raise ConfigError(f"unknown eval_sampling {eval_sampling!r}; choices: {', '.join(EVAL_SAMPLING)}")
+        if mean_activation not in MEAN_ACTIVATIONS:
+            raise ConfigError(
+                f"unknown mean_activation {mean_activation!r}; choices: {', '.join(MEAN_ACTIVATIONS)}"
+            )
         if int(num_modes) < 1:
             raise ConfigError(f"num_modes must be >= 1; found {num_modes}")
         self_encoder = PolicyEncoder(encoder)
@@ -109,6 +117,7 @@ class BCGMMPolicy(Policy):
             "normalizer_mode": normalizer_mode,
             "use_proprio": bool(use_proprio),
             "feature_norm": bool(feature_norm),
+            "mean_activation": mean_activation,
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -119,6 +128,7 @@ class BCGMMPolicy(Policy):
         self.eval_sampling = eval_sampling
         self.use_proprio = bool(use_proprio)
         self.feature_norm = bool(feature_norm)
+        self.mean_activation = mean_activation
         # Standardised frozen features (fitted with the cached features; identity until fitted).
         self.normalizer.add_field("feature", self.feature_dim, "gaussian")
         in_dim = self.feature_dim + (PROPRIO_DIM if use_proprio else 0)
@@ -154,6 +164,8 @@ class BCGMMPolicy(Policy):
             prop = torch.as_tensor(obs["proprio"])[:, -1].to(x.device, torch.float32)
             x = torch.cat([x, self.normalizer["proprio"].normalize(prop)], dim=-1)
         means, raw, logits = self.head(x)
+        if self.mean_activation == "tanh":
+            means = torch.tanh(means)  # robomimic: means in (-1, 1), the normalised action range
         return means, gmm_scales(raw, self.min_std), logits
 
     def training_step(self, batch: dict[str, Any], step: int) -> dict[str, torch.Tensor]:
