@@ -34,6 +34,7 @@ from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
 from r900ssl.policies.frozen import PolicyEncoder
 from r900ssl.policies.gmm import MIN_STD, gmm_mode, gmm_nll, gmm_sample, gmm_scales
+from r900ssl.policies.readout import SpatialSoftmaxReadout, check_readout
 from r900ssl.sim.spec import ACTION_DIM, PROPRIO_DIM
 
 EVAL_SAMPLING = ("sample", "mode")
@@ -86,6 +87,8 @@ class BCGMMPolicy(Policy):
         n_obs_steps: int = 1,
         n_action_steps: int = 1,
         mean_activation: str = "tanh",
+        readout: str = "pooled",
+        num_kp: int = 32,
     ):
         if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
             raise ConfigError(
@@ -100,7 +103,9 @@ class BCGMMPolicy(Policy):
             )
         if int(num_modes) < 1:
             raise ConfigError(f"num_modes must be >= 1; found {num_modes}")
-        self_encoder = PolicyEncoder(encoder)
+        readout = check_readout(readout)
+        output = {"pooled": "pooled", "keypoints": "keypoints", "spatial_softmax": "grid"}[readout]
+        self_encoder = PolicyEncoder(encoder, output=output)
         if feature_dim is not None and int(feature_dim) != self_encoder.feature_dim:
             raise ConfigError(
                 f"encoder {self_encoder.spec['name']!r} gives {self_encoder.feature_dim}-d features; "
@@ -118,6 +123,8 @@ class BCGMMPolicy(Policy):
             "use_proprio": bool(use_proprio),
             "feature_norm": bool(feature_norm),
             "mean_activation": mean_activation,
+            "readout": readout,
+            "num_kp": int(num_kp),
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -130,10 +137,22 @@ class BCGMMPolicy(Policy):
         self.feature_norm = bool(feature_norm)
         self.mean_activation = mean_activation
         # Standardised frozen features (fitted with the cached features; identity until fitted).
-        self.normalizer.add_field("feature", self.feature_dim, "gaussian")
-        in_dim = self.feature_dim + (PROPRIO_DIM if use_proprio else 0)
+        self.readout_name = readout
+        # spatial_softmax: a trained keypoint layer between the frozen token grid and the MLP.
+        self.readout = (SpatialSoftmaxReadout(self_encoder.channels, int(num_kp))
+                        if readout == "spatial_softmax" else nn.Identity())
+        head_in = self.readout.out_dim if readout == "spatial_softmax" else self.feature_dim
+        self.normalizer.add_field("feature", head_in, "gaussian")
+        in_dim = head_in + (PROPRIO_DIM if use_proprio else 0)
         self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"])
         self._generator = torch.Generator().manual_seed(0)
+
+    def set_normalizer(self, normalizer) -> None:
+        """As :meth:`Policy.set_normalizer`; with ``readout=spatial_softmax`` the cached features are the
+        token grid, not what the head reads (trained keypoints, already in [-1, 1]), so the ``feature``
+        statistics are not loaded and ``feature_norm`` leaves the keypoints as they are."""
+        fields = [f for f in self.normalizer.fields if not (f == "feature" and self.readout_name == "spatial_softmax")]
+        self.normalizer.load_from(normalizer, fields=[f for f in fields if f in normalizer.fields])
 
     @property
     def supports_cached_features(self) -> bool:
@@ -157,7 +176,7 @@ class BCGMMPolicy(Policy):
 
     def mixture(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Mixture parameters in normalised action units: means, stds (B, K, 5), logits (B, K)."""
-        x = self.features(obs)
+        x = self.readout(self.features(obs))
         if self.feature_norm:
             x = self.normalizer["feature"].normalize(x)
         if self.use_proprio:

@@ -62,9 +62,17 @@ class PolicyEncoder(nn.Module):
     themselves when training on a frozen encoder.
     """
 
-    def __init__(self, spec: dict[str, Any]):
+    OUTPUTS = ("pooled", "keypoints", "grid")
+
+    def __init__(self, spec: dict[str, Any], output: str = "pooled"):
         super().__init__()
         from r900ssl.encoders import build_encoder
+
+        if output not in self.OUTPUTS:
+            raise ConfigError(f"unknown encoder output {output!r}; choices: {', '.join(self.OUTPUTS)}")
+        # What encode_uint8 returns (and the feature cache stores): the pooled vector, fixed spatial-
+        # softmax keypoints of the token grid (2 C), or the flattened token grid itself (N * C).
+        self.output = output
 
         spec = encoder_spec(spec)
         self.encoder = build_encoder(spec["name"], pretrained=spec["checkpoint"], **spec["kwargs"])
@@ -76,8 +84,26 @@ class PolicyEncoder(nn.Module):
         self.spec = {**spec, "kwargs": dict(getattr(self.encoder, "build_kwargs", spec["kwargs"]))}
 
     @property
-    def feature_dim(self) -> int:
+    def channels(self) -> int:
+        """Channels of one grid position (ViT token width, ResNet last-stage channels)."""
         return int(self.encoder.feature_dim)
+
+    @property
+    def grid_positions(self) -> int:
+        """Positions of the spatial grid: ViT patch tokens, or the ResNet's last feature map (h * w)."""
+        if self.encoder.is_vit:
+            return int(self.encoder.num_tokens)
+        side = -(-self.image_size // 32)  # ResNet stride 32, padded convolutions round up
+        return side * side
+
+    @property
+    def feature_dim(self) -> int:
+        """Length of one frame's ``encode_uint8`` vector for this encoder's ``output``."""
+        if self.output == "pooled":
+            return int(self.encoder.feature_dim)
+        if self.output == "keypoints":
+            return 2 * self.channels
+        return self.grid_positions * self.channels
 
     @property
     def image_size(self) -> int:
@@ -93,9 +119,23 @@ class PolicyEncoder(nn.Module):
         """uint8 ``(B, H, W, 3)`` frames -> normalised float ``(B, 3, S, S)`` on the encoder's device."""
         return self.encoder.preprocess(images)
 
+    def grid(self, images: torch.Tensor) -> torch.Tensor:
+        """``(B, N, C)`` spatial grid of preprocessed images: ViT patch tokens (no class token), or the
+        ResNet's last feature map, row-major."""
+        if self.encoder.is_vit:
+            tokens = self.encoder.forward_tokens(images)
+            return tokens[:, int(getattr(self.encoder.backbone, "num_prefix_tokens", 1)) :]
+        fmap = self.encoder.backbone.forward_features(images)
+        return fmap.flatten(2).transpose(1, 2)
+
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        """Features ``(B, feature_dim)`` of preprocessed images."""
-        return self.encoder(images)
+        """Features ``(B, feature_dim)`` of preprocessed images (pooled, keypoints or flattened grid)."""
+        if self.output == "pooled":
+            return self.encoder(images)
+        from r900ssl.policies.readout import keypoints
+
+        grid = self.grid(images)
+        return keypoints(grid) if self.output == "keypoints" else grid.flatten(1)
 
     def encode_uint8(self, frames: torch.Tensor | np.ndarray) -> torch.Tensor:
         """Features of uint8 frames ``(B, H, W, 3)``; no graph when frozen (training on frozen features)."""
@@ -104,7 +144,10 @@ class PolicyEncoder(nn.Module):
 
     def fingerprint(self) -> str:
         """sha256 of the encoder's architecture spec and weights: the feature-cache key."""
-        return weights_fingerprint(self.encoder, {"name": self.spec["name"], "kwargs": self.spec["kwargs"]})
+        arch = {"name": self.spec["name"], "kwargs": self.spec["kwargs"]}
+        if self.output != "pooled":  # pooled keeps the key it always had
+            arch["output"] = self.output
+        return weights_fingerprint(self.encoder, arch)
 
 
 def weights_fingerprint(module: nn.Module, arch: dict[str, Any] | None = None) -> str:

@@ -1,0 +1,115 @@
+"""Linear probe: how well do frozen encoder features localise the cubes? (a minutes-long screen).
+
+Renders ``n`` reset frames of the stacking task from the default varied start distribution, encodes
+them with each given encoder, and fits ridge regression from the features to the green and red cube
+start (x, y); prints the held-out mean absolute error per axis in mm for two readouts:
+
+- ``pooled``: the encoder's own vector (ViT class token, as the policy's default readout);
+- ``spatial``: fixed (untrained) spatial-softmax keypoints of every token channel, i.e. the softmax-
+  weighted mean (x, y) position over the patch grid for each of the D channels (2 D numbers).
+
+    python scripts/probe_localisation.py --encoders vit_tiny=none vit_tiny=runs/x/encoder.pt --size 128
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import r900ssl.encoders  # noqa: F401  (import timm before the EGL context; see docs/policies.md)
+import numpy as np
+import torch
+
+
+def render_starts(n: int, size: int, task: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    import gymnasium as gym
+
+    import r900ssl.sim  # noqa: F401
+
+    env_id = {"stack_extended": "r900ssl/StackExtended-v0", "stack_two_layer": "r900ssl/StackTwoLayer-v0"}[task]
+    env = gym.make(env_id, image_size=size, cameras=("top",))
+    frames, targets = [], []
+    for i in range(n):
+        obs, _ = env.reset(seed=seed + i)
+        u = env.unwrapped
+        frames.append(obs["top_rgb"])
+        targets.append(np.concatenate([u.object_pos("green_cube")[:2], u.object_pos("red_cube")[:2]]))
+    env.close()
+    return np.stack(frames), np.stack(targets) * 1000.0  # mm
+
+
+def spatial_keypoints(tokens: torch.Tensor) -> torch.Tensor:
+    """(B, N, D) patch tokens on a square grid -> (B, 2D) softmax-expected (x, y) per channel."""
+    b, n, d = tokens.shape
+    side = round(n**0.5)
+    coords = torch.linspace(-1, 1, side)
+    ys, xs = torch.meshgrid(coords, coords, indexing="ij")
+    att = torch.softmax(tokens, dim=1)  # over positions, per channel
+    kx = (att * xs.reshape(1, n, 1)).sum(1)
+    ky = (att * ys.reshape(1, n, 1)).sum(1)
+    return torch.cat([kx, ky], dim=-1)
+
+
+@torch.no_grad()
+def features(name: str, ckpt: str | None, frames: np.ndarray, size: int | None) -> dict[str, np.ndarray]:
+    from r900ssl.encoders import build_encoder
+
+    kwargs = {"image_size": size} if size else {}
+    enc = build_encoder(name, pretrained=ckpt, **kwargs).eval()
+    out = {"pooled": [], "spatial": []}
+    for i in range(0, len(frames), 32):
+        x = enc.preprocess(torch.from_numpy(frames[i : i + 32]))
+        out["pooled"].append(enc(x))
+        if enc.is_vit:
+            tok = enc.forward_tokens(x)[:, 1:]
+            out["spatial"].append(spatial_keypoints(tok))
+    return {k: torch.cat(v).numpy() for k, v in out.items() if v}
+
+
+def ridge_error(x: np.ndarray, y: np.ndarray, n_train: int, alphas=(1e-3, 1e-2, 1e-1, 1, 10, 100)) -> float:
+    """Held-out mean |error| (mm, over the 4 coordinates) of ridge regression, alpha chosen on a split."""
+    mu, sd = x[:n_train].mean(0), x[:n_train].std(0) + 1e-6
+    z = (x - mu) / sd
+    z = np.concatenate([z, np.ones((len(z), 1))], 1)
+    fit, sel = int(n_train * 0.8), slice(int(n_train * 0.8), n_train)
+
+    def solve(a, rows):
+        zz = z[rows]
+        return np.linalg.solve(zz.T @ zz + a * np.eye(zz.shape[1]), zz.T @ y[rows])
+
+    best = min(alphas, key=lambda a: np.abs(z[sel] @ solve(a, slice(0, fit)) - y[sel]).mean())
+    w = solve(best, slice(0, n_train))
+    return float(np.abs(z[n_train:] @ w - y[n_train:]).mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--encoders", nargs="+", required=True, help="name=checkpoint|none [name=...]")
+    ap.add_argument("--size", type=int, default=128, help="render size (px)")
+    ap.add_argument("--input", type=int, default=None, help="encoder input size (px); default: its own")
+    ap.add_argument("--n", type=int, default=400)
+    ap.add_argument("--train", type=int, default=300)
+    ap.add_argument("--task", default="stack_extended")
+    ap.add_argument("--seed", type=int, default=5000)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    frames, y = render_starts(args.n, args.size, args.task, args.seed)
+    guess = float(np.abs(y[args.train :] - y[: args.train].mean(0)).mean())
+    pix = frames.reshape(len(frames), -1).astype(np.float32)
+    rows = [{"features": "mean start (guess)", "mm": round(guess, 1)}]
+    for spec in args.encoders:
+        name, ckpt = spec.split("=", 1)
+        ckpt = None if ckpt in ("none", "") else ckpt
+        feats = features(name, ckpt, frames, args.input)
+        for readout, x in feats.items():
+            rows.append({"features": f"{name} {ckpt or 'random'} {readout}", "mm": round(ridge_error(x, y, args.train), 1)})
+    if args.size <= 64:
+        rows.append({"features": "raw pixels", "mm": round(ridge_error(pix, y, args.train), 1)})
+    for r in rows:
+        print(json.dumps(r))
+    print(json.dumps({"wall_s": round(time.perf_counter() - t0, 1), "size": args.size, "input": args.input}))
+
+
+if __name__ == "__main__":
+    main()
