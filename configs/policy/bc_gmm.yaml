@@ -15,6 +15,8 @@ eval_sampling: sample  # sample: draw a component by its weight, take its mean (
 feature_dim: null  # expected encoder feature size; null = take the encoder's (set it to catch a wrong encoder)
 normalizer_mode: minmax  # action/proprio normalisation fitted on the training set: minmax ([-1, 1]) | gaussian | identity
 feature_norm: false  # true: standardise frozen features per dimension (statistics fitted on the training set's cached features)
+readout: pooled  # how the head reads the frozen encoder: pooled (R900: the encoder's vector) | keypoints (fixed spatial softmax of every token channel, 2C) | spatial_softmax (robomimic SpatialSoftmax trained with the head on the cached token grid); beyond the paper except pooled
+num_kp: 32  # keypoints of readout=spatial_softmax
 use_proprio: true  # concatenate the normalised 5-D proprio to the image feature (R900: "visual and proprioceptive")
 n_obs_steps: 1  # observation steps (BC-GMM: the current step only)
 n_action_steps: 1  # actions executed per prediction (BC-GMM: one)

@@ -12,6 +12,8 @@ group_norm: true  # replace every BatchNorm2d by GroupNorm(C // 16, C) (EMA and 
 pool: spatial_softmax  # spatial_softmax (robomimic VisualCore, the hybrid's choice) | avg (global pool)
 num_kp: 32  # spatial-softmax keypoints
 feature_dim: 64  # image feature size after the keypoint projection (robomimic feature_dimension)
+feature_activation: relu  # relu: robomimic ObservationEncoder's ReLU on the image feature (the reference) | none
+pixel_norm: range  # range: pixels in [-1, 1] (the reference's image range normaliser) | encoder: the encoder's mean/std (for a frozen pre-trained encoder)
 horizon: 16  # predicted action steps per chunk (R900: 16-step prediction horizon)
 n_obs_steps: 2  # observation history (R900: 2-step observations)
 n_action_steps: 8  # executed steps per chunk, from the current step on (R900: 8-step execution)

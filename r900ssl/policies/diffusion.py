@@ -155,6 +155,8 @@ class DiffusionPolicy(Policy):
         num_kp: int = 32,
         feature_dim: int = 64,
         group_norm: bool = True,
+        feature_activation: str = "relu",
+        pixel_norm: str = "range",
         use_ema: bool = True,
         ema_power: float = 0.75,
         ema_inv_gamma: float = 1.0,
@@ -207,6 +209,8 @@ class DiffusionPolicy(Policy):
             group_norm=group_norm,
             proprio_dim=PROPRIO_DIM,
             freeze=bool(encoder["freeze"]),
+            feature_activation=feature_activation,
+            pixel_norm=pixel_norm,
         )
         self.unet = ConditionalUnet1D(
             ACTION_DIM,

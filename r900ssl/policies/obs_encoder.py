@@ -20,6 +20,9 @@ from torch.nn.modules.batchnorm import _BatchNorm
 
 from r900ssl.errors import ConfigError, DataError
 
+FEATURE_ACTIVATIONS = ("relu", "none")
+PIXEL_NORMS = ("range", "encoder")
+
 
 def group_norm_groups(num_channels: int, channels_per_group: int = 16) -> int:
     """Diffusion Policy's ``num_groups = C // 16``; for layers where that does not divide ``C`` (or is 0)
@@ -129,6 +132,11 @@ class DiffusionObsEncoder(nn.Module):
         num_kp: keypoints of the spatial softmax.
         feature_dim: output size of the linear layer after pooling (robomimic ``feature_dimension``).
         group_norm: replace the backbone's BatchNorm by GroupNorm (the original: ``True``).
+        feature_activation: ``relu`` (robomimic's ObservationEncoder default, which the hybrid uses) or
+            ``none``, applied to the image feature before the proprio is concatenated.
+        pixel_norm: ``range`` maps pixels to [-1, 1] (Diffusion Policy's range normaliser on [0, 1]
+            images: the reference); ``encoder`` uses the encoder's mean/std (a frozen pre-trained
+            encoder wants the statistics it was trained with).
         freeze: keep a pre-trained backbone fixed (``requires_grad=False`` and eval mode; its
             BatchNorm statistics stay as trained, so ``group_norm`` must be off). The original trains
             the backbone end-to-end (``False``); pooling and projection always train.
@@ -145,8 +153,20 @@ class DiffusionObsEncoder(nn.Module):
         group_norm: bool = True,
         proprio_dim: int = 5,
         freeze: bool = False,
+        feature_activation: str = "relu",
+        pixel_norm: str = "range",
     ):
         super().__init__()
+        if feature_activation not in FEATURE_ACTIVATIONS:
+            raise ConfigError(
+                f"unknown feature_activation {feature_activation!r}; choices: {', '.join(FEATURE_ACTIVATIONS)}"
+            )
+        if pixel_norm not in PIXEL_NORMS:
+            raise ConfigError(f"unknown pixel_norm {pixel_norm!r}; choices: {', '.join(PIXEL_NORMS)}")
+        # robomimic's ObservationEncoder applies its feature_activation (default ReLU) to every output
+        # of an observation net (the image feature), not to the low-dimensional keys.
+        self.activation = nn.ReLU() if feature_activation == "relu" else nn.Identity()
+        self.pixel_norm = pixel_norm
         self.backbone = encoder.backbone
         if freeze and group_norm:
             raise ConfigError(
@@ -206,7 +226,8 @@ class DiffusionObsEncoder(nn.Module):
         return self
 
     def normalize_pixels(self, images: Tensor) -> Tensor:
-        """uint8 ``(B,H,W,3)`` -> cropped float ``(B,3,h,w)`` normalised with the encoder's statistics."""
+        """uint8 ``(B,H,W,3)`` -> cropped float ``(B,3,h,w)``: in [-1, 1] (``pixel_norm=range``) or
+        normalised with the encoder's statistics (``pixel_norm=encoder``)."""
         if images.dim() != 4 or images.shape[-1] != 3:
             raise DataError(f"expected frames of shape (B, H, W, 3), got {tuple(images.shape)}")
         if tuple(images.shape[1:3]) != (self.image_size, self.image_size):
@@ -215,6 +236,8 @@ class DiffusionObsEncoder(nn.Module):
                 f"{self.image_size}x{self.image_size} (image_size)"
             )
         x = images.permute(0, 3, 1, 2).float() / 255.0
+        if self.pixel_norm == "range":
+            return self.crop(x) * 2.0 - 1.0
         return (self.crop(x) - self.mean) / self.std
 
     def feature_map(self, pixels: Tensor) -> Tensor:
@@ -230,7 +253,7 @@ class DiffusionObsEncoder(nn.Module):
 
     def encode_pixels(self, pixels: Tensor) -> Tensor:
         """Normalised, cropped pixels ``(B,3,h,w)`` -> image features ``(B, feature_dim)``."""
-        return self.pool(self.feature_map(pixels))
+        return self.activation(self.pool(self.feature_map(pixels)))
 
     def forward(self, images: Tensor, proprio: Tensor) -> Tensor:
         return torch.cat([self.encode_pixels(self.normalize_pixels(images)), proprio], dim=-1)

@@ -1,0 +1,62 @@
+"""Spatial readouts of a frozen encoder for BC-GMM: keypoints, robomimic's spatial softmax, caching."""
+
+import pytest
+import torch
+
+from r900ssl.errors import ConfigError
+from r900ssl.policies import build_policy
+from r900ssl.policies.base import load_policy
+from r900ssl.policies.normalize import Normalizer
+from r900ssl.policies.readout import SpatialSoftmaxReadout, keypoints
+
+
+def test_keypoints_find_a_peak_on_the_grid():
+    grid = torch.zeros(1, 9, 2)
+    grid[0, 2, 0] = 50.0  # channel 0 peaks at row 0, column 2 -> (x, y) = (1, -1)
+    grid[0, 6, 1] = 50.0  # channel 1 peaks at row 2, column 0 -> (-1, 1)
+    kp = keypoints(grid)
+    assert torch.allclose(kp, torch.tensor([[1.0, -1.0, -1.0, 1.0]]), atol=1e-4)
+
+
+def test_spatial_softmax_reads_flat_or_grid_and_trains_its_temperature():
+    ro = SpatialSoftmaxReadout(channels=8, num_kp=4)
+    grid = torch.randn(3, 16, 8)
+    assert torch.allclose(ro(grid), ro(grid.flatten(1)))
+    ro(grid).sum().backward()
+    assert ro.temperature.grad is not None and ro.proj.weight.grad is not None
+
+
+@pytest.mark.parametrize("readout,dim", [("pooled", 192), ("keypoints", 384), ("spatial_softmax", 64 * 192)])
+def test_cached_features_give_the_same_mixture_as_frames(readout, dim, tmp_path):
+    torch.manual_seed(0)
+    policy = build_policy("bc_gmm", encoder={"name": "vit_tiny", "checkpoint": None, "freeze": True},
+                          hidden_dims=[16], readout=readout, num_kp=8)
+    assert policy.feature_dim == dim
+    policy.set_normalizer(Normalizer.fit({"action": torch.rand(9, 5), "proprio": torch.rand(9, 5)}))
+    frames = torch.randint(0, 255, (2, 1, 64, 64, 3), dtype=torch.uint8)
+    prop = torch.rand(2, 1, 5)
+    feat = policy.encoder.encode_uint8(frames[:, 0])
+    assert feat.shape == (2, dim)
+    m1, _, _ = policy.mixture({"top_rgb": frames, "proprio": prop})
+    m2, _, _ = policy.mixture({"feature": feat[:, None], "proprio": prop})
+    assert torch.allclose(m1, m2, atol=1e-5)
+    loaded = load_policy(policy.save(tmp_path / "p.pt"))
+    m3, _, _ = loaded.mixture({"top_rgb": frames, "proprio": prop})
+    assert torch.allclose(m1, m3, atol=1e-5)
+
+
+def test_readouts_have_distinct_cache_keys_and_encoder_stays_frozen():
+    enc = {"name": "vit_tiny", "checkpoint": None, "freeze": True}
+    torch.manual_seed(0)
+    a = build_policy("bc_gmm", encoder=enc, hidden_dims=[8], readout="pooled")
+    torch.manual_seed(0)
+    b = build_policy("bc_gmm", encoder=enc, hidden_dims=[8], readout="keypoints")
+    assert a.encoder.fingerprint() != b.encoder.fingerprint()
+    c = build_policy("bc_gmm", encoder=enc, hidden_dims=[8], readout="spatial_softmax")
+    assert not any(p.requires_grad for p in c.encoder.parameters())
+    assert all(p.requires_grad for p in c.readout.parameters())
+
+
+def test_unknown_readout_is_one_line():
+    with pytest.raises(ConfigError, match="unknown readout 'sum'; choices: pooled, keypoints, spatial_softmax"):
+        build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, readout="sum")
