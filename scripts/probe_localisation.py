@@ -17,9 +17,11 @@ import argparse
 import json
 import time
 
-import r900ssl.encoders  # noqa: F401  (import timm before the EGL context; see docs/policies.md)
 import numpy as np
 import torch
+
+import r900ssl.encoders  # noqa: F401  (import timm before the EGL context; see docs/policies.md)
+from r900ssl.policies.readout import keypoints
 
 
 def render_starts(n: int, size: int, task: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -39,18 +41,6 @@ def render_starts(n: int, size: int, task: str, seed: int) -> tuple[np.ndarray, 
     return np.stack(frames), np.stack(targets) * 1000.0  # mm
 
 
-def spatial_keypoints(tokens: torch.Tensor) -> torch.Tensor:
-    """(B, N, D) patch tokens on a square grid -> (B, 2D) softmax-expected (x, y) per channel."""
-    b, n, d = tokens.shape
-    side = round(n**0.5)
-    coords = torch.linspace(-1, 1, side)
-    ys, xs = torch.meshgrid(coords, coords, indexing="ij")
-    att = torch.softmax(tokens, dim=1)  # over positions, per channel
-    kx = (att * xs.reshape(1, n, 1)).sum(1)
-    ky = (att * ys.reshape(1, n, 1)).sum(1)
-    return torch.cat([kx, ky], dim=-1)
-
-
 @torch.no_grad()
 def features(name: str, ckpt: str | None, frames: np.ndarray, size: int | None) -> dict[str, np.ndarray]:
     from r900ssl.encoders import build_encoder
@@ -63,7 +53,7 @@ def features(name: str, ckpt: str | None, frames: np.ndarray, size: int | None) 
         out["pooled"].append(enc(x))
         if enc.is_vit:
             tok = enc.forward_tokens(x)[:, 1:]
-            out["spatial"].append(spatial_keypoints(tok))
+            out["spatial"].append(keypoints(tok))
     return {k: torch.cat(v).numpy() for k, v in out.items() if v}
 
 
