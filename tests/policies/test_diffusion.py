@@ -252,3 +252,20 @@ def test_pe_evaluation_uses_the_batched_chunks():
     assert policy.predict_action_batch(batch["obs"]).shape == (3, 8, 5)
     result = evaluate_pe(policy, dataset, batch_size=6)
     assert np.isfinite(result["pe"]) and result["pe"] > 0
+
+
+def test_image_feature_goes_through_relu_and_pixels_span_minus_one_to_one():
+    policy = tiny_policy().eval()
+    enc = policy.obs_encoder
+    white = torch.full((1, 64, 64, 3), 255, dtype=torch.uint8)
+    black = torch.zeros((1, 64, 64, 3), dtype=torch.uint8)
+    assert enc.normalize_pixels(white).min().item() == 1.0 and enc.normalize_pixels(black).max().item() == -1.0
+    images = torch.randint(0, 256, (6, 64, 64, 3), dtype=torch.uint8)
+    feat = enc.encode_pixels(enc.normalize_pixels(images))
+    assert feat.min() >= 0 and (feat == 0).any()  # ReLU: the reference's ObservationEncoder activation
+    raw = tiny_policy(feature_activation="none", pixel_norm="encoder").eval().obs_encoder
+    pixels = raw.normalize_pixels(images)
+    assert pixels.min() < -1.5  # ImageNet statistics, not the [-1, 1] range
+    assert (raw.encode_pixels(pixels) < 0).any()
+    with pytest.raises(ConfigError, match="unknown pixel_norm 'imagenet'; choices: range, encoder"):
+        tiny_policy(pixel_norm="imagenet")
