@@ -62,6 +62,9 @@ def trained(tmp_path_factory):
             f"features.cache_dir={tmp / 'cache'}", "data.val_fraction=0", f"trainer.max_steps={STEPS}", "trainer.lr=3e-3",
             "trainer.schedule=cosine", "trainer.log_every=250", "trainer.progress=false", "trainer.device=cpu",
             "policy.eval_sampling=mode", "policy.feature_norm=true",
+            # The 10-demo / 6000-step stack was measured with unbounded means; with robomimic's tanh means
+            # (the default) training seed 0 grasps but does not stack (RESEARCH.md, one seed measured).
+            "policy.mean_activation=none",
         ])
     summary = train(cfg)
     return summary, demos
