@@ -9,11 +9,14 @@ encoder:  # the image encoder under the head; `encoder=<name>` and encoder.* on 
 num_modes: 5  # mixture components ("five kernels")
 hidden_dims: [1024, 1024]  # MLP widths (robomimic actor_layer_dims default)
 min_std: 1.0e-4  # added to the softplus scales (robomimic min_std)
+mean_activation: tanh  # tanh: component means squashed into (-1, 1), the normalised action range (robomimic GMMActorNetwork, use_tanh=false) | none: unbounded
 low_noise_eval: true  # at evaluation every std becomes min_std (robomimic low_noise_eval)
 eval_sampling: sample  # sample: draw a component by its weight, take its mean (+1e-4 noise), as robomimic | mode: mean of the most probable component
 feature_dim: null  # expected encoder feature size; null = take the encoder's (set it to catch a wrong encoder)
 normalizer_mode: minmax  # action/proprio normalisation fitted on the training set: minmax ([-1, 1]) | gaussian | identity
 feature_norm: false  # true: standardise frozen features per dimension (statistics fitted on the training set's cached features)
+readout: pooled  # how the head reads the frozen encoder: pooled (R900: the encoder's vector) | keypoints (fixed spatial softmax of every token channel, 2C) | spatial_softmax (robomimic SpatialSoftmax trained with the head on the cached token grid); beyond the paper except pooled
+num_kp: 32  # keypoints of readout=spatial_softmax
 use_proprio: true  # concatenate the normalised 5-D proprio to the image feature (R900: "visual and proprioceptive")
 n_obs_steps: 1  # observation steps (BC-GMM: the current step only)
 n_action_steps: 1  # actions executed per prediction (BC-GMM: one)
