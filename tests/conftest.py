@@ -7,6 +7,9 @@ os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest
+
+pytest.register_assert_rewrite("tests._helpers")  # plain asserts in helpers report their values
+
 import torch
 
 torch.set_num_threads(1)

@@ -38,13 +38,16 @@ def test_friendly_errors_prints_one_line_and_exits_2():
     assert proc.stderr.strip() == "error: episode ep_3: actions has shape (10, 4), expected (n, 5)"
 
 
-def test_test_module_basenames_are_unique():
-    # pytest imports rootless test modules by basename: two test_x.py in different folders collide.
-    from collections import Counter
+def test_test_modules_are_named_by_their_path():
+    # Test files in different folders may share a basename (tests/collect/test_report.py and
+    # tests/study/test_report.py): pytest imports each under its dotted path, never under the bare basename.
+    import importlib
     from pathlib import Path
 
-    tests = Path(__file__).parent
-    names = Counter(
-        p.name for p in tests.rglob("test_*.py") if not (p.parent / "__init__.py").exists()
-    )
-    assert [n for n, c in names.items() if c > 1] == []
+    assert __name__ == "tests.test_core"
+    here = Path(__file__).parent
+    collect = importlib.import_module("tests.collect.test_report")
+    study = importlib.import_module("tests.study.test_report")
+    assert Path(collect.__file__) == here / "collect" / "test_report.py"
+    assert Path(study.__file__) == here / "study" / "test_report.py"
+    assert "test_report" not in sys.modules

@@ -7,21 +7,21 @@ import sys
 
 import numpy as np
 import pytest
-from test_stages import _fake_episode
 
 from r900ssl.collect import balance
 from r900ssl.collect.report import gather, report_run, write_report
 from r900ssl.collect.stages import dataset_record, resolve_parts
 from r900ssl.collect.store import StageStore
 from r900ssl.io import atomic_write_json
+from tests._helpers.stage_files import fake_stage_episode
 
 
 def _run(tmp_path):
     rng = np.random.default_rng(0)
     for k in range(10):  # S1: 4 of 10 succeed, 55 s each
-        _fake_episode(tmp_path, "S1", k, rng.uniform(-0.05, 0.05, 2), success=k % 3 == 0)
+        fake_stage_episode(tmp_path, "S1", k, rng.uniform(-0.05, 0.05, 2), success=k % 3 == 0)
     for k in range(5):
-        _fake_episode(tmp_path, "S3_12", k, rng.uniform(-0.05, 0.05, 2), success=k < 2)
+        fake_stage_episode(tmp_path, "S3_12", k, rng.uniform(-0.05, 0.05, 2), success=k < 2)
     train = resolve_parts(tmp_path, "S3_12", [{"from": "S1"}])
     atomic_write_json(
         StageStore(tmp_path, "S3_12").root / "train_set.json", dataset_record(train, "estimated")

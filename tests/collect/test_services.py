@@ -7,7 +7,6 @@ import time
 import numpy as np
 import psutil
 import pytest
-from toy_stream import ScriptedGrasp, ScriptedSource
 
 from r900ssl.collect.robot import EpisodeRunner
 from r900ssl.collect.services import build_service_specs
@@ -16,8 +15,9 @@ from r900ssl.collect.services.runtime import Fault
 from r900ssl.collect.services.supervisor import Supervisor
 from r900ssl.collect.services.transport import InProcTransport, decode, encode
 from r900ssl.errors import ConfigError
+from tests._helpers.toy_stream import ScriptedGrasp, ScriptedSource
 
-SERVICES = {"tracker": {"detector": "toy_stream:ToyDetector"}, "manager": {"confirm_frames": 2}}
+SERVICES = {"tracker": {"detector": "tests._helpers.toy_stream:ToyDetector"}, "manager": {"confirm_frames": 2}}
 
 
 def _run(transport="inproc", faults=None, on_frame=None, actor=None, stall_timeout_s=2.0, episodes=("e0",)):

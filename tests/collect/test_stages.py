@@ -18,8 +18,9 @@ from r900ssl.collect import balance
 from r900ssl.collect.run import stage_configs, stage_names
 from r900ssl.collect.stages import RunState, StageRunner, StageSpec, resolve_parts
 from r900ssl.collect.store import StageStore
-from r900ssl.data.episodes import Episode, EpisodeReader, EpisodeWriter
+from r900ssl.data.episodes import EpisodeReader
 from r900ssl.errors import ConfigError, DataError, R900Error
+from tests._helpers.stage_files import fake_stage_episode
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = ["sim.image_size=48", "report=false", "budget.random_successes=1000", "budget.max_episodes=6"]
@@ -28,31 +29,6 @@ TINY = ["sim.image_size=48", "report=false", "budget.random_successes=1000", "bu
 def _cfg(overrides):
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
         return compose("collect", overrides=overrides)
-
-
-def _fake_episode(run_dir, stage, k, xy, success):
-    """A tiny episode file as the collector writes it (for composition tests: no simulator)."""
-    n = 3
-    ep = Episode(
-        name=f"{stage}_{k:06d}",
-        top_rgb=np.zeros((n, 4, 4, 3), np.uint8),
-        proprio=np.zeros((n, 5), np.float32),
-        actions=np.zeros((n, 5), np.float32),
-        attrs={
-            "success": success,
-            "task": "stack_two_layer",
-            "subtask": "grasp",
-            "stage": stage,
-            "seed": k,
-            "green_start": np.array([*xy, 0.005]),
-            "red_start": np.zeros(3),
-            "meta": {"green_start_est": list(xy), "robot_seconds": 55.0, "truth": {"success": success}},
-        },
-    )
-    path = StageStore(run_dir, stage).episode_path(k)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with EpisodeWriter(path) as w:
-        w.write(ep)
 
 
 def test_every_stage_config_composes_and_validates():
@@ -114,9 +90,9 @@ def test_composition_follows_eq1_and_the_part_order(tmp_path):
     s1 = rng.uniform(-0.05, 0.05, (9, 2))
     s2 = rng.uniform(-0.05, 0.0, (5, 2))
     for k, xy in enumerate(s1):
-        _fake_episode(tmp_path, "S1", k, xy, success=k != 4)  # episode 4 failed: never selected
+        fake_stage_episode(tmp_path, "S1", k, xy, success=k != 4)  # episode 4 failed: never selected
     for k, xy in enumerate(s2):
-        _fake_episode(tmp_path, "S2", k, xy, success=True)
+        fake_stage_episode(tmp_path, "S2", k, xy, success=True)
     parts = [{"from": "S2", "take": 3}, {"from": "S1", "take": 4, "select": "eq1"}]
     chosen = resolve_parts(tmp_path, "S3", parts)
     assert [c["k"] for c in chosen[:3]] == [0, 1, 2]
@@ -135,12 +111,12 @@ def test_composition_follows_eq1_and_the_part_order(tmp_path):
 
 
 def test_store_refuses_gaps_and_cleans_half_written_files(tmp_path):
-    _fake_episode(tmp_path, "S1", 0, (0.0, 0.0), True)
+    fake_stage_episode(tmp_path, "S1", 0, (0.0, 0.0), True)
     store = StageStore(tmp_path, "S1")
     (store.episodes_dir / "ep_000001.hdf5.tmp-123-abc").write_bytes(b"partial")
     assert store.next_index() == 1
     assert [p.name for p in store.clean()] == ["ep_000001.hdf5.tmp-123-abc"]
-    _fake_episode(tmp_path, "S1", 2, (0.0, 0.0), True)
+    fake_stage_episode(tmp_path, "S1", 2, (0.0, 0.0), True)
     with pytest.raises(DataError, match="episode file ep_000001.hdf5 is missing but later ones exist"):
         store.next_index()
 

@@ -1,11 +1,12 @@
-"""Fixtures of the data tests (helpers in datatools.py)."""
+"""Fixtures of the data tests (helpers in tests/_helpers/datatools.py)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-from datatools import make_episode_file, make_image_folder, make_video
+
+from tests._helpers.datatools import make_episode_file, make_image_folder, make_video
 
 
 @pytest.fixture

@@ -3,36 +3,17 @@ import signal
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
-from r900ssl.data.episodes import Episode, EpisodeReader, EpisodeWriter, validate_episode
+from r900ssl.data.episodes import EpisodeReader, EpisodeWriter, validate_episode
 from r900ssl.errors import ConfigError, DataError
+from tests._helpers.datatools import make_episode
 
-
-def make_episode(name="ep_0000", n=5, hw=(12, 16), rng=None, bottom=True, **attrs):
-    rng = rng or np.random.default_rng(0)
-    base = {
-        "success": True,
-        "task": "stack_two_layer",
-        "subtask": "grasp",
-        "stage": "S1",
-        "seed": 7,
-        "green_start": (0.01, -0.02, 0.005),
-        "red_start": (-0.03, 0.04, 0.005),
-    }
-    base.update(attrs)
-    return Episode(
-        name=name,
-        top_rgb=rng.integers(0, 256, (n, *hw, 3), dtype=np.uint8),
-        bottom_rgb=rng.integers(0, 256, (n, 8, 10, 3), dtype=np.uint8) if bottom else None,
-        proprio=rng.standard_normal((n, 5)).astype(np.float32),
-        actions=rng.standard_normal((n, 5)).astype(np.float32),
-        flags=rng.integers(0, 2, (n, 3), dtype=np.uint8),
-        attrs=base,
-    )
+REPO = Path(__file__).resolve().parents[2]  # the directory that holds the tests package
 
 
 def test_round_trip_several_episodes_and_random_frame_access(tmp_path):
@@ -125,8 +106,8 @@ def test_killed_writer_never_leaves_a_file_under_the_final_name(tmp_path):
     path = tmp_path / "eps.hdf5"
     code = textwrap.dedent(f"""
         import os, signal, sys
-        sys.path.insert(0, {os.path.dirname(__file__)!r})
-        from test_episodes import make_episode
+        sys.path.insert(0, {str(REPO)!r})
+        from tests._helpers.datatools import make_episode
         from r900ssl.data.episodes import EpisodeWriter
         with EpisodeWriter({str(path)!r}) as w:
             w.write(make_episode("a", n=3))

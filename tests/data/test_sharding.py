@@ -12,11 +12,11 @@ import cv2
 import numpy as np
 import pytest
 import webdataset as wds
-from datatools import make_video
 
 from r900ssl.data.sharding import ShardingRun, ShardSettings, make_plan
 from r900ssl.data.shards import read_index, sha256_file
 from r900ssl.errors import ConfigError, DataError
+from tests._helpers.datatools import make_video
 
 
 def shard(inputs, out, workers=1, part="0/1", strict=False, **settings):

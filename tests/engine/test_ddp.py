@@ -2,9 +2,9 @@ import socket
 
 import torch
 import torch.multiprocessing as mp
-from toy import Source, Toy, ddp_worker
 
 from r900ssl.engine.trainer import Trainer, TrainerConfig
+from tests._helpers.toy_trainer import Source, Toy, ddp_worker
 
 
 def _free_port() -> int:

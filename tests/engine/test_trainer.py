@@ -4,7 +4,6 @@ import signal
 
 import pytest
 import torch
-from toy import Source, Toy, batch_at
 
 from r900ssl.engine.trainer import (
     CHECKPOINT_FORMAT,
@@ -15,6 +14,7 @@ from r900ssl.engine.trainer import (
     TrainModule,
 )
 from r900ssl.errors import ConfigError, DataError
+from tests._helpers.toy_trainer import Source, Toy, batch_at
 
 
 def _cfg(**kw):

@@ -4,7 +4,6 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,13 +22,12 @@ def _demos(path, n_eps=4, n=6):
                                    "seed": i, "green_start": (0.0, 0.0, 0.005), "red_start": (0.03, 0.0, 0.005)}))
 
 
-def test_evaluate_writes_pe_and_success(tmp_path, monkeypatch):
+def test_evaluate_writes_pe_and_success(tmp_path):
     from hydra import compose, initialize_config_dir
 
     from r900ssl.cli import CONFIG_DIR
     from r900ssl.eval.evaluate import evaluate
 
-    monkeypatch.syspath_prepend(str(Path(__file__).parent))  # the fake simulator
     _demos(tmp_path / "demos.hdf5")
     policy = build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, hidden_dims=[8])
     ckpt = policy.save(tmp_path / "run" / "policy.pt", meta={
@@ -37,7 +35,7 @@ def test_evaluate_writes_pe_and_success(tmp_path, monkeypatch):
         "camera": "top", "data_image_size": 16})
     with initialize_config_dir(CONFIG_DIR, version_base=None):
         cfg = compose("evaluate", overrides=[f"policy_checkpoint={ckpt}", "n_rollouts=3", "workers=0",
-                                             "env_factory=_fake_env:make_env"])
+                                             "env_factory=tests._helpers.fake_env:make_env"])
     results = evaluate(cfg)
     assert results["pe"]["n"] == 2 * 6  # the 2 held-out episodes of the recorded split, every step
     assert set(results["pe"]["per_dim"]) == {"x", "y", "z", "yaw", "gripper"}

@@ -1,7 +1,6 @@
 """Success evaluation: seeded starts, metrics, crashing workers, results files."""
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -10,12 +9,7 @@ from r900ssl.eval.results import write_results
 from r900ssl.eval.runner import SimRunner, rollout_starts
 from r900ssl.policies import build_policy
 
-FAKE = "_fake_env:make_env"
-
-
-@pytest.fixture
-def fake_env_path(monkeypatch):
-    monkeypatch.syspath_prepend(str(Path(__file__).parent))  # spawned workers inherit sys.path
+FAKE = "tests._helpers.fake_env:make_env"
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +27,7 @@ def test_starts_are_deterministic_and_distinct():
         rollout_starts(0)
 
 
-def test_inline_run_counts_metrics_from_flags(fake_env_path, policy):
+def test_inline_run_counts_metrics_from_flags(policy):
     out = SimRunner("stack_two_layer", n_rollouts=6, seed=0, workers=0, image_size=16, env_factory=FAKE).run(policy)
     expected = sum(r["green_start"][0] > 0 for r in out["rollouts"])
     assert out["metrics"]["grasp"]["successes"] == expected and out["metrics"]["grasp"]["trials"] == 6
@@ -41,7 +35,7 @@ def test_inline_run_counts_metrics_from_flags(fake_env_path, policy):
     assert all(r["steps"] == 3 for r in out["rollouts"])
 
 
-def test_crashing_worker_is_reported_with_its_seed_and_the_rest_completes(fake_env_path, policy, monkeypatch, tmp_path):
+def test_crashing_worker_is_reported_with_its_seed_and_the_rest_completes(policy, monkeypatch, tmp_path):
     starts = rollout_starts(5, seed=1)
     monkeypatch.setenv("R900_TEST_CRASH_SEED", str(starts[1]["seed"]))
     monkeypatch.setenv("R900_TEST_RAISE_SEED", str(starts[3]["seed"]))
@@ -67,7 +61,7 @@ def test_unknown_task_is_one_line():
         SimRunner("stack")
 
 
-def test_videos_are_readable_mp4s(fake_env_path, policy, tmp_path):
+def test_videos_are_readable_mp4s(policy, tmp_path):
     import cv2
 
     out = SimRunner("stack_two_layer", n_rollouts=2, seed=0, workers=0, image_size=16, env_factory=FAKE,

@@ -6,11 +6,11 @@ from pathlib import Path
 import pytest
 import yaml
 from hydra import compose, initialize_config_dir
-from objtools import tiny_encoder
 
 from r900ssl.cli import CONFIG_DIR
 from r900ssl.errors import ConfigError
 from r900ssl.objectives import OBJECTIVES, build_objective, load_all
+from tests._helpers.objtools import tiny_encoder
 
 NAMES = ["dino", "mae", "moco_v3"]
 CONFIGS = Path(CONFIG_DIR) / "objective"

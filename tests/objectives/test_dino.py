@@ -1,12 +1,12 @@
 import pytest
 import torch
-from objtools import SMALL, images, tiny_encoder
 
 from r900ssl.encoders import build_encoder
 from r900ssl.errors import DataError
 from r900ssl.objectives import build_objective
 from r900ssl.objectives.dino import multicrop_forward
 from r900ssl.objectives.losses import cosine_momentum, dino_loss, update_center
+from tests._helpers.objtools import SMALL, images, tiny_encoder
 
 
 def _dino(encoder="vit_tiny", **kw):

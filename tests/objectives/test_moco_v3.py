@@ -1,11 +1,11 @@
 import pytest
 import torch
-from objtools import SMALL, images, tiny_encoder
 from torch import nn
 
 from r900ssl.errors import DataError
 from r900ssl.objectives import build_objective
 from r900ssl.objectives.losses import cosine_momentum, infonce_loss
+from tests._helpers.objtools import SMALL, images, tiny_encoder
 
 
 def _moco(encoder="vit_tiny", **kw):

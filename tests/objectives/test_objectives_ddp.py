@@ -5,9 +5,9 @@ teacher / momentum updates read the module inside DistributedDataParallel."""
 import pytest
 import torch
 import torch.multiprocessing as mp
-from objectives_ddp_worker import B, dino_batch, dino_step, global_tensors, run, tiny_dino
 
 from r900ssl.objectives.losses import infonce_loss, update_center
+from tests._helpers.objectives_ddp import B, dino_batch, dino_step, global_tensors, run, tiny_dino
 
 
 @pytest.fixture(scope="module")

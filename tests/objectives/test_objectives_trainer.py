@@ -2,10 +2,10 @@
 
 import pytest
 import torch
-from objtools import SMALL, images, tiny_encoder
 
 from r900ssl.engine.trainer import Trainer, TrainerConfig
 from r900ssl.objectives import build_objective
+from tests._helpers.objtools import SMALL, images, tiny_encoder
 
 CASES = [
     ("mae", "vit_tiny"),

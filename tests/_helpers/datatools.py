@@ -49,3 +49,26 @@ def make_episode_file(path: Path, lengths=(6, 4), hw=(32, 32)) -> Path:
                 )
             )
     return path
+
+
+def make_episode(name="ep_0000", n=5, hw=(12, 16), rng=None, bottom=True, **attrs):
+    rng = rng or np.random.default_rng(0)
+    base = {
+        "success": True,
+        "task": "stack_two_layer",
+        "subtask": "grasp",
+        "stage": "S1",
+        "seed": 7,
+        "green_start": (0.01, -0.02, 0.005),
+        "red_start": (-0.03, 0.04, 0.005),
+    }
+    base.update(attrs)
+    return Episode(
+        name=name,
+        top_rgb=rng.integers(0, 256, (n, *hw, 3), dtype=np.uint8),
+        bottom_rgb=rng.integers(0, 256, (n, 8, 10, 3), dtype=np.uint8) if bottom else None,
+        proprio=rng.standard_normal((n, 5)).astype(np.float32),
+        actions=rng.standard_normal((n, 5)).astype(np.float32),
+        flags=rng.integers(0, 2, (n, 3), dtype=np.uint8),
+        attrs=base,
+    )

@@ -1,4 +1,4 @@
-"""The body of one rank of tests/objectives/test_ddp.py (a module of its own so that spawn can import it)."""
+"""The body of one rank of tests/objectives/test_objectives_ddp.py (a module of its own so that spawn can import it)."""
 
 import os
 
