@@ -9,7 +9,7 @@ export PYOPENGL_PLATFORM ?= egl
 # Keep each test process on one BLAS thread: the suite runs two processes on two cores.
 TEST_ENV := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 LP_NUM_THREADS=1 WANDB_MODE=offline
 
-.PHONY: quickstart test setup sysdeps bench lint clean
+.PHONY: quickstart test test-fast setup sysdeps bench lint clean
 
 setup: sysdeps $(STAMP)
 
@@ -26,8 +26,13 @@ sysdeps:
 quickstart: setup
 	$(BIN)/python -m r900ssl.study +study=quickstart
 
+# The full suite (what CI runs).
 test: setup
 	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile -q
+
+# The fast lane while editing: everything but the tests marked slow (long end-to-end, DDP, kill -9).
+test-fast: setup
+	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile -q -m "not slow"
 
 bench: setup
 	$(BIN)/python bench/bench_data.py

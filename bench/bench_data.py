@@ -1,4 +1,4 @@
-"""Data benchmark (issue 2, item 5): sharding throughput and peak RSS, decoder speed, and MoCo v3
+"""Data benchmark: sharding throughput and peak RSS, decoder speed, and MoCo v3
 two-view loader throughput against the plain torchvision ImageFolder + PIL baseline.
 
     .venv/bin/python bench/bench_data.py            # default: about 1-2 minutes on one core

@@ -1,4 +1,4 @@
-"""Pre-training benchmark (issue 4, item 7): training images/s of each objective on one encoder, through
+"""Pre-training benchmark: training images/s of each objective on one encoder, through
 the toolkit (``r900ssl.engine.Trainer`` + ``r900ssl.objectives``) and through a plain reference loop
 written inline below (timm model + the textbook loss + ``torch.optim``, no r900ssl), side by side.
 

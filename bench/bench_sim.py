@@ -4,7 +4,7 @@
         [--rates 3000]      # also measure the random actors' success rates on that many seeds
         [--detector 200]    # also measure detector / simulator label agreement on that many episodes
 
-Target (issue 3): >= 100 control steps/s at 128 x 128 with both cameras. Each figure is given per
+Target: >= 100 control steps/s at 128 x 128 with both cameras. Each figure is given per
 wall-clock second and per CPU second of this process (all its threads; llvmpipe is limited to one
 render thread): on a busy machine the wall figure drops, the CPU figure is what one free core does.
 """

@@ -1,5 +1,5 @@
-"""The tracker service's detector for the simulated cell: the simulator engineer's colour detectors
-(:mod:`r900ssl.sim.detect`), which read only the bottom and top frames, the proprioception and the
+"""The tracker service's detector for the simulated cell: the colour detectors of
+:mod:`r900ssl.sim.detect`, which read only the bottom and top frames, the proprioception and the
 cameras' calibration, never the simulator's object state.
 
 Per frame (stateless, so replays give identical answers) it reports where the cubes are on the plate

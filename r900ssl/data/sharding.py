@@ -1,6 +1,6 @@
 """The sharding pipeline: sources -> resized JPEG frames -> ``frames-%06d.tar`` shards + ``index.json``.
 
-How it stays deterministic and resumable (issue 2, item 3):
+How it stays deterministic and resumable:
 
 1. **Plan.** Inputs are discovered in sorted order and each source's frame count is read from its
    header (videos), the directory (image folders) or the dataset shape (episodes). With the stride,

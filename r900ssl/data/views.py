@@ -1,7 +1,7 @@
 """View transforms of the SSL objectives, split into a CPU part and a batch part.
 
 The reference recipes (MoCo v3, DINO, MAE) run every augmentation per image in PIL inside the data
-loader, where a 23-px Gaussian blur dominates the cost (issue 2, item 5). Here each recipe is two
+loader, where a 23-px Gaussian blur dominates the cost. Here each recipe is two
 pieces:
 
 * the **CPU part** (:class:`MultiView`), run per frame in the loader workers: random-resized crop,
