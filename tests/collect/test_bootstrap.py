@@ -12,6 +12,7 @@ Labels come from the cameras (services); the simulator's truth is only compared 
 import json
 
 import numpy as np
+import pytest
 from hydra import compose, initialize_config_dir
 
 from r900ssl.cli import CONFIG_DIR
@@ -56,6 +57,7 @@ def _closes_on_cube(summaries):
     return hits
 
 
+@pytest.mark.slow
 def test_s2_policy_beats_random_actions(tmp_path):
     run_collection(_cfg(["+stage=s1", f"output={tmp_path}", *SMALL]))
     run_collection(_cfg(["+stage=s2", f"output={tmp_path}", "stage.max_episodes=20", *SMALL]))

@@ -88,6 +88,7 @@ def test_stalled_service_is_detected_and_replaced(reference):
     assert [(e["service"], e["reason"]) for e in events] == [("tracker", "stalled")]
 
 
+@pytest.mark.slow
 def test_zmq_services_survive_sigkill_mid_episode_and_shut_down_cleanly(reference):
     killed = {}
 

@@ -166,6 +166,7 @@ def _wait_for_files(run_dir, n, proc, timeout=120):
     raise AssertionError(f"fewer than {n} episode files after {timeout} s")
 
 
+@pytest.mark.slow
 def test_resume_after_sigterm_and_kill_neither_loses_nor_duplicates_episodes(tmp_path):
     proc = _spawn(tmp_path)
     _wait_for_files(tmp_path, 2, proc)

@@ -1,5 +1,6 @@
 import socket
 
+import pytest
 import torch
 import torch.multiprocessing as mp
 
@@ -13,6 +14,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_two_gloo_processes_equal_one_process_on_the_full_batch(tmp_path):
     mp.spawn(ddp_worker, args=(2, _free_port(), str(tmp_path / "ddp"), str(tmp_path)), nprocs=2, join=True)
     rank0 = torch.load(tmp_path / "rank0.pt", weights_only=True)

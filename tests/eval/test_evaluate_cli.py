@@ -45,6 +45,7 @@ def test_evaluate_writes_pe_and_success(tmp_path):
     assert "Prediction error" in (out_dir / "results.md").read_text() and (out_dir / "success_map.png").exists()
 
 
+@pytest.mark.slow
 def test_evaluate_help_and_missing_checkpoint():
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     out = subprocess.run([sys.executable, "-m", "r900ssl.evaluate", "--help"], check=False, capture_output=True, text=True,

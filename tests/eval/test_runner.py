@@ -35,6 +35,7 @@ def test_inline_run_counts_metrics_from_flags(policy):
     assert all(r["steps"] == 3 for r in out["rollouts"])
 
 
+@pytest.mark.slow
 def test_crashing_worker_is_reported_with_its_seed_and_the_rest_completes(policy, monkeypatch, tmp_path):
     starts = rollout_starts(5, seed=1)
     monkeypatch.setenv("R900_TEST_CRASH_SEED", str(starts[1]["seed"]))

@@ -102,6 +102,7 @@ def test_run_saliency_writes_grid_json_video_and_share(dp_checkpoint, demo_file,
     assert saved["bias_layers"] > 0 and "DDIM" in saved["explained"]
 
 
+@pytest.mark.slow
 def test_bare_encoder_and_cli(demo_file, tmp_path):
     from r900ssl.eval.saliency.run import run_saliency
 

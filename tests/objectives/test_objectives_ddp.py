@@ -9,6 +9,9 @@ import torch.multiprocessing as mp
 from r900ssl.objectives.losses import infonce_loss, update_center
 from tests._helpers.objectives_ddp import B, dino_batch, dino_step, global_tensors, run, tiny_dino
 
+# Two spawned gloo ranks (the module fixture) for every test here.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def ranks(tmp_path_factory):

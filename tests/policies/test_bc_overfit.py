@@ -16,6 +16,9 @@ import pytest
 from r900ssl.sim.gl import preload_triton
 from r900ssl.spec import GRASP_TOLERANCE
 
+# Both tests share one module fixture that trains the head for minutes.
+pytestmark = pytest.mark.slow
+
 preload_triton()  # triton must load before any MuJoCo EGL context (r900ssl.sim.gl)
 
 ENV_SEED = 0  # every demonstration and rollout starts from env.reset(seed=0): same cubes, same yaws

@@ -105,6 +105,7 @@ def _eval_loss(policy, batch):
         return float(np.mean([float(policy.training_step(batch, 0)["loss"]) for _ in range(4)]))
 
 
+@pytest.mark.slow
 def test_ddpm_noise_prediction_loss_decreases():
     policy = tiny_policy(use_ema=False)
     batch = fixed_batch(4)
@@ -123,6 +124,7 @@ def test_ddpm_noise_prediction_loss_decreases():
     assert after < 0.7 * before, (before, after)
 
 
+@pytest.mark.slow
 def test_ddpm_and_ddim_sampling_shapes_and_seed_determinism():
     obs = fixed_batch(2)["obs"]
     for sampler, steps in (("ddpm", 100), ("ddim", 10)):

@@ -24,6 +24,7 @@ def _losses(run_dir):
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cell", ["moco_vits", "dino_vits", "mae_vits", "moco_r18", "dino_r18"])
 def test_smoke_run_per_objective_and_encoder_family_exports_the_trained_backbone(
     compose_pretrain, tmp_path, cell
@@ -59,6 +60,7 @@ def test_mae_on_a_resnet_cell_stops_with_a_clear_error(compose_pretrain, tmp_pat
         run(compose_pretrain("+experiment=mae_r18", *SMOKE, f"run_dir={tmp_path}"))
 
 
+@pytest.mark.slow
 def test_resumed_pipeline_run_continues_the_same_loss_curve(compose_pretrain, tmp_path, monkeypatch):
     args = ("+experiment=moco_r18", *SMOKE, "trainer.max_steps=4", "trainer.ckpt_every=100")
     run(compose_pretrain(*args, f"run_dir={tmp_path / 'ref'}"))
@@ -81,6 +83,7 @@ def test_resumed_pipeline_run_continues_the_same_loss_curve(compose_pretrain, tm
     assert _losses(tmp_path / "run") == _losses(tmp_path / "ref")  # views, augmentation and weights alike
 
 
+@pytest.mark.slow
 def test_sigterm_to_the_entry_point_saves_exits_75_and_the_rerun_resumes(compose_pretrain, tmp_path):
     cmd = [
         sys.executable,

@@ -62,6 +62,7 @@ def binomial_range(n, p, z=3.29):
     return max(0, math.floor(n * p - z * sd)), math.ceil(n * p + z * sd)
 
 
+@pytest.mark.slow
 def test_random_grasp_rate_matches_the_measured_figure():
     env = StackTwoLayerEnv(cameras=(), subtask="grasp")
     n, wins, near = 300, 0, 0
@@ -80,6 +81,7 @@ def test_random_grasp_rate_matches_the_measured_figure():
     assert near == wins
 
 
+@pytest.mark.slow
 def test_random_stack_rate_matches_the_measured_figure_and_depends_on_the_region():
     env = StackTwoLayerEnv(cameras=(), subtask="stack")
     n, wins, grasped = 200, 0, 0

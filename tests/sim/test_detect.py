@@ -72,8 +72,9 @@ def _episode(kind, seed, size=128):
     return det.label(), info
 
 
+@pytest.mark.slow
 def test_detector_labels_agree_with_the_simulator_on_random_episodes():
-    """Episodes of every kind, with successes and failures of every stage (the brief's target: >= 98 %
+    """Episodes of every kind, with successes and failures of every stage (target: >= 98 %
     label agreement, < 2 mm start error; docs/sim.md reports the figures on 200 episodes)."""
     labels, errors, sim_success = [], [], []
     for i, kind in enumerate(["expert", "extended", "grasp", "stack"] * 2):

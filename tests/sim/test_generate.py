@@ -26,6 +26,7 @@ def config(out, **over):
     return OmegaConf.to_container(cfg, resolve=True)
 
 
+@pytest.mark.slow
 def test_generate_expert_episodes_resume_and_do_not_depend_on_workers(tmp_path):
     cfg = config(tmp_path / "a", episodes=3, chunk=1, image_size=48, stage_label="demo")
     first = generate(cfg)

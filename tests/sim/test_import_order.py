@@ -2,6 +2,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 CODE = """
 import gymnasium as gym
 import r900ssl.sim
@@ -13,6 +15,7 @@ print("ok")
 """
 
 
+@pytest.mark.slow
 def test_models_can_be_imported_after_the_simulator_has_rendered():
     proc = subprocess.run(
         [sys.executable, "-c", CODE],
