@@ -2,7 +2,7 @@
 
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
-from toy import Source, Toy
+from tests._helpers.toy_trainer import Source, Toy
 
 from r900ssl.engine import dist as dist_module
 from r900ssl.engine.trainer import Trainer, TrainerConfig

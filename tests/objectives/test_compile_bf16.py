@@ -3,7 +3,7 @@ autocast training stays finite, for every objective."""
 
 import pytest
 import torch
-from objtools import SMALL, images, tiny_encoder
+from tests._helpers.objtools import SMALL, images, tiny_encoder
 
 from r900ssl.engine.trainer import Trainer, TrainerConfig, _StepCaller
 from r900ssl.objectives import build_objective
