@@ -5,7 +5,7 @@ defaults:
 
 input: ???  # a path or a list of paths: videos (mp4/avi/mov/mkv/webm), image folders, episode files (.hdf5/.h5), or directories holding them
 output: ???  # directory that receives frames-%06d.tar shards and index.json
-camera: top  # camera read from episode files: top | bottom
+camera: top  # episode files: top | bottom; LeRobot folders: observation.images.<name>; robomimic files: an obs image key (agentview_image; top = its default)
 stride: 1  # keep every stride-th frame of each source
 resize: 256  # short side of the stored frames in px (aspect kept); null keeps the original size
 jpeg_quality: 90  # JPEG quality of the stored frames, 1..100

@@ -221,7 +221,7 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
             meta = {
                 "source": job.source.label,
                 "episode": job.source.episode
-                if job.source.kind == "episode"
+                if job.source.episode is not None
                 else Path(job.source.label).stem,
                 "frame": frame_index,
                 "timestamp": None if timestamp is None else round(timestamp, 6),

@@ -1,4 +1,6 @@
-"""Frame sources for sharding: videos (OpenCV), image folders and episode files.
+"""Frame sources for sharding: videos (OpenCV), image folders, episode files, LeRobot dataset folders
+(``camera=observation.images.<name>``, one source per episode, see :mod:`r900ssl.data.lerobot`) and
+robomimic HDF5 files (``camera=<obs image key>``, e.g. ``agentview_image``; ``top`` picks its default camera).
 
 Every source yields ``(frame_index, bgr_uint8_HWC, timestamp_s)`` for the frames it is asked for,
 streaming (one frame in memory at a time). Discovery is deterministic: inputs and the files under
@@ -40,7 +42,7 @@ class Source:
     """One stream of frames. ``label`` is the path as stored in the samples' JSON: relative to the
     parent of the input argument it was found under, so moving the data does not change shards."""
 
-    kind: str  # "video" | "images" | "episode"
+    kind: str  # "video" | "images" | "episode" | "lerobot" | "robomimic"
     path: str
     label: str
     frames: int  # frames announced by the header / files on disk (before stride)
@@ -88,7 +90,44 @@ def _image_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
 
 
+def _lerobot_sources(path: Path, label: str, camera: str) -> list[Source | Skipped]:
+    from r900ssl.data.lerobot import LeRobotFolder
+
+    try:
+        ds = LeRobotFolder(path)
+    except DataError as err:
+        return [Skipped(label, f"corrupt: {err}")]
+    if camera not in ds.camera_keys:
+        return [Skipped(label, f"no camera {camera!r} in this LeRobot dataset; cameras: {', '.join(ds.camera_keys)}")]
+    return [Source("lerobot", str(path), label, ep.length, episode=ep.name, camera=camera, fps=ds.fps)
+            for ep in ds.episodes]
+
+
+def _robomimic_sources(path: Path, label: str, camera: str) -> list[Source | Skipped]:
+    from r900ssl.data.formats import _robomimic_camera
+    from r900ssl.data.robomimic import RobomimicFile
+
+    try:
+        f = RobomimicFile(path)
+    except DataError as err:
+        return [Skipped(label, f"corrupt: {err}")]
+    try:
+        key = _robomimic_camera(f, None if camera in CAMERAS else camera)
+        return [Source("robomimic", str(path), label, f.num_samples(d), episode=d, camera=key,
+                       fps=float(CONTROL_HZ), bytes=path.stat().st_size) for d in f.demos]
+    except DataError as err:
+        return [Skipped(label, str(err))]
+    finally:
+        f.close()
+
+
 def _episode_sources(path: Path, label: str, camera: str) -> list[Source | Skipped]:
+    from r900ssl.data.formats import detect_format
+
+    if detect_format(path) == "robomimic":
+        return _robomimic_sources(path, label, camera)
+    if camera not in CAMERAS:
+        return [Skipped(label, f"camera {camera!r} is not an episode-file camera; choices: {', '.join(CAMERAS)}")]
     try:
         reader = EpisodeReader(path)
     except DataError as err:
@@ -119,10 +158,12 @@ def discover(
 ) -> tuple[list[Source], list[Skipped]]:
     """Find the sources under ``inputs`` (files or directories, searched recursively), sorted.
 
-    Raises DataError for a missing path, an unsupported file type, or when nothing is found.
+    ``camera`` is ``top | bottom`` for episode files, a LeRobot camera key (``observation.images.<name>``)
+    for LeRobot folders, or a robomimic obs image key. Raises DataError for a missing path, an
+    unsupported file type, an unknown camera, or when nothing is found.
     """
-    if camera not in CAMERAS:
-        raise unknown_choice("camera", camera, CAMERAS)
+    from r900ssl.data.lerobot import is_lerobot_dataset
+
     items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
     if not items:
         raise DataError("input is empty, expected videos, image folders or episode files")
@@ -160,6 +201,11 @@ def discover(
         for dirpath, dirnames, filenames in os.walk(root):
             dirnames.sort()
             folder = Path(dirpath)
+            if is_lerobot_dataset(folder):  # its mp4 files are episodes of the dataset, not loose videos
+                add(_lerobot_sources(folder, label_of(folder), camera))
+                dirnames[:] = []
+                found_any = True
+                continue
             files = sorted(filenames)
             if any(Path(f).suffix.lower() in IMAGE_SUFFIXES for f in files):
                 images = _image_files(folder)
@@ -176,6 +222,8 @@ def discover(
                     found_any = True
         if not found_any:
             raise DataError(f"input {item!r} holds no videos, image folders or episode files")
+    if camera not in CAMERAS and not any(s.kind in ("lerobot", "robomimic") for s in sources):
+        raise unknown_choice("camera", camera, CAMERAS)
     return sources, skipped
 
 
@@ -256,6 +304,27 @@ def iter_frames(
                 for i in chunk:
                     rgb = block[i - chunk[0]]
                     yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), i / CONTROL_HZ
+    elif source.kind == "lerobot":
+        from r900ssl.data.lerobot import LeRobotFolder
+
+        ds = LeRobotFolder(source.path)
+        e = next(i for i, ep in enumerate(ds.episodes) if ep.name == source.episode)
+        for i, rgb, t in ds.iter_frames(e, str(source.camera), sorted(wanted_set)):
+            yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), t
+    elif source.kind == "robomimic":
+        from r900ssl.data.robomimic import RobomimicFile
+
+        f = RobomimicFile(source.path)
+        try:
+            order = sorted(wanted_set)
+            for start in range(0, len(order), _EPISODE_CHUNK):
+                chunk = order[start : start + _EPISODE_CHUNK]
+                block = f.frames(str(source.episode), str(source.camera), slice(chunk[0], chunk[-1] + 1))
+                for i in chunk:
+                    rgb = block[i - chunk[0]]
+                    yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), i / CONTROL_HZ
+        finally:
+            f.close()
     else:  # pragma: no cover - kinds are created by discover()
         raise AssertionError(source.kind)
 
