@@ -6,9 +6,10 @@ The key map says which stored keys play the roles the policies need::
     proprio  state columns, concatenated       LeRobot: [observation.state]         robomimic: [robot0_eef_pos, ...]
     actions  the action column                 LeRobot: action                      robomimic: actions
 
-``null`` entries take the defaults below. ``format=auto`` picks ``lerobot`` for a folder with
-``meta/info.json``, ``r900`` for r900ssl episode files (``obs/top_rgb`` + ``obs/proprio``) and
-``robomimic`` for any other HDF5 file with ``data/demo_*`` groups.
+``null`` entries take the defaults above (robomimic also ``top_rgb`` and ``proprio``, the keys of
+r900ssl's robomimic export). ``format=auto`` picks ``lerobot`` for a folder with ``meta/info.json``,
+``robomimic`` for an HDF5 file with a ``mask`` group, ``r900`` for r900ssl episode files (``obs/top_rgb``
++ ``obs/proprio``) and ``robomimic`` for any other HDF5 file.
 
 >>> read_episodes("my_lerobot_dataset", "auto", {"top": "observation.images.front"})   # doctest: +SKIP
 [ForeignEpisode(name='episode_000000', ...), ...]
@@ -73,6 +74,8 @@ def detect_format(path: str | os.PathLike) -> str:
                 if data is None or not len(data):
                     return "r900"
                 first = data[min(data.keys())]
+                if "mask" in f:  # a split only robomimic files carry (also r900ssl's robomimic export)
+                    return "robomimic"
                 if "obs" in first and "top_rgb" in first["obs"] and "proprio" in first["obs"]:
                     return "r900"
                 return "robomimic"
@@ -117,8 +120,9 @@ def _lerobot_camera(ds, top: str | None) -> str:
 def _robomimic_camera(f, top: str | None) -> str:
     cams = f.image_keys()
     if top is None:
-        if "agentview_image" in cams:
-            return "agentview_image"
+        for name in ("agentview_image", "top_rgb"):  # robosuite's front camera; r900ssl's export
+            if name in cams:
+                return name
         if not cams:
             raise DataError(f"robomimic file {f.path!r} holds no (n, H, W, 3) uint8 image obs")
         return cams[0]
@@ -171,7 +175,8 @@ def _read_robomimic(path: str, k: dict[str, Any]) -> list[ForeignEpisode]:
     f = RobomimicFile(path)
     try:
         top = _robomimic_camera(f, k["top"])
-        proprio_keys = k["proprio"] or [key for key in ROBOMIMIC_PROPRIO if key in f.obs_keys()]
+        proprio_keys = k["proprio"] or [key for key in ROBOMIMIC_PROPRIO if key in f.obs_keys()] or (
+            ["proprio"] if "proprio" in f.obs_keys() else [])
         if not proprio_keys:
             raise ConfigError(
                 f"robomimic file {path!r}: set data.keys.proprio to some of {', '.join(f.low_dim_keys())}"
