@@ -21,6 +21,12 @@ pe:
   enabled: true  # compute PE on held-out demonstrations
   episodes: null  # held-out demonstrations; null = the validation split recorded in the checkpoint
   batch_size: 256  # windows per batch
+data:  # how to read pe.episodes when it is a LeRobot folder or a robomimic file (docs/data.md)
+  format: auto  # auto | r900 | lerobot | robomimic; with pe.episodes=null: the format the policy was trained on
+  keys:  # key map; null entries = the key map recorded in the policy checkpoint
+    top: null  # camera key, e.g. observation.images.front or agentview_image
+    proprio: null  # state keys concatenated into proprio
+    actions: null  # action key
 run_dir: null  # results.json, results.md, success_map.png, videos/; null = <policy folder>/eval_<task>_seed<seed>
 
 hydra:

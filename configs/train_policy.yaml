@@ -12,11 +12,16 @@ encoder:  # merged into policy.encoder; with `encoder=<name>` its name and build
   freeze: null  # true = frozen (R900), false = fine-tune end-to-end; null = the policy's default
 
 data:
-  episodes: ???  # demonstrations: an .hdf5 episode file, a directory of them, or a list
+  episodes: ???  # demonstrations: an .hdf5 episode file, a directory of them, a LeRobot dataset folder, a robomimic .hdf5, or a list
+  format: auto  # auto | r900 | lerobot | robomimic; auto: a folder with meta/info.json is LeRobot, other non-r900 HDF5 robomimic
+  keys:  # LeRobot / robomimic key map (docs/data.md); null = the format's default
+    top: null  # the policy's camera: LeRobot observation.images.<name> (default: the first camera), robomimic agentview_image
+    proprio: null  # state keys concatenated into proprio: LeRobot [observation.state], robomimic [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+    actions: null  # the action key: LeRobot action, robomimic actions (any width: the heads take it from the data)
   only_success: true  # train on successful episodes only
   max_episodes: null  # use the first N episodes (R900 Paradigm II: 200 demonstrations); null = all
   skip_idle_steps: null  # drop steps after which nothing moved (pauses); null = auto: on for one-step policies (BC-GMM)
-  val_fraction: 0.1  # share of episodes held out for PE (split by episode)
+  val_fraction: 0.1  # share of episodes held out for PE (split by episode); robomimic mask/train + mask/valid replace it
   split_seed: 0  # seed of the train/validation split
   camera: top  # the policy's camera (R900: top)
   image_size: null  # resize frames on loading (px); null = as stored (encoders resize to their input)

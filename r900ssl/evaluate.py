@@ -32,11 +32,19 @@ def held_out_episodes(policy, cfg: DictConfig):
 
     meta = getattr(policy, "checkpoint_meta", {}) or {}
     camera = meta.get("camera", "top")
+    # LeRobot / robomimic sources: the key map given here, else the one the policy was trained with.
+    data = cfg.get("data") or {}
+    keys = data.get("keys")
+    keys = OmegaConf.to_container(keys, resolve=True) if OmegaConf.is_config(keys) else keys
+    if not keys or not any(v is not None for v in keys.values()):
+        keys = meta.get("data_keys")
+    fmt = str(data.get("format") or "auto")
+    fmt = meta.get("data_format", "auto") if fmt == "auto" and not cfg.pe.episodes else fmt
     if cfg.pe.episodes:
-        return pe_dataset(policy, str(cfg.pe.episodes), camera=camera)
+        return pe_dataset(policy, str(cfg.pe.episodes), camera=camera, fmt=fmt, keys=keys)
     if not meta.get("episodes") or not meta.get("val_fraction"):
         return None
-    ds = pe_dataset(policy, meta["episodes"], camera=camera)
+    ds = pe_dataset(policy, meta["episodes"], camera=camera, fmt=fmt, keys=keys)
     if meta.get("only_success"):
         ds = ds.subset([i for i, ep in enumerate(ds.episodes) if ep.attrs.get("success", False)])
     _, val = ds.split(float(meta["val_fraction"]), seed=int(meta.get("split_seed", 0)))

@@ -55,7 +55,7 @@ def merge_encoder_spec(policy_encoder: dict[str, Any] | None, override: dict[str
 def build_from_config(cfg: DictConfig | dict):
     """(policy, train set, validation set or None, info) from a composed ``train_policy`` config."""
     from r900ssl.policies import build_policy
-    from r900ssl.policies.dataset import DemoDataset
+    from r900ssl.policies.dataset import DemoDataset, read_demo_episodes
     from r900ssl.policies.features import FeatureCache
 
     cfg = OmegaConf.create(cfg) if not isinstance(cfg, DictConfig) else cfg
@@ -64,16 +64,20 @@ def build_from_config(cfg: DictConfig | dict):
     policy_cfg.pop("train", None)
     enc_override = OmegaConf.to_container(cfg.encoder, resolve=True) if cfg.get("encoder") is not None else None
     policy_cfg["encoder"] = merge_encoder_spec(policy_cfg.get("encoder"), enc_override)
+    data = cfg.data
+    episodes = OmegaConf.to_container(data.episodes) if OmegaConf.is_list(data.episodes) else str(data.episodes)
+    fmt, keys = data_format(cfg)
+    # The heads' action and proprio widths come from the data (the simulator's 5, or another robot's).
+    demos = read_demo_episodes(episodes, only_success=bool(data.only_success), fmt=fmt, keys=keys)
+    policy_cfg.update(action_dim=int(demos[0].actions.shape[-1]), proprio_dim=int(demos[0].proprio.shape[-1]))
     policy = build_policy(name, **policy_cfg)
 
     n_obs, n_act = int(policy.n_obs_steps), int(policy.n_action_steps)
     horizon = int(getattr(policy, "horizon", n_obs - 1 + n_act))
-    data = cfg.data
-    episodes = OmegaConf.to_container(data.episodes) if OmegaConf.is_list(data.episodes) else str(data.episodes)
     skip_idle = data.get("skip_idle_steps")
     # auto: a one-step policy (BC-GMM) cannot tell a pause from the moment it ends; a history can
     skip_idle = (n_obs == 1 and n_act == 1) if skip_idle is None else bool(skip_idle)
-    full = DemoDataset(episodes, n_obs_steps=n_obs, horizon=horizon, camera=data.camera,
+    full = DemoDataset(demos, n_obs_steps=n_obs, horizon=horizon, camera=data.camera,
                        image_size=data.image_size, pad_after=n_act - 1, only_success=bool(data.only_success),
                        skip_idle=skip_idle)
     if data.max_episodes:
@@ -95,6 +99,14 @@ def build_from_config(cfg: DictConfig | dict):
     first = full.episodes[0]
     info["frame_size"] = int(first.frames.shape[1]) if first.frames is not None else _frame_size(full)
     return policy, train_set, val_set, info
+
+
+def data_format(cfg: DictConfig) -> tuple[str, dict[str, Any] | None]:
+    """``(data.format, data.keys)`` of a config (``auto`` and no key map when the keys are absent)."""
+    data = cfg.get("data") or {}
+    keys = data.get("keys")
+    keys = OmegaConf.to_container(keys, resolve=True) if OmegaConf.is_config(keys) else keys
+    return str(data.get("format") or "auto"), keys
 
 
 def _frame_size(ds) -> int | None:
@@ -145,6 +157,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     meta = {"run_dir": str(run_dir), "steps": summary["steps"], "data_image_size": info["frame_size"],
             "episodes": str(cfg.data.episodes), "val_pe": summary.get("val_pe", {}).get("pe"),
             "camera": cfg.data.camera, "split_seed": int(cfg.data.split_seed), "only_success": bool(cfg.data.only_success),
+            "data_format": data_format(cfg)[0], "data_keys": data_format(cfg)[1],
             "val_fraction": float(cfg.data.val_fraction)}
     summary["policy_path"] = str(policy.save(run_dir / "policy.pt", meta=meta))
     (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")

@@ -53,17 +53,21 @@ def prediction_error(predicted: np.ndarray, target: np.ndarray, scale: np.ndarra
 
     Returns ``{"pe": float, "per_dim": {"x": .., "y": .., "z": .., "yaw": .., "gripper": ..}, "n": rows}``
     and, when ``scale`` (the normaliser's per-dimension scale, env -> normalised) is given, ``"pe_normalized"``.
+    2-D arrays of another width (another robot's actions) name their dimensions ``a0``, ``a1``, ...
     """
-    predicted = np.asarray(predicted, dtype=np.float64).reshape(-1, ACTION_DIM)
-    target = np.asarray(target, dtype=np.float64).reshape(-1, ACTION_DIM)
+    width = np.shape(target)[-1] if np.ndim(target) == 2 else ACTION_DIM
+    predicted = np.asarray(predicted, dtype=np.float64).reshape(-1, width)
+    target = np.asarray(target, dtype=np.float64).reshape(-1, width)
+    names = ACTION_NAMES if width == ACTION_DIM else tuple(f"a{i}" for i in range(width))
     if predicted.shape != target.shape or predicted.shape[0] == 0:
-        raise R900Error(f"PE needs equal, non-empty (n, 5) arrays; found {predicted.shape} and {target.shape}")
+        raise R900Error(f"PE needs equal, non-empty (n, {width}) arrays; found {predicted.shape} and {target.shape}")
     err = np.abs(predicted - target)
     out = {
         "pe": float(err.mean()),
-        "per_dim": {name: float(v) for name, v in zip(ACTION_NAMES, err.mean(0))},
+        "per_dim": {name: float(v) for name, v in zip(names, err.mean(0))},
         "n": int(err.shape[0]),
-        "units": "env units: metres (x, y, z), radians (yaw), opening 0..1 (gripper)",
+        "units": "env units: metres (x, y, z), radians (yaw), opening 0..1 (gripper)"
+        if width == ACTION_DIM else "the dataset's action units",
     }
     if scale is not None:
         out["pe_normalized"] = float((err * np.asarray(scale, dtype=np.float64).reshape(1, -1)).mean())

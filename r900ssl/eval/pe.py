@@ -19,11 +19,13 @@ from r900ssl.eval.metrics import prediction_error
 from r900ssl.policies.dataset import DemoDataset
 
 
-def pe_dataset(policy, episodes, camera: str = "top", image_size: int | None = None) -> DemoDataset:
-    """Windows aligned so that window ``i``'s actions ``[o-1:]`` are what the policy predicts."""
+def pe_dataset(policy, episodes, camera: str = "top", image_size: int | None = None, fmt: str = "auto",
+               keys: dict | None = None) -> DemoDataset:
+    """Windows aligned so that window ``i``'s actions ``[o-1:]`` are what the policy predicts (``fmt`` and
+    ``keys``: LeRobot / robomimic sources, see ``DemoDataset``)."""
     o, a = int(policy.n_obs_steps), int(policy.n_action_steps)
     return DemoDataset(episodes, n_obs_steps=o, horizon=o - 1 + a, camera=camera, image_size=image_size,
-                       pad_after=a - 1)
+                       pad_after=a - 1, fmt=fmt, keys=keys)
 
 
 def _has_batched(policy) -> bool:
@@ -50,7 +52,7 @@ def evaluate_pe(policy, dataset: DemoDataset, batch_size: int = 256, seed: int =
                 policy.reset(seed=seed)
                 rows.append(torch.as_tensor(policy.predict_action({k: v[i].numpy() for k, v in batch["obs"].items()})))
             pred = torch.stack(rows)
-        preds.append(pred.reshape(-1, 5).numpy())
-        targets.append(target.reshape(-1, 5).numpy())
+        preds.append(pred.reshape(-1, target.shape[-1]).numpy())
+        targets.append(target.reshape(-1, target.shape[-1]).numpy())
     scale = policy.normalizer["action"].scale.detach().cpu().numpy()
     return prediction_error(np.concatenate(preds), np.concatenate(targets), scale=scale)

@@ -29,11 +29,12 @@ def markdown_table(results: dict[str, Any]) -> str:
     lines = [f"# Evaluation: {results.get('policy', 'policy')}", ""]
     pe = results.get("pe")
     if pe:
+        dims = list(pe["per_dim"]) or list(ACTION_NAMES)  # the simulator's x..gripper, or a0, a1, ... of other data
         lines += ["## Prediction error (held-out demonstrations)", "",
                   f"PE = mean |predicted - demonstrated action| over {pe['n']} steps, in {pe['units']}.", "",
-                  "| PE | " + " | ".join(ACTION_NAMES) + (" | PE (normalised) |" if "pe_normalized" in pe else " |"),
-                  "|---" * (len(ACTION_NAMES) + 1 + ("pe_normalized" in pe)) + "|",
-                  f"| {pe['pe']:.4f} | " + " | ".join(f"{pe['per_dim'][n]:.4f}" for n in ACTION_NAMES)
+                  "| PE | " + " | ".join(dims) + (" | PE (normalised) |" if "pe_normalized" in pe else " |"),
+                  "|---" * (len(dims) + 1 + ("pe_normalized" in pe)) + "|",
+                  f"| {pe['pe']:.4f} | " + " | ".join(f"{pe['per_dim'][n]:.4f}" for n in dims)
                   + (f" | {pe['pe_normalized']:.4f} |" if "pe_normalized" in pe else " |"), ""]
     succ = results.get("success")
     if succ:

@@ -55,7 +55,10 @@ class Policy(TrainModule):
     def __init__(self, config: dict[str, Any]):
         super().__init__()
         self.config = dict(config)
-        self.normalizer = Normalizer({"action": ACTION_DIM, "proprio": PROPRIO_DIM})
+        # Widths come from the data (train_policy passes them); the simulator's 5-D is the default.
+        self.action_dim = int(self.config.get("action_dim") or ACTION_DIM)
+        self.proprio_dim = int(self.config.get("proprio_dim") or PROPRIO_DIM)
+        self.normalizer = Normalizer({"action": self.action_dim, "proprio": self.proprio_dim})
 
     # --- inference -----------------------------------------------------------------------------
     def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -82,9 +85,9 @@ class Policy(TrainModule):
             raise DataError(
                 f"top_rgb must be ({self.n_obs_steps}, H, W, 3) uint8; found shape {tuple(rgb.shape)}"
             )
-        if prop.shape != (self.n_obs_steps, PROPRIO_DIM):
+        if prop.shape != (self.n_obs_steps, self.proprio_dim):
             raise DataError(
-                f"proprio must be ({self.n_obs_steps}, {PROPRIO_DIM}); found shape {tuple(prop.shape)}"
+                f"proprio must be ({self.n_obs_steps}, {self.proprio_dim}); found shape {tuple(prop.shape)}"
             )
 
     # --- normaliser -----------------------------------------------------------------------------

@@ -82,6 +82,8 @@ class BCGMMPolicy(Policy):
         feature_norm: bool = False,
         n_obs_steps: int = 1,
         n_action_steps: int = 1,
+        action_dim: int = ACTION_DIM,
+        proprio_dim: int = PROPRIO_DIM,
     ):
         if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
             raise ConfigError(
@@ -109,6 +111,8 @@ class BCGMMPolicy(Policy):
             "normalizer_mode": normalizer_mode,
             "use_proprio": bool(use_proprio),
             "feature_norm": bool(feature_norm),
+            "action_dim": int(action_dim),
+            "proprio_dim": int(proprio_dim),
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -121,8 +125,8 @@ class BCGMMPolicy(Policy):
         self.feature_norm = bool(feature_norm)
         # Standardised frozen features (fitted with the cached features; identity until fitted).
         self.normalizer.add_field("feature", self.feature_dim, "gaussian")
-        in_dim = self.feature_dim + (PROPRIO_DIM if use_proprio else 0)
-        self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"])
+        in_dim = self.feature_dim + (self.proprio_dim if use_proprio else 0)
+        self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"], action_dim=self.action_dim)
         self._generator = torch.Generator().manual_seed(0)
 
     @property
@@ -159,8 +163,8 @@ class BCGMMPolicy(Policy):
     def training_step(self, batch: dict[str, Any], step: int) -> dict[str, torch.Tensor]:
         """NLL of the demonstrated action; also logs PE (env units) of the low-noise mode."""
         action = batch["action"][:, 0].to(self.head.mean.weight.device, torch.float32)
-        if action.shape[-1] != ACTION_DIM:
-            raise DataError(f"actions have size {action.shape[-1]}; expected {ACTION_DIM}")
+        if action.shape[-1] != self.action_dim:
+            raise DataError(f"actions have size {action.shape[-1]}; expected {self.action_dim}")
         means, stds, logits = self.mixture(batch["obs"])
         nll = gmm_nll(means, stds, logits, self.normalizer["action"].normalize(action)).mean()
         with torch.no_grad():

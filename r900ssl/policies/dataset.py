@@ -48,6 +48,7 @@ class DemoEpisode:
     actions: np.ndarray  # (n, 5) float32
     attrs: dict[str, Any] = field(default_factory=dict)
     frames: np.ndarray | None = None  # (n, H, W, 3) uint8 once loaded
+    source: dict[str, Any] | None = None  # LeRobot / robomimic episodes: how to read frames (data.formats)
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -60,16 +61,30 @@ class DemoEpisode:
 def read_demo_episodes(
     episodes: str | os.PathLike | Iterable[str | os.PathLike] | Sequence[DemoEpisode],
     only_success: bool = False,
+    fmt: str = "auto",
+    keys: dict[str, Any] | None = None,
 ) -> list[DemoEpisode]:
-    """Read the low-dimensional part of every episode (no images) and validate the sizes."""
+    """Read the low-dimensional part of every episode (no images) and validate the sizes.
+
+    ``fmt`` (``auto | r900 | lerobot | robomimic``) and the key map ``keys`` (``top``, ``proprio``,
+    ``actions``; see :mod:`r900ssl.data.formats`) read LeRobot folders and robomimic files; their
+    actions and proprio may have any width, the same in every episode."""
     if isinstance(episodes, (list, tuple)) and episodes and isinstance(episodes[0], DemoEpisode):
-        for demo in episodes:
-            _validate(demo)
+        _validate_all(list(episodes))
         return list(episodes)
     from r900ssl.data.episodes import EpisodeReader, episode_files
+    from r900ssl.data.formats import read_episodes, resolve_format
 
     if isinstance(episodes, (list, tuple)) and not episodes:
         raise DataError("the demonstration set is empty: found 0 episode paths; expected at least one")
+    if resolve_format(episodes, fmt) != "r900":
+        out = [DemoEpisode(path=e.path, name=e.name, proprio=e.proprio, actions=e.actions, attrs=e.attrs,
+                           source=e.source) for e in read_episodes(episodes, fmt, keys)]
+        out = [d for d in out if not only_success or bool(d.attrs.get("success", False))]
+        if not out:
+            raise DataError(f"the demonstration set {_describe(episodes)} is empty: found 0 episodes")
+        _validate_all(out)
+        return out
     files = [str(f) for f in episode_files(episodes)]
     out: list[DemoEpisode] = []
     for f in files:
@@ -94,12 +109,23 @@ def read_demo_episodes(
     return out
 
 
-def _validate(ep: DemoEpisode) -> None:
+def _validate_all(episodes: list[DemoEpisode]) -> None:
+    """Every episode valid, with the action and proprio widths of the first one."""
+    first = episodes[0]
+    for ep in episodes:
+        dims = None if ep.source is None else (first.actions.shape[-1], first.proprio.shape[-1])
+        _validate(ep, dims)
+
+
+def _validate(ep: DemoEpisode, dims: tuple[int, int] | None = None) -> None:
+    """Check sizes; ``dims`` = (action, proprio) widths for foreign data, else the simulator's 5-D."""
     where = f"episode {ep.name!r} in {ep.path!r}"
-    for label, arr, dim in (("actions", ep.actions, ACTION_DIM), ("proprio", ep.proprio, PROPRIO_DIM)):
+    action_dim, proprio_dim = dims or (ACTION_DIM, PROPRIO_DIM)
+    what = "" if dims else " [x, y, z, yaw, gripper]"
+    for label, arr, dim in (("actions", ep.actions, action_dim), ("proprio", ep.proprio, proprio_dim)):
         if arr.ndim != 2 or arr.shape[1] != dim:
             found = arr.shape[1] if arr.ndim == 2 else f"shape {tuple(arr.shape)}"
-            raise DataError(f"{where}: {label} have size {found} per step; expected {dim} [x, y, z, yaw, gripper]")
+            raise DataError(f"{where}: {label} have size {found} per step; expected {dim}{what}")
     if len(ep.actions) == 0:
         raise DataError(f"{where} has 0 steps; expected at least 1")
     if len(ep.proprio) != len(ep.actions):
@@ -118,6 +144,8 @@ def idle_steps(proprio: np.ndarray, tolerance: np.ndarray = IDLE_TOLERANCE) -> n
     of demonstrations in OpenVLA's LIBERO data. The last step has no successor and is kept.
     """
     proprio = np.asarray(proprio, dtype=np.float32)
+    if proprio.ndim == 2 and proprio.shape[1] != len(tolerance):  # other robots: idle = nothing changed
+        tolerance = np.full(proprio.shape[1], 1e-6, dtype=np.float32)
     idle = np.zeros(len(proprio), dtype=bool)
     if len(proprio) > 1:
         idle[:-1] = (np.abs(np.diff(proprio, axis=0)) < tolerance).all(axis=1)
@@ -189,6 +217,8 @@ class DemoDataset(Dataset):
         only_success: bool = False,
         preload_images: bool = True,
         skip_idle: bool = False,
+        fmt: str = "auto",
+        keys: dict[str, Any] | None = None,
     ):
         if camera not in CAMERAS:
             raise ConfigError(f"unknown camera {camera!r}; choices: {', '.join(CAMERAS)}")
@@ -206,7 +236,7 @@ class DemoDataset(Dataset):
         self.only_success = only_success
         self.preload_images = preload_images
         self.skip_idle = bool(skip_idle)
-        self.episodes = read_demo_episodes(episodes, only_success=only_success)
+        self.episodes = read_demo_episodes(episodes, only_success=only_success, fmt=fmt, keys=keys)
         self._features: list[torch.Tensor] | None = None
         self._index = self._build_index()
 
@@ -256,8 +286,12 @@ class DemoDataset(Dataset):
         if ep.frames is not None:
             return ep.frames
         field_name = f"{self.camera}_rgb"
-        loaded = self._reader(ep.path).load(ep.name, fields=(field_name,))
-        frames = getattr(loaded, field_name)
+        if ep.source is not None:  # LeRobot / robomimic: the key map's camera is the policy's camera
+            from r900ssl.data.formats import load_frames
+
+            frames = load_frames(ep.path, ep.source)
+        else:
+            frames = getattr(self._reader(ep.path).load(ep.name, fields=(field_name,)), field_name)
         if frames is None:
             raise DataError(f"episode {ep.name!r} in {ep.path!r} has no {field_name!r} frames")
         frames = np.asarray(frames)
@@ -295,6 +329,14 @@ class DemoDataset(Dataset):
         return self
 
     @property
+    def action_dim(self) -> int:
+        return int(self.episodes[0].actions.shape[-1])
+
+    @property
+    def proprio_dim(self) -> int:
+        return int(self.episodes[0].proprio.shape[-1])
+
+    @property
     def feature_dim(self) -> int | None:
         return None if self._features is None else int(self._features[0].shape[-1])
 
@@ -327,12 +369,19 @@ class DemoDataset(Dataset):
         return new
 
     def split(self, val_fraction: float, seed: int = 0) -> tuple[DemoDataset, DemoDataset | None]:
-        """Split by episode (never one episode's windows on both sides). ``val_fraction=0`` -> (self, None)."""
+        """Split by episode (never one episode's windows on both sides). ``val_fraction=0`` -> (self, None).
+
+        When every episode carries a stored split (robomimic's ``mask/train`` / ``mask/valid``) and both
+        sides are non-empty, that split is used instead of a random one."""
         if not 0.0 <= val_fraction < 1.0:
             raise ConfigError(f"val_fraction must be in [0, 1); found {val_fraction}")
         n = len(self.episodes)
         if val_fraction == 0.0:
             return self, None
+        stored = [ep.attrs.get("split") for ep in self.episodes]
+        if set(stored) == {"train", "valid"}:
+            return (self.subset([i for i, s in enumerate(stored) if s == "train"]),
+                    self.subset([i for i, s in enumerate(stored) if s == "valid"]))
         if n < 2:
             raise DataError(f"cannot split {n} episode into train and validation; expected at least 2 episodes")
         n_val = min(n - 1, max(1, round(n * val_fraction)))

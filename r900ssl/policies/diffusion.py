@@ -162,6 +162,8 @@ class DiffusionPolicy(Policy):
         ema_min_value: float = 0.0,
         ema_update_after_step: int = 0,
         sample_seed: int | None = None,
+        action_dim: int = ACTION_DIM,
+        proprio_dim: int = PROPRIO_DIM,
         **unused: Any,
     ):
         encoder = diffusion_encoder_spec(encoder)
@@ -205,11 +207,11 @@ class DiffusionPolicy(Policy):
             num_kp=num_kp,
             feature_dim=feature_dim,
             group_norm=group_norm,
-            proprio_dim=PROPRIO_DIM,
+            proprio_dim=self.proprio_dim,
             freeze=bool(encoder["freeze"]),
         )
         self.unet = ConditionalUnet1D(
-            ACTION_DIM,
+            self.action_dim,
             global_cond_dim=self.n_obs_steps * self.obs_encoder.out_dim,
             step_embed_dim=step_embed_dim,
             down_dims=down_dims,
@@ -322,9 +324,9 @@ class DiffusionPolicy(Policy):
         images = self.frames_at_input_size(obs["top_rgb"].to(device))
         proprio = obs["proprio"].to(device)
         action = batch["action"].to(device)
-        if action.shape[1:] != (self.horizon, ACTION_DIM):
+        if action.shape[1:] != (self.horizon, self.action_dim):
             raise DataError(
-                f"expected action windows (B, {self.horizon}, {ACTION_DIM}), found {tuple(action.shape)}"
+                f"expected action windows (B, {self.horizon}, {self.action_dim}), found {tuple(action.shape)}"
             )
         cond = self.global_condition(self.obs_encoder, images, proprio)
         loss = self.diffusion_loss(cond, self.normalizer["action"].normalize(action.float()))
@@ -344,7 +346,7 @@ class DiffusionPolicy(Policy):
         """
         scheduler = self.sample_scheduler
         scheduler.set_timesteps(self.num_inference_steps, device=global_cond.device)
-        shape = (global_cond.shape[0], self.horizon, ACTION_DIM)
+        shape = (global_cond.shape[0], self.horizon, self.action_dim)
         if noise is None:
             noise = torch.randn(shape, generator=generator, device=global_cond.device)
         trajectory = noise.to(global_cond.dtype)

@@ -32,12 +32,16 @@ CACHE_FORMAT = "r900ssl.features/1"
 
 
 def data_fingerprint(dataset: DemoDataset) -> list[list]:
-    """What identifies the data: ``[path, size, mtime_ns, episode]`` per episode (no hashing of GBs)."""
+    """What identifies the data: ``[path, size, mtime_ns, episode]`` per episode (no hashing of GBs); a
+    LeRobot folder is stamped by its ``meta/info.json`` (rewritten on every saved episode), and a LeRobot /
+    robomimic episode also by its key map's camera."""
     rows = []
     for ep in dataset.episodes:
         if os.path.exists(ep.path):
-            st = os.stat(ep.path)
-            rows.append([os.path.abspath(ep.path), st.st_size, st.st_mtime_ns, ep.name])
+            stamp = os.path.join(ep.path, "meta", "info.json") if os.path.isdir(ep.path) else ep.path
+            st = os.stat(stamp)
+            row = [os.path.abspath(ep.path), st.st_size, st.st_mtime_ns, ep.name]
+            rows.append(row + [ep.source["top"]] if getattr(ep, "source", None) else row)
         else:  # in-memory episodes: hash the content itself
             h = hashlib.sha256(ep.actions.tobytes() + ep.proprio.tobytes())
             if ep.frames is not None:
