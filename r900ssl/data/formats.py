@@ -204,9 +204,9 @@ def load_frames(path: str, source: Mapping[str, Any]) -> np.ndarray:
     """All frames ``(n, H, W, 3)`` uint8 RGB of the episode that ``source`` (a ``ForeignEpisode.source``) names."""
     fmt = source.get("format")
     if fmt == "lerobot":
-        from r900ssl.data.lerobot import LeRobotFolder
+        from r900ssl.data.lerobot import open_folder
 
-        return LeRobotFolder(path).frames(int(source["index"]), str(source["top"]))
+        return open_folder(path).frames(int(source["index"]), str(source["top"]))
     if fmt == "robomimic":
         from r900ssl.data.robomimic import RobomimicFile
 

@@ -28,6 +28,7 @@ within ``tolerance_s`` (LeRobot's default 1e-4 s) of it. Image features stored i
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Iterator, Sequence
@@ -262,6 +263,20 @@ class LeRobotFolder:
     def frames(self, e: int, camera: str) -> np.ndarray:
         """Every frame of episode ``e`` from ``camera``: ``(n, H, W, 3)`` uint8 RGB."""
         return np.stack([img for _, img, _ in self.iter_frames(e, camera)])
+
+
+@functools.lru_cache(maxsize=4)
+def _cached(root: str, stamp: int, tolerance_s: float) -> LeRobotFolder:
+    return LeRobotFolder(root, tolerance_s)
+
+
+def open_folder(root: str | os.PathLike, tolerance_s: float = TOLERANCE_S) -> LeRobotFolder:
+    """A :class:`LeRobotFolder` shared by the callers that read one episode each (sharding, policy frames),
+    so the episode table is read once; reopened when ``meta/info.json`` changes (LeRobot rewrites it on
+    every saved episode)."""
+    info = Path(root) / INFO_PATH
+    stamp = info.stat().st_mtime_ns if info.is_file() else 0
+    return _cached(str(Path(root).resolve()), stamp, float(tolerance_s))
 
 
 def decode_at(path: str, query_ts: Sequence[float], tolerance_s: float = TOLERANCE_S,

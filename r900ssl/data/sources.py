@@ -305,9 +305,9 @@ def iter_frames(
                     rgb = block[i - chunk[0]]
                     yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), i / CONTROL_HZ
     elif source.kind == "lerobot":
-        from r900ssl.data.lerobot import LeRobotFolder
+        from r900ssl.data.lerobot import open_folder
 
-        ds = LeRobotFolder(source.path)
+        ds = open_folder(source.path)
         e = next(i for i, ep in enumerate(ds.episodes) if ep.name == source.episode)
         for i, rgb, t in ds.iter_frames(e, str(source.camera), sorted(wanted_set)):
             yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), t

@@ -110,3 +110,39 @@ def test_export_writes_a_v30_dataset_that_reads_back_to_the_value(tmp_path):
         assert ds.frames(e, "observation.images.bottom").shape == ep.bottom_rgb.shape
     with pytest.raises(DataError, match="exists; pass overwrite=true"):
         write_lerobot(src, out)
+
+
+def test_export_cli_writes_labels_and_flags_that_train_policy_reads(tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from r900ssl.cli import CONFIG_DIR
+    from r900ssl.data.episodes import Episode, EpisodeWriter
+    from r900ssl.export import run_from_config
+    from r900ssl.policies.dataset import DemoDataset
+
+    g = np.random.default_rng(0)
+    with EpisodeWriter(tmp_path / "s1.hdf5") as w:
+        for k, n in enumerate((5, 3)):
+            w.write(Episode(name=f"S1_{k:06d}", top_rgb=g.integers(0, 255, (n, 16, 16, 3), dtype=np.uint8),
+                            proprio=g.standard_normal((n, 5)).astype(np.float32),
+                            actions=g.standard_normal((n, 5)).astype(np.float32),
+                            flags=(g.random((n, 3)) > 0.5).astype(np.uint8),
+                            attrs={"success": bool(k), "task": "stack_two_layer", "subtask": "grasp", "stage": "S1",
+                                   "seed": k, "green_start": (0.0, 0.0, 0.005), "red_start": (0.03, 0.0, 0.005)}))
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+        cfg = compose("export", overrides=["format=lerobot", f"input={tmp_path / 's1.hdf5'}",
+                                           f"output={tmp_path / 'out'}"])
+    out = run_from_config(cfg)
+    info = json.loads((out / "meta/info.json").read_text())
+    assert info["features"]["observation.flags"]["names"] == ["grasped", "placed", "stacked"]
+    assert "observation.images.bottom" not in info["features"]  # not stored, not exported
+    eps = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    labels = [json.loads(r["r900ssl/attrs"]) for r in eps]
+    assert [(a["stage"], a["success"], a["red_start"]) for a in labels] == [
+        ("S1", False, [0.03, 0.0, 0.005]), ("S1", True, [0.03, 0.0, 0.005])]
+    ds = DemoDataset(out, only_success=False)  # auto: LeRobot; [observation.state] and action are the defaults
+    reader = EpisodeReader(tmp_path / "s1.hdf5")
+    np.testing.assert_array_equal(ds.episodes[1].actions, reader.load("S1_000001").actions)
+    np.testing.assert_array_equal(LeRobotFolder(out).column(0, "observation.flags"),
+                                  reader.load("S1_000000").flags.astype(np.float32))
+    assert ds.frames(0).shape == (5, 16, 16, 3)

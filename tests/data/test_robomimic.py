@@ -114,3 +114,15 @@ def test_robomimic_itself_opens_the_export(tmp_path):
         with h5py.File(out) as f:
             np.testing.assert_array_equal(item["actions"][0], f[f"data/{ds.demos[0]}/actions"][0])
         assert item["obs"]["proprio"].shape == (1, 5) and item["dones"].shape == (1,)
+
+
+def test_demo_dataset_takes_the_widths_from_the_data_and_rejects_mixed_widths(tmp_path):
+    from r900ssl.policies.dataset import DemoDataset
+
+    a = write_robomimic(tmp_path / "a.hdf5", action_dim=7)
+    ds = DemoDataset(a, keys={"proprio": ["robot0_eef_pos"]})
+    assert (ds.action_dim, ds.proprio_dim) == (7, 3) and ds[0]["action"].shape == (1, 7)
+    assert ds[0]["obs"]["top_rgb"].shape == (1, 32, 32, 3)
+    b = write_robomimic(tmp_path / "b.hdf5", action_dim=6)
+    with pytest.raises(DataError, match="actions have size 6 per step; expected 7"):
+        DemoDataset([a, b])
