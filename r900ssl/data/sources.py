@@ -309,8 +309,13 @@ def iter_frames(
 
         ds = open_folder(source.path)
         e = next(i for i, ep in enumerate(ds.episodes) if ep.name == source.episode)
-        for i, rgb, t in ds.iter_frames(e, str(source.camera), sorted(wanted_set)):
-            yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), t
+        try:
+            for i, rgb, t in ds.iter_frames(e, str(source.camera), sorted(wanted_set)):
+                yield i, resize_short_side(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), resize), t
+        except DataError as err:  # a missing, short or out-of-sync video: skipped (or fatal with strict)
+            if isinstance(err, CorruptInput):
+                raise
+            raise CorruptInput(f"{source.label}:{source.episode}: {err}") from None
     elif source.kind == "robomimic":
         from r900ssl.data.robomimic import RobomimicFile
 

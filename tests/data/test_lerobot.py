@@ -146,3 +146,15 @@ def test_export_cli_writes_labels_and_flags_that_train_policy_reads(tmp_path):
     np.testing.assert_array_equal(LeRobotFolder(out).column(0, "observation.flags"),
                                   reader.load("S1_000000").flags.astype(np.float32))
     assert ds.frames(0).shape == (5, 16, 16, 3)
+
+
+def test_a_short_video_is_skipped_by_the_sharding_run(tmp_path):
+    from foreign_layouts import _write_video
+
+    from r900ssl.data.sharding import ShardingRun, ShardSettings
+
+    root = write_lerobot_v30(tmp_path / "ds", episode_arrays([7, 5]))
+    _write_video(root / f"videos/{CAMERA}/chunk-000/file-000.mp4", [frame_image(i) for i in range(9)])
+    index = ShardingRun(str(root), str(tmp_path / "shards"), ShardSettings(camera=CAMERA, resize=None)).run()
+    assert index["total_frames"] == 7 and len(index["skipped"]) == 1
+    assert "no frame near" in index["skipped"][0]["reason"] or "tolerance" in index["skipped"][0]["reason"]
