@@ -149,6 +149,8 @@ class DiffusionPolicy(Policy):
         ema_min_value: float = 0.0,
         ema_update_after_step: int = 0,
         sample_seed: int | None = None,
+        action_dim: int = ACTION_DIM,
+        proprio_dim: int = PROPRIO_DIM,
         **unused: Any,
     ):
         encoder = diffusion_encoder_spec(encoder)
@@ -192,11 +194,11 @@ class DiffusionPolicy(Policy):
             num_kp=num_kp,
             feature_dim=feature_dim,
             group_norm=group_norm,
-            proprio_dim=PROPRIO_DIM,
+            proprio_dim=self.proprio_dim,
             freeze=bool(encoder["freeze"]),
         )
         self.unet = ConditionalUnet1D(
-            ACTION_DIM,
+            self.action_dim,
             global_cond_dim=self.n_obs_steps * self.obs_encoder.out_dim,
             step_embed_dim=step_embed_dim,
             down_dims=down_dims,
@@ -323,9 +325,9 @@ class DiffusionPolicy(Policy):
         images = self.frames_at_input_size(obs["top_rgb"].to(device))
         proprio = obs["proprio"].to(device)
         action = batch["action"].to(device)
-        if action.shape[1:] != (self.horizon, ACTION_DIM):
+        if action.shape[1:] != (self.horizon, self.action_dim):
             raise DataError(
-                f"expected action windows (B, {self.horizon}, {ACTION_DIM}), found {tuple(action.shape)}"
+                f"expected action windows (B, {self.horizon}, {self.action_dim}), found {tuple(action.shape)}"
             )
         cond = self.global_condition(self.obs_encoder, images, proprio)
         loss = self.diffusion_loss(cond, self.normalizer["action"].normalize(action.float()))
@@ -340,7 +342,7 @@ class DiffusionPolicy(Policy):
         noise: Tensor | None = None,
         ddim_steps: int | None = None,
     ) -> Tensor:
-        """Run the reverse process from Gaussian noise -> normalised action sequences ``(B, horizon, 5)``.
+        """Run the reverse process from Gaussian noise -> normalised action sequences ``(B, horizon, action_dim)``.
 
         ``ddim_steps``, if given, replaces the configured sampler by a deterministic DDIM (eta 0) of
         that many steps with the same betas: with ``noise`` fixed the sample is then a deterministic
@@ -357,7 +359,7 @@ class DiffusionPolicy(Policy):
             _, scheduler = build_schedulers(total, self.config["beta_schedule"], "ddim")
             steps, kwargs = int(ddim_steps), {"eta": 0.0}
         scheduler.set_timesteps(steps, device=global_cond.device)
-        shape = (global_cond.shape[0], self.horizon, ACTION_DIM)
+        shape = (global_cond.shape[0], self.horizon, self.action_dim)
         if noise is None:
             noise = torch.randn(shape, generator=generator, device=global_cond.device)
         trajectory = noise.to(global_cond.dtype)
@@ -370,7 +372,7 @@ class DiffusionPolicy(Policy):
     def sample_actions(
         self, images: Tensor, proprio: Tensor, generator: torch.Generator | None = None
     ) -> Tensor:
-        """Batched: ``(B, To, H, W, 3) uint8``, ``(B, To, 5)`` -> full predicted ``(B, horizon, 5)`` in env units."""
+        """Batched: ``(B, To, H, W, 3) uint8``, ``(B, To, proprio_dim)`` -> full predicted ``(B, horizon, action_dim)`` in env units."""
         encoder, unet = self.inference_modules()
         cond = self.global_condition(encoder, images, proprio)
         return self.normalizer["action"].unnormalize(self.sample_normalized(unet, cond, generator))
@@ -392,7 +394,7 @@ class DiffusionPolicy(Policy):
         proprio = torch.as_tensor(np.asarray(obs["proprio"], np.float32), device=device)[None]
         encoder.eval()
         pixels = encoder.normalize_pixels(images[0, -1:])  # centre crop (eval mode)
-        noise = torch.randn((1, self.horizon, ACTION_DIM), generator=torch.Generator().manual_seed(int(seed)))
+        noise = torch.randn((1, self.horizon, self.action_dim), generator=torch.Generator().manual_seed(int(seed)))
         noise = noise.to(device)
         t_exec = self.n_obs_steps - 1
 
