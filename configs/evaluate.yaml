@@ -27,11 +27,14 @@ data:  # how to read pe.episodes when it is a LeRobot folder or a robomimic file
     top: null  # camera key, e.g. observation.images.front or agentview_image
     proprio: null  # state keys concatenated into proprio
     actions: null  # action key
-run_dir: null  # results.json, results.md, success_map.png, videos/; null = <policy folder>/eval_<task>_seed<seed>
+run_dir: ${hydra:runtime.output_dir}  # results.json, results.md, success_map.png, videos/ = Hydra's output dir (below)
 
 hydra:
   run:
-    dir: outputs/hydra/evaluate/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's own logs (results go to run_dir)
+    dir: ${r900.run_dir:${r900.folder_of:${oc.select:policy_checkpoint,null},outputs/evaluate}/eval_${task.name}_seed${seed}}  # <policy folder>/eval_<task>_seed<seed>; run_dir=X or hydra.run.dir=X moves it
+  sweep:
+    dir: runs/eval/multirun  # -m: every job's results folder is a sub-folder of this one
+    subdir: ${hydra.job.num}_${task.name}_seed${seed}  # e.g. 0_stack_two_layer_seed0
   help:
     template: |-
       python -m r900ssl.evaluate policy_checkpoint=PATH [key=value ...]

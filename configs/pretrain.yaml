@@ -13,7 +13,7 @@ defaults:
   - override hydra/job_logging: stdout  # log to the console (SLURM captures it); run_dir keeps metrics
 
 name: pretrain_${objective.name}_${encoder.name}  # run name; each experiment sets its own (e.g. moco_vits)
-run_dir: runs/pretrain/${name}-${hydra:runtime.choices.trainer}  # checkpoints + logs; rerunning the same command resumes here
+run_dir: ${hydra:runtime.output_dir}  # checkpoints + logs = Hydra's output dir (hydra.run.dir below); rerunning the same command resumes here
 export: ${run_dir}/encoder.pt  # trained backbone: plain timm state_dict + <export>.json metadata
 seed: 0  # global seed (rank r uses seed + r); also seeds views and the loader
 device: auto  # auto | cpu | cuda
@@ -48,9 +48,9 @@ logger:
 
 hydra:
   run:
-    dir: ${run_dir}  # Hydra's .hydra/ (composed config, overrides) lands in the run folder
+    dir: ${r900.run_dir:runs/pretrain/${name}-${hydra:runtime.choices.trainer}}  # the run folder; run_dir=X or hydra.run.dir=X moves it
   sweep:
-    dir: runs/pretrain/multirun  # -m: each job still writes to its own run_dir (from its experiment name)
-    subdir: ${hydra.job.num}  # per-job Hydra files
+    dir: runs/pretrain/multirun  # -m: every job's run folder is a sub-folder of this one
+    subdir: ${hydra.job.num}_${name}-${hydra:runtime.choices.trainer}  # e.g. 0_moco_r18-cpu_smoke; same command, same folders
   job:
     chdir: false  # relative paths resolve against the directory the command was started in

@@ -7,7 +7,7 @@ defaults:
   - _self_
 
 name: null  # the study's name; set by the study file (configs/study/<name>.yaml)
-run_dir: runs/${name}  # run folder; rerunning the same command resumes here, skipping finished steps
+run_dir: ${hydra:runtime.output_dir}  # run folder = Hydra's output dir (below); rerunning the same command resumes here, skipping finished steps
 redo: []  # step names to rerun even when finished (their dependants rerun too), e.g. [report]
 only: []  # run only these steps and what they need (empty: the whole study)
 dry_run: false  # print the steps and their state (done / todo / stale / partial), run nothing
@@ -67,7 +67,10 @@ report:
 
 hydra:
   run:
-    dir: .  # no Hydra output folder: the study writes everything (config.yaml included) under run_dir
+    dir: ${r900.run_dir:runs/${name}}  # the run folder, runs/<name>; run_dir=X or hydra.run.dir=X moves it
+  sweep:
+    dir: runs/study/multirun  # -m: every study's run folder is a sub-folder of this one
+    subdir: ${hydra.job.num}_${name}
   output_subdir: null  # the resolved config is saved as <run_dir>/config.yaml instead
   job:
     chdir: false  # steps resolve relative paths against the directory the command was run from

@@ -55,13 +55,13 @@ eval:
   val_batch_size: 256  # windows per PE batch
 
 name: ${policy.name}_${oc.select:encoder.name,${policy.encoder.name}}  # run name
-run_dir: runs/policy/${name}  # checkpoints, logs, policy.pt; rerunning the same command resumes here
+run_dir: ${hydra:runtime.output_dir}  # checkpoints, logs, policy.pt = Hydra's output dir (hydra.run.dir below); rerunning the same command resumes here
 seed: 0  # global seed (weights, batches)
 device: auto  # auto | cpu | cuda
 
 hydra:
   run:
-    dir: ${run_dir}  # Hydra's own files (.hydra/) go to the run folder
+    dir: ${r900.run_dir:runs/policy/${name}}  # the run folder; run_dir=X or hydra.run.dir=X moves it
   sweep:
-    dir: runs/policy/multirun  # -m: one sub-folder per job
-    subdir: ${hydra:job.num}_${name}  # e.g. 0_bc_gmm_resnet_tiny
+    dir: runs/policy/multirun  # -m: every job's run folder is a sub-folder of this one
+    subdir: ${hydra.job.num}_${name}  # e.g. 0_bc_gmm_resnet_tiny; same command, same folders

@@ -19,7 +19,6 @@ import hashlib
 import json
 import logging
 import sys
-from pathlib import Path
 from typing import Any
 
 import hydra
@@ -27,6 +26,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.configs import run_dir_of
 from r900ssl.engine import dist
 from r900ssl.engine.logging import RunLogger, WandbConfig
 from r900ssl.engine.trainer import Trainer, TrainerConfig, TrainingPreempted, resolve_device, seed_everything
@@ -153,7 +153,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     cfg = effective_config(cfg)
     trainer_cfg = TrainerConfig.from_dict(cfg.trainer)
-    run_dir = Path(cfg.run_dir)
+    run_dir = run_dir_of(cfg)
     dist.init_distributed(resolve_device(trainer_cfg.device))
     seed_everything(trainer_cfg.seed)  # same initial weights on every rank (DDP also broadcasts rank 0's)
     encoder, objective = build_model(cfg)

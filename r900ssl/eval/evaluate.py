@@ -9,6 +9,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from r900ssl.configs import run_dir_of
 from r900ssl.errors import ConfigError
 
 log = logging.getLogger("r900ssl.evaluate")
@@ -49,7 +50,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     policy = load_policy(cfg.policy_checkpoint)
     meta = getattr(policy, "checkpoint_meta", {}) or {}
     task = cfg.task.name
-    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
+    # null (a Python caller's choice): the folder hydra.run.dir defaults to
+    explicit = OmegaConf.is_interpolation(cfg, "run_dir") or cfg.get("run_dir") is not None
+    run_dir = run_dir_of(cfg) if explicit else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
     results: dict[str, Any] = {"policy": str(cfg.policy_checkpoint), "policy_name": policy.name,
                                "encoder": policy.config.get("encoder"), "task": task}
     if cfg.pe.enabled:

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import logging
 import time
-from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from r900ssl.configs import run_dir_of
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 
 log = logging.getLogger("r900ssl.train_policy")
@@ -116,7 +116,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     from r900ssl.policies.dataset import RandomBatches
 
     seed_everything(int(cfg.seed))
-    run_dir = Path(cfg.run_dir)
+    run_dir = run_dir_of(cfg)
     policy, train_set, val_set, info = build_from_config(cfg)
     log.info("%s: %s | train %s | val %s", cfg.name, type(policy).__name__, train_set,
              f"{len(val_set.episodes)} episodes" if val_set else "none")

@@ -10,6 +10,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import CONFIG_DIR
+from r900ssl.configs import run_dir_of
 from r900ssl.errors import ConfigError
 from r900ssl.study.plan import build_plan
 
@@ -33,7 +34,7 @@ def run_study(cfg: DictConfig) -> Path | None:
         raise ConfigError(f"choose a study with +study=<name>; choices: {', '.join(study_names())}")
     plan = build_plan(cfg)
     graph = plan.graph
-    run_dir = Path(cfg.run_dir)
+    run_dir = run_dir_of(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     if cfg.dry_run:

@@ -23,10 +23,7 @@ def _demos(path, n_eps=4, n=6):
                                    "seed": i, "green_start": (0.0, 0.0, 0.005), "red_start": (0.03, 0.0, 0.005)}))
 
 
-def test_evaluate_writes_pe_and_success(tmp_path, monkeypatch):
-    from hydra import compose, initialize_config_dir
-
-    from r900ssl.cli import CONFIG_DIR
+def test_evaluate_writes_pe_and_success(tmp_path, monkeypatch, compose_as_run):
     from r900ssl.eval.evaluate import evaluate
 
     monkeypatch.syspath_prepend(str(Path(__file__).parent))  # the fake simulator
@@ -35,9 +32,9 @@ def test_evaluate_writes_pe_and_success(tmp_path, monkeypatch):
     ckpt = policy.save(tmp_path / "run" / "policy.pt", meta={
         "episodes": str(tmp_path / "demos.hdf5"), "val_fraction": 0.5, "split_seed": 0, "only_success": True,
         "camera": "top", "data_image_size": 16})
-    with initialize_config_dir(CONFIG_DIR, version_base=None):
-        cfg = compose("evaluate", overrides=[f"policy_checkpoint={ckpt}", "n_rollouts=3", "workers=0",
-                                             "env_factory=_fake_env:make_env"])
+    # the default results folder is Hydra's output directory, <policy folder>/eval_<task>_seed<seed>
+    cfg = compose_as_run("evaluate", f"policy_checkpoint={ckpt}", "n_rollouts=3", "workers=0",
+                         "env_factory=_fake_env:make_env")
     results = evaluate(cfg)
     assert results["pe"]["n"] == 2 * 6  # the 2 held-out episodes of the recorded split, every step
     assert set(results["pe"]["per_dim"]) == {"x", "y", "z", "yaw", "gripper"}

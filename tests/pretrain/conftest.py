@@ -17,22 +17,13 @@ def compose_pretrain():
 
 
 @pytest.fixture
-def compose_pretrain_as_run():
+def compose_pretrain_as_run(compose_as_run):
     """The config ``python -m r900ssl.pretrain <overrides>`` trains with, as a plain resolved dict."""
-    from hydra.core.hydra_config import HydraConfig
-    from omegaconf import OmegaConf, open_dict
+    from omegaconf import OmegaConf
 
     from r900ssl.pretrain import effective_config
 
     def _compose(*overrides: str):
-        with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
-            cfg = compose("pretrain", overrides=list(overrides), return_hydra_config=True)
-        HydraConfig.instance().set_config(cfg)  # ${hydra:runtime.choices.trainer} in run_dir
-        with open_dict(cfg):
-            cfg.pop("hydra")
-        cfg = effective_config(cfg)
-        out = OmegaConf.to_container(cfg, resolve=True)
-        out.pop("hydra", None)
-        return out
+        return OmegaConf.to_container(effective_config(compose_as_run("pretrain", *overrides)), resolve=True)
 
     return _compose
