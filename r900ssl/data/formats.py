@@ -164,7 +164,8 @@ def _read_lerobot(path: str, k: dict[str, Any]) -> list[ForeignEpisode]:
             path=path, name=meta.name,
             proprio=np.concatenate([cols[c] for c in proprio_keys], axis=1),
             actions=cols[action_key],
-            attrs={"success": True, "tasks": list(meta.tasks), "episode_index": meta.index},
+            # a foreign episode is a demonstration; r900ssl's own export carries its labels (success, stage, ...)
+            attrs={"success": True, "tasks": list(meta.tasks), "episode_index": meta.index, **meta.labels},
             source={"format": "lerobot", "top": top, "index": e}))
     return out
 
@@ -184,7 +185,7 @@ def _read_robomimic(path: str, k: dict[str, Any]) -> list[ForeignEpisode]:
         action_key = k["actions"] or "actions"
         out = []
         for demo in f.demos:
-            attrs: dict[str, Any] = {"success": True}
+            attrs: dict[str, Any] = {"success": True, **f.labels(demo)}
             if demo in f.split_of:
                 attrs["split"] = f.split_of[demo]
             out.append(ForeignEpisode(path=path, name=demo, proprio=f.low_dim(demo, proprio_keys),

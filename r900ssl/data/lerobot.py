@@ -74,6 +74,7 @@ class EpisodeMeta:
     from_row: int | None  # v3.0: global ``index`` range [from_row, to_row) in the data file
     to_row: int | None
     videos: dict[str, VideoRef] = field(default_factory=dict)
+    labels: dict[str, Any] = field(default_factory=dict)  # r900ssl's episode labels (``r900ssl/attrs``), if any
 
     @property
     def name(self) -> str:
@@ -181,8 +182,9 @@ class LeRobotFolder:
                     videos[key] = VideoRef(str(self.root / rel), float(row[f"videos/{key}/from_timestamp"]),
                                            float(row[f"videos/{key}/to_timestamp"]))
                 tasks = row.get("tasks") or []
+                labels = json.loads(row["r900ssl/attrs"]) if row.get("r900ssl/attrs") else {}
                 out.append(EpisodeMeta(index, int(row["length"]), list(tasks), str(self.root / data),
-                                       int(row["dataset_from_index"]), int(row["dataset_to_index"]), videos))
+                                       int(row["dataset_from_index"]), int(row["dataset_to_index"]), videos, labels))
         return out
 
     def episode(self, e: int) -> EpisodeMeta:

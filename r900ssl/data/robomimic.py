@@ -21,9 +21,11 @@ camera and which are the proprio (concatenated in the given order) is the caller
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -85,6 +87,20 @@ class RobomimicFile:
         if demo not in self.demos:
             raise unknown_choice("robomimic demo", demo, self.demos[:5])
         return self._file()["data"][demo]
+
+    def labels(self, demo: str) -> dict[str, Any]:
+        """The demo's attributes other than ``num_samples``: the episode labels r900ssl's export writes
+        (``success``, ``stage``, ``green_start``, ...; ``meta`` decoded from JSON) as plain Python values."""
+        out: dict[str, Any] = {}
+        for key, value in self.group(demo).attrs.items():
+            if key in ("num_samples", "r900ssl_name"):
+                continue
+            if isinstance(value, bytes):
+                value = value.decode()
+            if key == "meta" and isinstance(value, str):
+                value = json.loads(value)
+            out[key] = value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
+        return out
 
     def num_samples(self, demo: str) -> int:
         g = self.group(demo)

@@ -146,6 +146,10 @@ def test_export_cli_writes_labels_and_flags_that_train_policy_reads(tmp_path):
     np.testing.assert_array_equal(LeRobotFolder(out).column(0, "observation.flags"),
                                   reader.load("S1_000000").flags.astype(np.float32))
     assert ds.frames(0).shape == (5, 16, 16, 3)
+    # the labels come back with the episodes: only_success drops the failed one
+    assert [(e.attrs["stage"], e.attrs["success"], e.attrs["green_start"]) for e in ds.episodes] == [
+        ("S1", False, [0.0, 0.0, 0.005]), ("S1", True, [0.0, 0.0, 0.005])]  # fmt: skip
+    assert len(DemoDataset(out, only_success=True).episodes) == 1
 
 
 def test_a_short_video_is_skipped_by_the_sharding_run(tmp_path):

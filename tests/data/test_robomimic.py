@@ -83,6 +83,14 @@ def test_export_has_env_args_demo_names_rewards_dones_and_masks(tmp_path):
     ds = DemoDataset(out)  # auto: a file with masks is robomimic; top_rgb and proprio are its defaults
     tr, va = ds.split(0.1, seed=123)
     assert [e.name for e in va.episodes] == valid and [e.name for e in tr.episodes] == train
+    # the episode labels come back with the demos; only_success keeps the successful ones
+    labels = {e.name: e.attrs for e in ds.episodes}
+    for i, name in enumerate(reader.names()):
+        want = reader.load(name).attrs
+        got = labels[f"demo_{i}"]
+        assert (got["success"], got["stage"], got["seed"]) == (bool(want["success"]), want["stage"], want["seed"])
+    kept = DemoDataset(out, only_success=True).episodes
+    assert len(kept) == sum(bool(reader.load(n).attrs["success"]) for n in reader.names()) < len(ds.episodes)
     with pytest.raises(DataError, match="exists; pass overwrite=true"):
         export(src, out)
 
