@@ -21,11 +21,20 @@ pe:
   enabled: true  # compute PE on held-out demonstrations
   episodes: null  # held-out demonstrations; null = the validation split recorded in the checkpoint
   batch_size: 256  # windows per batch
-run_dir: null  # results.json, results.md, success_map.png, videos/; null = <policy folder>/eval_<task>_seed<seed>
+data:  # how to read pe.episodes when it is a LeRobot folder or a robomimic file (docs/data.md)
+  format: auto  # auto | r900 | lerobot | robomimic; with pe.episodes=null: the format the policy was trained on
+  keys:  # key map; null entries = the key map recorded in the policy checkpoint
+    top: null  # camera key, e.g. observation.images.front or agentview_image
+    proprio: null  # state keys concatenated into proprio
+    actions: null  # action key
+run_dir: ${hydra:runtime.output_dir}  # results.json, results.md, success_map.png, videos/ = Hydra's output dir (below)
 
 hydra:
   run:
-    dir: outputs/hydra/evaluate/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's own logs (results go to run_dir)
+    dir: ${r900.run_dir:${r900.folder_of:${oc.select:policy_checkpoint,null},outputs/evaluate}/eval_${task.name}_seed${seed}}  # <policy folder>/eval_<task>_seed<seed>; run_dir=X or hydra.run.dir=X moves it
+  sweep:
+    dir: runs/eval/multirun  # -m: every job's results folder is a sub-folder of this one
+    subdir: ${hydra.job.num}_${task.name}_seed${seed}  # e.g. 0_stack_two_layer_seed0
   help:
     template: |-
       python -m r900ssl.evaluate policy_checkpoint=PATH [key=value ...]

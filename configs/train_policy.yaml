@@ -12,11 +12,16 @@ encoder:  # merged into policy.encoder; with `encoder=<name>` its name and build
   freeze: null  # true = frozen (R900), false = fine-tune end-to-end; null = the policy's default
 
 data:
-  episodes: ???  # demonstrations: an .hdf5 episode file, a directory of them, or a list
+  episodes: ???  # demonstrations: an .hdf5 episode file, a directory of them, a LeRobot dataset folder, a robomimic .hdf5, or a list
+  format: auto  # auto | r900 | lerobot | robomimic; auto: a folder with meta/info.json is LeRobot, other non-r900 HDF5 robomimic
+  keys:  # LeRobot / robomimic key map (docs/data.md); null = the format's default
+    top: null  # the policy's camera: LeRobot observation.images.<name> (default: the first camera), robomimic agentview_image
+    proprio: null  # state keys concatenated into proprio: LeRobot [observation.state], robomimic [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+    actions: null  # the action key: LeRobot action, robomimic actions (any width: the heads take it from the data)
   only_success: true  # train on successful episodes only
   max_episodes: null  # use the first N episodes (R900 Paradigm II: 200 demonstrations); null = all
   skip_idle_steps: null  # drop steps after which nothing moved (pauses); null = auto: on for one-step policies (BC-GMM)
-  val_fraction: 0.1  # share of episodes held out for PE (split by episode)
+  val_fraction: 0.1  # share of episodes held out for PE (split by episode); robomimic mask/train + mask/valid replace it
   split_seed: 0  # seed of the train/validation split
   camera: top  # the policy's camera (R900: top)
   image_size: null  # resize frames on loading (px); null = as stored (encoders resize to their input)
@@ -50,13 +55,13 @@ eval:
   val_batch_size: 256  # windows per PE batch
 
 name: ${policy.name}_${oc.select:encoder.name,${policy.encoder.name}}  # run name
-run_dir: runs/policy/${name}  # checkpoints, logs, policy.pt; rerunning the same command resumes here
+run_dir: ${hydra:runtime.output_dir}  # checkpoints, logs, policy.pt = Hydra's output dir (hydra.run.dir below); rerunning the same command resumes here
 seed: 0  # global seed (weights, batches)
 device: auto  # auto | cpu | cuda
 
 hydra:
   run:
-    dir: ${run_dir}  # Hydra's own files (.hydra/) go to the run folder
+    dir: ${r900.run_dir:runs/policy/${name}}  # the run folder; run_dir=X or hydra.run.dir=X moves it
   sweep:
-    dir: runs/policy/multirun  # -m: one sub-folder per job
-    subdir: ${hydra:job.num}_${name}  # e.g. 0_bc_gmm_resnet_tiny
+    dir: runs/policy/multirun  # -m: every job's run folder is a sub-folder of this one
+    subdir: ${hydra.job.num}_${name}  # e.g. 0_bc_gmm_resnet_tiny; same command, same folders

@@ -22,12 +22,14 @@ def _hydra_config_names(path: Path) -> list[str]:
 def test_each_entry_point_has_its_own_primary_config_and_is_thin():
     entries = {p.stem: p for p in PACKAGE.glob("*.py") if _hydra_config_names(p)}
     entries.update({p.parent.name: p for p in PACKAGE.glob("*/__main__.py")})
-    assert {"generate", "collect_report", "collect", "study", "saliency", "evaluate", "train_policy"} <= set(entries)
+    assert {"generate", "collect_report", "collect", "study", "saliency", "evaluate", "train_policy", "export"} <= set(
+        entries
+    )
     for name, path in entries.items():
         assert _hydra_config_names(path) == [name], path
         assert (Path(CONFIG_DIR) / f"{name}.yaml").is_file(), name
     # Package code holds the work: a wrapper defines no functions besides its Hydra main.
-    for name in ("generate", "collect_report", "collect", "study", "saliency", "evaluate", "train_policy"):
+    for name in ("generate", "collect_report", "collect", "study", "saliency", "evaluate", "train_policy", "export"):
         tree = ast.parse(entries[name].read_text())
         defs = [n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
         assert defs == ["main"], (name, defs)

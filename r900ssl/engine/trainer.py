@@ -547,9 +547,10 @@ class Trainer:
     def _stop_requested(self) -> bool:
         """Whether a preemption signal arrived here or, under DDP, on any rank.
 
-        Called at log steps only (and at the last step): the collective that tells every rank about one
-        rank's signal costs a host-device synchronisation, so a signal is acted on at the next log step
-        (at most ``log_every - 1`` steps late; SLURM's and submitit's grace periods are minutes).
+        Under DDP it is called at log steps only (and at the last step): the collective that tells every
+        rank about one rank's signal costs a host-device synchronisation, so a signal is acted on at the
+        next log step (at most ``log_every - 1`` steps late; SLURM's and submitit's grace periods are
+        minutes). A single process checks its own flag after every step.
         """
         flag = self._stop_signal is not None
         if dist.world_size() > 1:  # one rank's signal stops all ranks at the same step
@@ -621,7 +622,9 @@ class Trainer:
                     # Nothing above reads a value back from the device: the metrics stay device tensors
                     # until a log step, and the stop flag (a collective under DDP) is read at log steps.
                     log_now = self.step % cfg.log_every == 0 or self.step == cfg.max_steps
-                    stop = log_now and self._stop_requested()
+                    # One process reads its own flag every step (no device read); under DDP the flag is a
+                    # collective, so it is read at log steps only.
+                    stop = (log_now or dist.world_size() == 1) and self._stop_requested()
                     ckpt_now = self.step % cfg.ckpt_every == 0 or self.step == cfg.max_steps or stop
                     if log_now or ckpt_now:
                         self._check_finite(window["loss"], first_step=self.step - len(window["loss"]))

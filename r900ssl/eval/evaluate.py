@@ -9,6 +9,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from r900ssl.configs import run_dir_of
 from r900ssl.errors import ConfigError
 
 log = logging.getLogger("r900ssl.evaluate")
@@ -20,11 +21,19 @@ def held_out_episodes(policy, cfg: DictConfig):
 
     meta = getattr(policy, "checkpoint_meta", {}) or {}
     camera = meta.get("camera", "top")
+    # LeRobot / robomimic sources: the key map given here, else the one the policy was trained with.
+    data = cfg.get("data") or {}
+    keys = data.get("keys")
+    keys = OmegaConf.to_container(keys, resolve=True) if OmegaConf.is_config(keys) else keys
+    if not keys or not any(v is not None for v in keys.values()):
+        keys = meta.get("data_keys")
+    fmt = str(data.get("format") or "auto")
+    fmt = meta.get("data_format", "auto") if fmt == "auto" and not cfg.pe.episodes else fmt
     if cfg.pe.episodes:
-        return pe_dataset(policy, str(cfg.pe.episodes), camera=camera)
+        return pe_dataset(policy, str(cfg.pe.episodes), camera=camera, fmt=fmt, keys=keys)
     if not meta.get("episodes") or not meta.get("val_fraction"):
         return None
-    ds = pe_dataset(policy, meta["episodes"], camera=camera)
+    ds = pe_dataset(policy, meta["episodes"], camera=camera, fmt=fmt, keys=keys)
     if meta.get("only_success"):
         ds = ds.subset([i for i, ep in enumerate(ds.episodes) if ep.attrs.get("success", False)])
     _, val = ds.split(float(meta["val_fraction"]), seed=int(meta.get("split_seed", 0)))
@@ -41,7 +50,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     policy = load_policy(cfg.policy_checkpoint)
     meta = getattr(policy, "checkpoint_meta", {}) or {}
     task = cfg.task.name
-    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
+    # null (a Python caller's choice): the folder hydra.run.dir defaults to
+    explicit = OmegaConf.is_interpolation(cfg, "run_dir") or cfg.get("run_dir") is not None
+    run_dir = run_dir_of(cfg) if explicit else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
     results: dict[str, Any] = {"policy": str(cfg.policy_checkpoint), "policy_name": policy.name,
                                "encoder": policy.config.get("encoder"), "task": task}
     if cfg.pe.enabled:

@@ -89,6 +89,8 @@ class BCGMMPolicy(Policy):
         mean_activation: str = "tanh",
         readout: str = "pooled",
         num_kp: int = 32,
+        action_dim: int = ACTION_DIM,
+        proprio_dim: int = PROPRIO_DIM,
     ):
         if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
             raise ConfigError(
@@ -125,6 +127,8 @@ class BCGMMPolicy(Policy):
             "mean_activation": mean_activation,
             "readout": readout,
             "num_kp": int(num_kp),
+            "action_dim": int(action_dim),
+            "proprio_dim": int(proprio_dim),
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -143,8 +147,8 @@ class BCGMMPolicy(Policy):
                         if readout == "spatial_softmax" else nn.Identity())
         head_in = self.readout.out_dim if readout == "spatial_softmax" else self.feature_dim
         self.normalizer.add_field("feature", head_in, "gaussian")
-        in_dim = head_in + (PROPRIO_DIM if use_proprio else 0)
-        self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"])
+        in_dim = head_in + (self.proprio_dim if use_proprio else 0)
+        self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"], action_dim=self.action_dim)
         self._generator = torch.Generator().manual_seed(0)
 
     def set_normalizer(self, normalizer) -> None:
@@ -190,8 +194,8 @@ class BCGMMPolicy(Policy):
     def training_step(self, batch: dict[str, Any], step: int) -> dict[str, torch.Tensor]:
         """NLL of the demonstrated action; also logs PE (env units) of the low-noise mode."""
         action = batch["action"][:, 0].to(self.head.mean.weight.device, torch.float32)
-        if action.shape[-1] != ACTION_DIM:
-            raise DataError(f"actions have size {action.shape[-1]}; expected {ACTION_DIM}")
+        if action.shape[-1] != self.action_dim:
+            raise DataError(f"actions have size {action.shape[-1]}; expected {self.action_dim}")
         means, stds, logits = self.mixture(batch["obs"])
         nll = gmm_nll(means, stds, logits, self.normalizer["action"].normalize(action)).mean()
         with torch.no_grad():

@@ -2,10 +2,10 @@
 
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
-from tests._helpers.toy_trainer import Source, Toy
 
 from r900ssl.engine import dist as dist_module
 from r900ssl.engine.trainer import Trainer, TrainerConfig
+from tests._helpers.toy_trainer import Source, Toy
 
 READS = ("_local_scalar_dense", "item", "nonzero")
 

@@ -3,10 +3,10 @@ autocast training stays finite, for every objective."""
 
 import pytest
 import torch
-from tests._helpers.objtools import SMALL, images, tiny_encoder
 
 from r900ssl.engine.trainer import Trainer, TrainerConfig, _StepCaller
 from r900ssl.objectives import build_objective
+from tests._helpers.objtools import SMALL, images, tiny_encoder
 
 CASES = [("mae", "vit_tiny"), ("moco_v3", "vit_tiny"), ("dino", "vit_tiny")]
 

@@ -47,6 +47,7 @@ def test_torchrun_two_processes_train_checkpoint_on_rank0_resume_and_augment_per
         f"run_dir={run_dir}",
         "trainer.log_every=2",
         "trainer.ckpt_every=4",
+        "views.photometric=batch",  # the batch augmentation (on the CPU `auto` would pick the per-image path)
     )
     env = _env()
     _torchrun("-m", "r900ssl.pretrain", *common, "trainer.max_steps=4", env=env)
