@@ -73,6 +73,8 @@ policy:  # the data-collection policy pi_i (BC-GMM, paper Sec. V-A)
     progress: true  # tqdm bar while training
   val_fraction: 0.0  # held-out fraction of the training episodes (0: train on all)
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: ${output}/.hydra/${now:%Y%m%d-%H%M%S}  # Hydra's own logs, inside the run folder

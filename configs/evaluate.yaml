@@ -23,6 +23,8 @@ pe:
   batch_size: 256  # windows per batch
 run_dir: null  # results.json, results.md, success_map.png, videos/; null = <policy folder>/eval_<task>_seed<seed>
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: outputs/hydra/evaluate/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's own logs (results go to run_dir)

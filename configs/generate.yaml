@@ -32,6 +32,8 @@ random_stack:
 pusher:
   push_z: 0.0075  # m, fingertip height while pushing
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: outputs/hydra/generate/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's own logs (data go to `out`)

@@ -46,6 +46,8 @@ logger:
     name: ${name}  # run name in the wandb UI
     tags: []  # free-form tags
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: ${run_dir}  # Hydra's .hydra/ (composed config, overrides) lands in the run folder

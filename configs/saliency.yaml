@@ -19,6 +19,8 @@ fps: 10  # video frame rate (the cell runs at 10 Hz)
 alpha: 0.5  # heat-map opacity in the overlays
 device: cpu  # torch device for the model
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: .  # no Hydra output folder: results go where `output` says

@@ -17,6 +17,8 @@ verify: true  # on resume, re-hash completed shards against their sha256 records
 merge_only: false  # true: only merge the parts' index files into index.json (after all parts finished)
 progress: null  # progress bar: null = only on a terminal, true = always, false = never
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   output_subdir: null  # no .hydra/ folder: the config is recorded in index.json
   run:

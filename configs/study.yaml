@@ -65,6 +65,8 @@ collect:  # Paradigm I random-action bootstrapping (Tab. I, II, VI); optional
 report:
   title: null  # report title; null = "R900 study: <name>"
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: .  # no Hydra output folder: the study writes everything (config.yaml included) under run_dir

@@ -54,6 +54,8 @@ run_dir: runs/policy/${name}  # checkpoints, logs, policy.pt; rerunning the same
 seed: 0  # global seed (weights, batches)
 device: auto  # auto | cpu | cuda
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: ${run_dir}  # Hydra's own files (.hydra/) go to the run folder

@@ -169,7 +169,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     batch_size = per_rank_batch(trainer_cfg.batch_size)
     data, data_desc = build_data(cfg, cpu_transform, batch_size)
     log.info(
-        "pre-training %s on %s (%s), %d steps, global batch %d; run_dir %s",
+        "pre-training %s (views %s) on %s (%s), %d steps, global batch %d; run_dir %s",
+        cfg.objective.name,
         objective.views,
         cfg.encoder.name,
         data_desc,

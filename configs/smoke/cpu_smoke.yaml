@@ -3,7 +3,7 @@
 # after the recipe, so these values win over the recipe's; the experiment cell and the command line come later).
 defaults:
   - optional encoder: ${encoder}  # smoke/encoder/<encoder>.yaml: the CPU stand-in of a full-size encoder
-  - objective: ${objective}  # smoke/objective/<objective>.yaml: the objective at CPU size
+  - optional objective: ${objective}  # smoke/objective/<objective>.yaml: the objective at CPU size (none: as configured)
 
 frames:
   synthetic: true  # in-memory frames when no shards are given

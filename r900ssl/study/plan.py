@@ -52,6 +52,8 @@ class Runtime:
 
     python: str | None = None
     echo: bool = True
+    plugins: list[str] = field(default_factory=list)  # ``plugins`` every entry point the steps start imports
+    searchpath: list[str] = field(default_factory=list)  # the study's ``hydra.searchpath``, passed on likewise
     device_kind: str = "cpu"
     devices: int = 1
 
@@ -70,6 +72,15 @@ def _device_kind(device: str) -> str:
     if device not in ("cpu", "cuda"):
         raise unknown_choice("device", device, ("auto", "cpu", "cuda"))
     return "gpu" if device == "cuda" else "cpu"
+
+
+def hydra_searchpath() -> list[str]:
+    """The running Hydra app's ``hydra.searchpath`` (the user's extra config folders); [] outside Hydra."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return []
+    return [str(p) for p in (HydraConfig.get().searchpath or [])]
 
 
 def source_signature(source: str) -> dict[str, Any]:
@@ -96,7 +107,8 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
         raise unknown_choice("target_task", c.get("target_task"), TASKS)
     kind = _device_kind(c["device"])
     device = "cuda" if kind == "gpu" else "cpu"
-    rt = Runtime(python=c.get("python"), echo=echo, device_kind=kind, devices=int(c["devices"]))
+    rt = Runtime(python=c.get("python"), echo=echo, device_kind=kind, devices=int(c["devices"]),
+                 plugins=[str(p) for p in c.get("plugins") or []], searchpath=hydra_searchpath())  # fmt: skip
     common = {"task": c["target_task"], "image_size": int(c["image_size"]), "seed": int(c["seed"])}
     graph = StepGraph(c["run_dir"], stream=stream)
     plan = StudyPlan(graph)

@@ -29,8 +29,15 @@ def _log(ctx: StepContext, module: str) -> Path:
 
 
 def _run(ctx: StepContext, rt, module: str, overrides: list[str], nproc: int = 1) -> None:
+    # The study's plugins and config search path reach every entry point it starts, so that a child
+    # composes and builds the same user-registered objectives and heads the plan was checked against.
+    extension = []
+    if getattr(rt, "plugins", None):
+        extension.append("plugins=[" + ",".join(_q(p) for p in rt.plugins) + "]")
+    if getattr(rt, "searchpath", None):
+        extension.append("hydra.searchpath=[" + ",".join(_q(p) for p in rt.searchpath) + "]")
     # Hydra's own output of the child goes inside the step folder, never into ./outputs.
-    overrides = [*overrides, f"hydra.run.dir={_q(ctx.out / 'hydra' / module.rsplit('.', 1)[-1])}"]
+    overrides = [*extension, *overrides, f"hydra.run.dir={_q(ctx.out / 'hydra' / module.rsplit('.', 1)[-1])}"]
     run_module(
         module, overrides, _log(ctx, module), python=rt.python, echo=rt.echo, step=ctx.name, nproc=nproc
     )
@@ -134,9 +141,13 @@ def pretrain(ctx: StepContext, rt) -> dict:
     """Pre-train one encoder with ``python -m r900ssl.pretrain`` on the study's frames, export it."""
     e = ctx.config
     shards = select_shards(resolve_shard_dir(ctx), e.get("max_frames"))
-    overrides = [
-        f"+experiment={e['experiment']}", f"trainer={e['pretrain']['trainer']}", f"encoder={e['arch']}",
-        f"frames.shards={shards}", "frames.synthetic=false", f"run_dir={_q(ctx.out / 'train')}",
+    # The cell (``experiment``) gives the recipe and objective settings; the study's ``objective`` and
+    # ``recipe`` keys choose those groups explicitly (a cell is optional when both are given).
+    overrides = [f"+experiment={e['experiment']}"] if e.get("experiment") else []
+    overrides += [f"objective={e['objective']}"] + ([f"recipe={e['recipe']}"] if e.get("recipe") else [])
+    overrides += [
+        f"trainer={e['pretrain']['trainer']}", f"encoder={e['arch']}", f"frames.shards={shards}",
+        "frames.synthetic=false", f"run_dir={_q(ctx.out / 'train')}",
         f"export={_q(ctx.out / 'encoder.pt')}", f"seed={e['seed']}", f"device={e['device']}",
     ]  # fmt: skip
     if e.get("max_frames"):

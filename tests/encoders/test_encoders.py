@@ -38,14 +38,8 @@ def _features(encoder, images):
 
 
 def test_registry_lists_the_contract_names_and_rejects_unknown_ones():
-    assert set(ENCODERS.names()) == {
-        "vit_small",
-        "vit_base",
-        "resnet50",
-        "resnet18",
-        "vit_tiny",
-        "resnet_tiny",
-    }
+    # the contract's names; an encoder added to the registry joins them without editing this test
+    assert set(ENCODERS.names()) >= {"vit_small", "vit_base", "resnet50", "resnet18", "vit_tiny", "resnet_tiny"}
     with pytest.raises(ConfigError, match=r"unknown encoder 'vit_smal'; choices: resnet18, .*vit_small"):
         build_encoder("vit_smal")
 

@@ -9,16 +9,18 @@ from hydra import compose, initialize_config_dir
 from objtools import tiny_encoder
 
 from r900ssl.cli import CONFIG_DIR
+from r900ssl.data.views import VIEWS
 from r900ssl.errors import ConfigError
 from r900ssl.objectives import OBJECTIVES, build_objective, load_all
 
-NAMES = ["dino", "mae", "moco_v3"]
+NAMES = load_all().names()  # every objective in the package; each has its config file
 CONFIGS = Path(CONFIG_DIR) / "objective"
 
 
-def test_registry_lists_the_three_objectives():
-    assert load_all().names() == NAMES
-    with pytest.raises(ConfigError, match="unknown objective 'simclr'; choices: dino, mae, moco_v3"):
+def test_registry_holds_the_papers_objectives_and_each_has_a_config():
+    assert {"dino", "mae", "moco_v3"} <= set(NAMES)
+    assert sorted(p.stem for p in CONFIGS.glob("*.yaml")) == NAMES
+    with pytest.raises(ConfigError, match="unknown objective 'simclr'; choices: " + ", ".join(NAMES)):
         build_objective("simclr", tiny_encoder("vit_tiny"))
 
 
@@ -44,7 +46,7 @@ def test_config_is_the_code_default_and_every_key_is_commented(name):
     for line in text.splitlines():
         if line and not line.startswith("#"):
             assert "#" in line, f"{name}.yaml: uncommented key: {line}"
-    assert OBJECTIVES.get(name).views == name
+    assert OBJECTIVES.get(name).views in VIEWS  # a view recipe of r900ssl.data.views (may be another's)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -55,4 +57,6 @@ def test_smoke_configs_compose_and_build(name):
         cfg = compose("pretrain", [f"objective={name}", "trainer=cpu_smoke", "run_dir=unused"]).objective
     assert cfg.name == name
     objective = build_objective(cfg.name, tiny_encoder("vit_tiny"), **cfg)
-    assert objective.views == name
+    assert objective.views in VIEWS
+    if name in ("dino", "mae", "moco_v3"):  # the paper's objectives each have their own recipe
+        assert objective.views == name

@@ -319,7 +319,36 @@ def table_vi(collection: dict[str, Any] | None) -> Table:
     return Table("VI", "L1_avg of training sets vs success (Paradigm I)", list(TABLE_VI_COLS), rows)
 
 
+def _in_paper_tables(result: PolicyResult) -> bool:
+    """Whether ``result`` is of a kind the paper's policy tables (IV, V, VII) have cells for: the paper's
+    heads on the paper's objectives, or end to end."""
+    heads = ("bc_gmm", "diffusion")
+    return result.policy in heads and (result.end_to_end or result.objective in OBJECTIVE_LABELS)
+
+
+def result_label(result: PolicyResult) -> str:
+    """``MoCo ViT-tiny + bc_gmm``: objective label (or "end to end"), architecture, head."""
+    source = "end to end" if result.end_to_end or result.objective is None else objective_label(result.objective)
+    return f"{source} {ARCH_LABELS.get(result.encoder, result.encoder)} + {result.policy}"
+
+
+def table_other(results: list[PolicyResult]) -> Table | None:
+    """Results that no paper table shows (an objective or head added to the registries): one row each,
+    with the same measured columns as Table VII and no paper number. ``None`` when there are none."""
+    others = [r for r in results if not _in_paper_tables(r)]
+    if not others:
+        return None
+    cols = ("pe", *SUCCESS_ROWS, "params_m", "pretrain_usd", "policy_usd")
+    rows = [(f"{r.name}: {result_label(r)}", [Cell(_measured(r, c), "") for c in cols]) for r in others]
+    notes = _stand_in_notes(others) + _task_notes(others)
+    notes.append("Objectives or heads outside the paper's: measured here, the paper has no number for them.")
+    return Table("extra", "Other measured policies (objectives or heads outside the paper)", [ROW_LABELS[c] for c in cols], rows, notes)
+
+
 def study_tables(results: list[PolicyResult], collection: dict[str, Any] | None = None) -> list[Table]:
-    """Every table the report promises, in the paper's order of importance for this toolkit."""
-    return [table_iv(results), table_v(results), table_vii(results), table_i(collection), table_ii(collection),
-            table_vi(collection)]  # fmt: skip
+    """Every table the report promises, in the paper's order of importance for this toolkit, then one for
+    the results outside the paper's tables (when there are any)."""
+    tables = [table_iv(results), table_v(results), table_vii(results), table_i(collection), table_ii(collection),
+              table_vi(collection)]  # fmt: skip
+    other = table_other(results)
+    return tables + ([other] if other is not None else [])
