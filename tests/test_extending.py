@@ -61,11 +61,12 @@ def test_a_plugin_that_does_not_import_is_one_line(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1500)  # three entry points and a seven-step study, each a fresh interpreter
 def test_plugin_objective_and_head_run_through_pretrain_study_and_train_policy(user_dir):
     # 1. Pre-train the plugin's BYOL on synthetic frames, from the user's experiment cell.
     _run(user_dir, "r900ssl.pretrain", *PLUGIN, "+experiment=my_byol_vitt", "trainer=cpu_smoke",
          "trainer.max_steps=3", "objective.hidden_dim=64", "run_dir=runs/byol")  # fmt: skip
-    meta = json.loads((user_dir / "runs/byol/encoder.pt.json").read_text())
+    meta = json.loads((user_dir / "runs/byol/encoder.pt.json").read_text())["meta"]
     assert meta["objective"] == "my_byol" and meta["steps"] == 3 and meta["experiment"] == "my_byol_vitt"
     assert (user_dir / "runs/byol/encoder.pt").stat().st_size > 0
 
@@ -79,7 +80,7 @@ def test_plugin_objective_and_head_run_through_pretrain_study_and_train_policy(u
          f"run_dir={run}")  # fmt: skip
     steps = run / "steps"
     enc_meta = json.loads((steps / "pretrain_byol_vit_tiny/encoder.pt.json").read_text())
-    assert enc_meta["objective"] == "my_byol"
+    assert enc_meta["meta"]["objective"] == "my_byol" and enc_meta["encoder"] == "vit_tiny"
     assert (steps / "policy_byol_vit_tiny_mlp/train/policy.pt").exists()
     policy_ckpt = torch.load(steps / "policy_byol_vit_tiny_mlp/train/policy.pt", weights_only=True)
     assert policy_ckpt["policy"] == "my_mlp"
@@ -97,3 +98,30 @@ def test_plugin_objective_and_head_run_through_pretrain_study_and_train_policy(u
     summary = json.loads((user_dir / "runs/policy/train_summary.json").read_text())
     assert summary["policy"] == "my_mlp" and summary["steps"] == 4
     assert torch.load(user_dir / "runs/policy/policy.pt", weights_only=True)["policy"] == "my_mlp"
+
+
+def test_study_steps_pass_plugins_and_search_path_to_the_entry_points(tmp_path, monkeypatch):
+    from r900ssl.study import steps
+    from r900ssl.study.graph import StepContext
+    from r900ssl.study.plan import Runtime
+
+    calls = []
+    monkeypatch.setattr(steps, "run_module", lambda module, overrides, *a, **kw: calls.append(list(overrides)))
+    ctx = StepContext("pretrain_x", tmp_path, {}, {}, tmp_path)
+    steps._run(ctx, Runtime(plugins=["my_r900"], searchpath=["file://configs", "file:///abs dir"]),
+               "r900ssl.pretrain", ["seed=0"])  # fmt: skip
+    steps._run(ctx, Runtime(), "r900ssl.pretrain", ["seed=0"])
+    assert calls[0][:3] == ["plugins=[my_r900]", "hydra.searchpath=[file://configs,'file:///abs dir']", "seed=0"]
+    assert calls[1][0] == "seed=0" and not any(o.startswith(("plugins=", "hydra.searchpath=")) for o in calls[1])
+
+
+def test_report_gives_results_outside_the_papers_tables_a_row():
+    from r900ssl.study.report.tables import PolicyResult, study_tables
+
+    paper = PolicyResult("moco", "bc_gmm", "vit_tiny", "vit_small", objective="moco_v3", pe=0.1)
+    byol = PolicyResult("byol_mlp", "my_mlp", "vit_tiny", "vit_small", objective="my_byol", pe=0.25,
+                        success={"s_grasping": (1, 4)})  # fmt: skip
+    assert [t.number for t in study_tables([paper])] == ["IV", "V", "VII", "I", "II", "VI"]
+    other = study_tables([paper, byol])[-1]
+    assert other.number == "extra" and [label for label, _ in other.rows] == ["byol_mlp: my_byol ViT-tiny + my_mlp"]
+    assert [c.measured for c in other.rows[0][1][:2]] == ["0.250", "0.25 [0.05, 0.70] (1/4)"]
