@@ -6,7 +6,7 @@ registers its objectives, policy heads and encoders (``@OBJECTIVES.register(...)
 config can name them. Their config files join the tree with Hydra's ``hydra.searchpath=[file://DIR]``
 (docs/extending.md)::
 
-    python -m r900ssl.pretrain plugins=[my_byol] hydra.searchpath=[file://my_configs] objective=byol ...
+    python -m r900ssl.pretrain plugins=[my_r900] hydra.searchpath=[file://configs] objective=my_byol recipe=my_byol
 """
 
 from __future__ import annotations

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from r900ssl.cli import load_plugins
 from r900ssl.errors import ConfigError, DataError, unknown_choice
 from r900ssl.io import to_plain
 from r900ssl.study import steps
@@ -107,8 +108,10 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
         raise unknown_choice("target_task", c.get("target_task"), TASKS)
     kind = _device_kind(c["device"])
     device = "cuda" if kind == "gpu" else "cpu"
+    # The registries are filled by import: the plugins first, then the names below are checked against them.
+    plugins = load_plugins(c.get("plugins"))
     rt = Runtime(python=c.get("python"), echo=echo, device_kind=kind, devices=int(c["devices"]),
-                 plugins=[str(p) for p in c.get("plugins") or []], searchpath=hydra_searchpath())  # fmt: skip
+                 plugins=plugins, searchpath=hydra_searchpath())  # fmt: skip
     common = {"task": c["target_task"], "image_size": int(c["image_size"]), "seed": int(c["seed"])}
     graph = StepGraph(c["run_dir"], stream=stream)
     plan = StudyPlan(graph)
