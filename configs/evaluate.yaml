@@ -29,6 +29,8 @@ data:  # how to read pe.episodes when it is a LeRobot folder or a robomimic file
     actions: null  # action key
 run_dir: ${hydra:runtime.output_dir}  # results.json, results.md, success_map.png, videos/ = Hydra's output dir (below)
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: ${r900.run_dir:${r900.folder_of:${oc.select:policy_checkpoint,null},outputs/evaluate}/eval_${task.name}_seed${seed}}  # <policy folder>/eval_<task>_seed<seed>; run_dir=X or hydra.run.dir=X moves it

@@ -48,6 +48,8 @@ logger:
     name: ${name}  # run name in the wandb UI
     tags: []  # free-form tags
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: ${r900.run_dir:runs/pretrain/${name}-${hydra:runtime.choices.trainer}}  # the run folder; run_dir=X or hydra.run.dir=X moves it

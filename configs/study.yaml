@@ -30,7 +30,7 @@ frames:  # Paradigm II random-exploration frames (paper Sec. III-B)
   camera: top  # camera taken from episode files
   frames_per_shard: 10000  # frames per shard
 
-encoders: {}  # name -> {objective, arch, stands_for, experiment, steps, overrides}; see configs/study/*.yaml
+encoders: {}  # name -> {objective, arch, stands_for, experiment, recipe, steps, overrides}; see configs/study/*.yaml
 imagenet_weights:  # local ImageNet checkpoints for Tab. IV's ImageNet columns (nothing is downloaded)
   mae: null  # path to an MAE ViT-S/16 checkpoint (MAE release or timm format)
   moco_v3: null  # path to a MoCo v3 ViT-S checkpoint (MoCo v3 release or timm format)
@@ -64,6 +64,8 @@ collect:  # Paradigm I random-action bootstrapping (Tab. I, II, VI); optional
 
 report:
   title: null  # report title; null = "R900 study: <name>"
+
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
 
 hydra:
   run:

@@ -59,6 +59,8 @@ run_dir: ${hydra:runtime.output_dir}  # checkpoints, logs, policy.pt = Hydra's o
 seed: 0  # global seed (weights, batches)
 device: auto  # auto | cpu | cuda
 
+plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
+
 hydra:
   run:
     dir: ${r900.run_dir:runs/policy/${name}}  # the run folder; run_dir=X or hydra.run.dir=X moves it
