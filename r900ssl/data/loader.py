@@ -66,9 +66,16 @@ def expand_shards(shards: str | os.PathLike | Sequence[str | os.PathLike]) -> li
     return out
 
 
+# OpenCV >= 4.10 lets libjpeg write RGB directly (the same pixels as BGR + cvtColor, one pass less)
+_IMREAD_RGB = getattr(cv2, "IMREAD_COLOR_RGB", None)
+
+
 def decode_jpeg_rgb(data: bytes) -> np.ndarray | None:
     """JPEG bytes -> (H, W, 3) uint8 RGB with OpenCV (``None`` when the bytes do not decode)."""
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    buf = np.frombuffer(data, np.uint8)
+    if _IMREAD_RGB is not None:
+        return cv2.imdecode(buf, _IMREAD_RGB)
+    img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
     if img is None:
         return None
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
@@ -357,6 +364,10 @@ class FrameStream(IterableDataset):
         cv2.setNumThreads(1)
         tally = _Tally()
         batch: list[tuple[Any, dict[str, Any]]] = []
+        # A view transform with ``write_views`` (MultiView) writes each sample's views straight into
+        # the batch's uint8 (B, 3, S, S) arrays, which become the batch tensors without a copy.
+        into = self.view_transform if hasattr(self.view_transform, "write_views") else None
+        planes: list[np.ndarray] | None = None
         index = 0  # this stream's batch number
         reported = 0
 
@@ -391,17 +402,23 @@ class FrameStream(IterableDataset):
                 meta: dict[str, Any] = {"__key__": sample["__key__"]}
                 if self.with_meta:
                     meta.update(sample["__meta__"])
-                batch.append((self.view_transform(img), meta))
+                if into is not None:
+                    if planes is None:
+                        planes = [np.empty((self.batch_size, 3, s, s), np.uint8) for s in into.sizes]
+                    into.write_views(img, [p[len(batch)] for p in planes])
+                    batch.append((None, meta))
+                else:
+                    batch.append((self.view_transform(img), meta))
                 if len(batch) == self.batch_size:
-                    yield self._collate(batch, delta(), worker)
-                    batch = []
+                    yield self._collate(batch, delta(), worker, planes)
+                    batch, planes = [], None
                     index += 1
                     reseed()
         except _NoSamples as err:
             yield {"error": f"{err} (rank {self.rank}, stream {worker})" if self.world_size > 1 else str(err)}
             return
         if batch and not self.drop_last:
-            yield self._collate(batch, delta(), worker)
+            yield self._collate(batch, delta(), worker, planes)
         corrupt = delta()
         if corrupt:  # nothing left to carry the count: an empty batch that FrameLoader drops
             yield {
@@ -412,9 +429,17 @@ class FrameStream(IterableDataset):
                 "stream": (self.rank, worker),
             }
 
-    def _collate(self, batch: list[tuple[Any, dict[str, Any]]], corrupt: int, worker: int) -> dict[str, Any]:
+    def _collate(
+        self,
+        batch: list[tuple[Any, dict[str, Any]]],
+        corrupt: int,
+        worker: int,
+        planes: list[np.ndarray] | None = None,
+    ) -> dict[str, Any]:
         first = batch[0][0]
-        if isinstance(first, (tuple, list)):
+        if planes is not None:
+            views = [torch.from_numpy(p[: len(batch)]) for p in planes]
+        elif isinstance(first, (tuple, list)):
             views = [torch.stack([v[i] for v, _ in batch]) for i in range(len(first))]
         else:
             views = [torch.stack([v for v, _ in batch])]

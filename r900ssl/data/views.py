@@ -93,15 +93,19 @@ class CropView:
     ratio: tuple[float, float] = (3 / 4, 4 / 3)
     flip_p: float = 0.5
 
-    def __call__(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def __call__(
+        self, img: np.ndarray, rng: np.random.Generator, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The ``(size, size, 3)`` view of ``img``; with ``out`` (a C-contiguous uint8 array of that
+        shape) it is written there, with no other allocation."""
         top, left, h, w = random_resized_crop_params(rng, img.shape[0], img.shape[1], self.scale, self.ratio)
-        crop = img[top : top + h, left : left + w]
+        crop = img[top : top + h, left : left + w]  # a view: cv2.resize reads the strided region
         # Bilinear up to a 2x shrink (from 256-px frames to 224 px it is at most 1.5x); the box filter
         # (INTER_AREA, antialiased like PIL's resize) beyond, where bilinear would alias.
         interp = cv2.INTER_AREA if min(h, w) >= 2 * self.size else cv2.INTER_LINEAR
-        out = cv2.resize(crop, (self.size, self.size), interpolation=interp)
+        out = cv2.resize(crop, (self.size, self.size), dst=out, interpolation=interp)
         if rng.random() < self.flip_p:
-            out = cv2.flip(out, 1)
+            out = cv2.flip(out, 1, dst=out)  # in place: OpenCV swaps the columns pairwise
         return out
 
 
@@ -123,26 +127,54 @@ class MultiView:
         # here, per image in uint8 with OpenCV, instead of in BatchAugment: the fast all-CPU path.
         self.photometric = tuple(photometric) if photometric else None
         self.rng = np.random.default_rng(seed)
+        self._scratch: list[np.ndarray] | None = None  # per-view HWC buffers of write_views
 
     def seed(self, seed: int | Sequence[int]) -> None:
         self.rng = np.random.default_rng(seed)
 
     def __call__(self, img: np.ndarray) -> torch.Tensor | tuple[torch.Tensor, ...]:
+        self._check(img)
+        # (3, S, S) views of the HWC arrays, without a copy: the loader's torch.stack makes the one copy.
+        out = tuple(torch.from_numpy(c).permute(2, 0, 1) for c in self._crops(img))
+        return out[0] if len(out) == 1 else out
+
+    def _check(self, img: np.ndarray) -> None:
         if not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
             shape = getattr(img, "shape", None)
             raise DataError(
                 f"view transform got an image of shape {shape}, dtype {getattr(img, 'dtype', None)}; "
                 "expected (H, W, 3) uint8 RGB"
             )
-        # (3, S, S) views of the HWC arrays, without a copy: the loader's torch.stack makes the one copy.
-        crops = [v(img, self.rng) for v in self.views]
+
+    def _crops(self, img: np.ndarray, scratch: Sequence[np.ndarray] | None = None) -> list[np.ndarray]:
+        """The HWC views of ``img`` (into ``scratch[i]`` when given), in the random-draw order that
+        every entry point shares: each view's crop and flip, then each view's photometric part."""
+        crops = [v(img, self.rng, None if scratch is None else scratch[i]) for i, v in enumerate(self.views)]
         if self.photometric is not None:
             last = len(self.photometric) - 1
             crops = [
                 photometric_uint8(c, self.photometric[min(i, last)], self.rng) for i, c in enumerate(crops)
             ]
-        out = tuple(torch.from_numpy(c).permute(2, 0, 1) for c in crops)
-        return out[0] if len(out) == 1 else out
+        return crops
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        """The side length of each view."""
+        return tuple(v.size for v in self.views)
+
+    def write_views(self, img: np.ndarray, outs: Sequence[np.ndarray]) -> None:
+        """Write the views of ``img`` into ``outs[i]``, uint8 ``(3, S_i, S_i)`` planes (e.g. one
+        sample's slots of a preallocated batch): the same values and random draws as ``__call__``.
+
+        Each view is resized (and flipped in place) into a reused HWC buffer, then ``cv2.split``
+        writes its three channels straight into the planes: the loader's batch needs no
+        ``torch.stack`` and no strided HWC -> CHW copy."""
+        self._check(img)
+        scratch = self._scratch
+        if scratch is None or [b.shape[0] for b in scratch] != list(self.sizes):
+            scratch = self._scratch = [np.empty((s, s, 3), np.uint8) for s in self.sizes]
+        for crop, planes in zip(self._crops(img, scratch), outs):
+            cv2.split(crop, [planes[0], planes[1], planes[2]])
 
     def __repr__(self) -> str:
         return f"MultiView({list(self.views)})"

@@ -252,3 +252,35 @@ def test_batches_from_a_position_equal_the_uninterrupted_ones(shard_dir, workers
     for position in (1, 5, 17):
         resumed = loader().batches(position)
         assert [_fingerprint(next(resumed)) for _ in range(30 - position)] == reference[position:]
+
+
+class CallOnly:
+    """A view transform without ``write_views``: the loader's generic collate (torch.stack)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def seed(self, seed):
+        self.inner.seed(seed)
+
+    def __call__(self, img):
+        return self.inner(img)
+
+
+@pytest.mark.parametrize("name", ["moco_v3", "mae"])
+def test_batches_written_in_place_equal_the_stacked_ones(tmp_path, name):
+    out = tmp_path / "textured"
+    rng = np.random.default_rng(0)
+    with ShardWriter(out, frames_per_shard=7) as w:
+        for i in range(20):
+            w.add(rng.integers(0, 256, (40, 52, 3), dtype=np.uint8), {"source": "synthetic", "frame": i})
+    fast, _ = build_views(name, image_size=24, seed=1)
+    slow, _ = build_views(name, image_size=24, seed=1)
+    a = list(make_frame_loader(out, fast, batch_size=6, shuffle=5, seed=2))
+    b = list(make_frame_loader(out, CallOnly(slow), batch_size=6, shuffle=5, seed=2))
+    assert [x["key"] for x in a] == [y["key"] for y in b] and [len(x["key"]) for x in a] == [6, 6, 6, 2]
+    for x, y in zip(a, b):
+        assert len(x["views"]) == len(y["views"])
+        for u, v in zip(x["views"], y["views"]):
+            assert u.dtype == torch.uint8 and u.is_contiguous() and u.shape == v.shape
+            assert torch.equal(u, v)

@@ -239,3 +239,45 @@ def test_batch_augment_moves_between_devices_like_any_module():
         _, batch_augment = build_views(name, image_size=32)
         assert batch_augment.to(torch.device("cpu")) is batch_augment
         batch_augment.to(torch.float32)
+
+
+def reference_crop_view(img, rng, size, scale, ratio=(3 / 4, 4 / 3)):
+    """The crop/flip of one view as first written: copying resize, copying flip (numpy slicing)."""
+    import cv2
+
+    top, left, h, w = random_resized_crop_params(rng, img.shape[0], img.shape[1], scale, ratio)
+    interp = cv2.INTER_AREA if min(h, w) >= 2 * size else cv2.INTER_LINEAR
+    out = cv2.resize(np.ascontiguousarray(img[top : top + h, left : left + w]), (size, size), interpolation=interp)
+    return out[:, ::-1].copy() if rng.random() < 0.5 else out
+
+
+@pytest.mark.parametrize(
+    "name,kw", [("moco_v3", {}), ("moco_v3", {"photometric": "cpu"}), ("dino", {"n_local": 2}), ("mae", {})]
+)
+def test_write_views_gives_the_views_and_draws_of_call(name, kw):
+    """The loader's fast path (views written into batch planes) equals the per-sample tensors,
+    view for view, for the same seed: same crops, flips and photometric draws, same pixels."""
+    a, _ = build_views(name, image_size=48, seed=3, **kw)
+    b, _ = build_views(name, image_size=48, seed=3, **kw)
+    sizes = b.sizes
+    for i, hw in enumerate([(64, 85), (200, 150), (64, 85), (120, 256)]):  # large frames: INTER_AREA crops
+        img = frame(10 + i, hw)
+        want = a(img)
+        want = want if isinstance(want, tuple) else (want,)
+        planes = [np.full((3, s, s), 7, np.uint8) for s in sizes]
+        b.write_views(img, planes)
+        assert len(want) == len(planes)
+        for w, p in zip(want, planes):
+            np.testing.assert_array_equal(w.numpy(), p)
+    assert a.rng.random() == b.rng.random()  # the streams stayed in step
+
+
+def test_crop_view_matches_the_copying_reference():
+    """In-place resize and flip give the pixels of the copying version, and the same random stream."""
+    cpu, _ = build_views("moco_v3", image_size=40, seed=5)
+    rng = np.random.default_rng(5)
+    for i in range(30):
+        img = frame(i, (70, 99) if i % 2 else (180, 240))
+        got = cpu(img)
+        for v in got:
+            np.testing.assert_array_equal(v.permute(1, 2, 0).numpy(), reference_crop_view(img, rng, 40, (0.08, 1.0)))
