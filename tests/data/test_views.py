@@ -247,7 +247,9 @@ def reference_crop_view(img, rng, size, scale, ratio=(3 / 4, 4 / 3)):
 
     top, left, h, w = random_resized_crop_params(rng, img.shape[0], img.shape[1], scale, ratio)
     interp = cv2.INTER_AREA if min(h, w) >= 2 * size else cv2.INTER_LINEAR
-    out = cv2.resize(np.ascontiguousarray(img[top : top + h, left : left + w]), (size, size), interpolation=interp)
+    out = cv2.resize(
+        np.ascontiguousarray(img[top : top + h, left : left + w]), (size, size), interpolation=interp
+    )
     return out[:, ::-1].copy() if rng.random() < 0.5 else out
 
 
@@ -280,4 +282,6 @@ def test_crop_view_matches_the_copying_reference():
         img = frame(i, (70, 99) if i % 2 else (180, 240))
         got = cpu(img)
         for v in got:
-            np.testing.assert_array_equal(v.permute(1, 2, 0).numpy(), reference_crop_view(img, rng, 40, (0.08, 1.0)))
+            np.testing.assert_array_equal(
+                v.permute(1, 2, 0).numpy(), reference_crop_view(img, rng, 40, (0.08, 1.0))
+            )
