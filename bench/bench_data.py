@@ -1,5 +1,8 @@
-"""Data benchmark (issue 2, item 5): sharding throughput and peak RSS, decoder speed, and MoCo v3
-two-view loader throughput against the plain torchvision ImageFolder + PIL baseline.
+"""Data benchmark: sharding throughput and peak RSS, decoder speed, MoCo v3 two-view loader
+throughput against the plain torchvision ImageFolder + PIL baseline, and the two CPU targets side by
+side: the two-view loader's samples/s per core, and sharding a 720p H.264 video against
+``ffmpeg -threads 1 -i IN -vf scale=-2:256 -q:v 3 -f image2pipe -c:v mjpeg -`` on the same file in
+the same run (alternating; the row is skipped with a note when ffmpeg is not on PATH).
 
     .venv/bin/python bench/bench_data.py            # default: about 1-2 minutes on one core
     .venv/bin/python bench/bench_data.py --frames 300 1200 --samples 1500 --baseline-samples 200
@@ -18,6 +21,9 @@ import json
 import os
 import platform
 import random
+import resource
+import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -64,18 +70,36 @@ def make_video(path: Path, frames: int, size=(1280, 720), fps=30.0, seed=0) -> N
 
 
 SHARD_CHILD = """
-import json, sys, time
+import json, resource, sys, time
+import tqdm  # imported by ShardingRun.run: an import is not sharding work
 from r900ssl.data.sharding import ShardingRun, ShardSettings
+def cpu_s():  # user + sys of this process and its children (threads included)
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 video, out, fps_ = sys.argv[1], sys.argv[2], int(sys.argv[3])
-t0, c0 = time.perf_counter(), time.process_time()
+t0, c0 = time.perf_counter(), cpu_s()
 index = ShardingRun(video, out, ShardSettings(resize=256, jpeg_quality=90, frames_per_shard=fps_), progress=False).run()
-wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+wall, cpu = time.perf_counter() - t0, cpu_s() - c0
 # VmHWM (peak resident set of this process image): ru_maxrss would include the parent's RSS at fork.
 with open("/proc/self/status") as f:
     rss = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024
 print(json.dumps({"frames": index["total_frames"], "wall": wall, "cpu": cpu, "rss_mb": rss,
                   "bytes": sum(s["bytes"] for s in index["shards"])}))
 """
+
+
+def shard_video(video: Path, out: Path) -> dict:
+    """Shard ``video`` with ``ShardingRun`` (workers=1) in a fresh process; its rates and peak RSS."""
+    shutil.rmtree(out, ignore_errors=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", SHARD_CHILD, str(video), str(out), "1000"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def bench_sharding(tmp: Path, lengths: list[int]) -> list[dict]:
@@ -86,18 +110,81 @@ def bench_sharding(tmp: Path, lengths: list[int]) -> list[dict]:
         make_video(video, n)
         made = time.perf_counter() - t0
         out = tmp / f"shards_{n}"
-        env = {**os.environ, "OMP_NUM_THREADS": "1"}
-        proc = subprocess.run(
-            [sys.executable, "-c", SHARD_CHILD, str(video), str(out), "1000"],
-            capture_output=True,
-            text=True,
-            env=env,
-            check=True,
-        )
-        r = json.loads(proc.stdout.strip().splitlines()[-1])
+        r = shard_video(video, out)
         r.update(input_frames=n, video_mb=video.stat().st_size / 2**20, make_s=made, out=str(out))
         rows.append(r)
     return rows
+
+
+FFMPEG_BASELINE = "-threads 1 -i IN -vf scale=-2:256 -q:v 3 -f image2pipe -c:v mjpeg -"
+
+
+def child_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def ffmpeg_frames(ffmpeg: str, video: Path) -> dict:
+    """``ffmpeg FFMPEG_BASELINE`` on ``video``: one decoder thread, scale to 256 px high, MJPEG q:v 3
+    to a pipe (counted, then dropped). CPU = the ffmpeg process's user + sys."""
+    cmd = [ffmpeg, "-nostdin", "-hide_banner", "-loglevel", "error"] + FFMPEG_BASELINE.split()
+    cmd[cmd.index("IN")] = str(video)
+    c0, t0 = child_cpu_s(), time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE)
+    frames, tail = 0, b""
+    while chunk := proc.stdout.read(1 << 20):  # JPEG end markers; MJPEG frames hold no stuffed FFD9
+        data = tail + chunk
+        frames += data.count(b"\xff\xd9")
+        tail = data[-1:]
+    if proc.wait():
+        raise RuntimeError(f"ffmpeg exited with {proc.returncode}")
+    return {"frames": frames, "cpu": child_cpu_s() - c0, "wall": time.perf_counter() - t0}
+
+
+def bench_h264_vs_ffmpeg(tmp: Path, frames: int, repeats: int) -> dict | None:
+    """The sharder against the ffmpeg pipeline on the same 720p H.264 file, alternating
+    ``repeats`` times (on a shared machine the per-pair ratio is steadier than either rate)."""
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        return None
+    raw = tmp / f"cell_{frames}_mp4v.mp4"
+    make_video(raw, frames)
+    video = tmp / f"cell_{frames}_h264.mp4"
+    subprocess.run(
+        [
+            ffmpeg,
+            "-nostdin",
+            "-y",
+            "-loglevel",
+            "error",
+            "-i",
+            str(raw),
+            "-c:v",
+            "libx264",
+            "-pix_fmt",
+            "yuv420p",
+        ]
+        + ["-preset", "veryfast", "-crf", "23", str(video)],
+        check=True,
+    )
+    ours, theirs = [], []
+    for _ in range(repeats):
+        theirs.append(ffmpeg_frames(ffmpeg, video))
+        ours.append(shard_video(video, tmp / "shards_h264"))
+    ratios = [(o["frames"] / o["cpu"]) / (t["frames"] / t["cpu"]) for o, t in zip(ours, theirs)]
+    return {
+        "frames": ours[0]["frames"],
+        "ffmpeg_frames": theirs[0]["frames"],
+        "ours": statistics.median(o["frames"] / o["cpu"] for o in ours),
+        "ours_all": [o["frames"] / o["cpu"] for o in ours],
+        "ours_wall": statistics.median(o["frames"] / o["wall"] for o in ours),
+        "ffmpeg": statistics.median(t["frames"] / t["cpu"] for t in theirs),
+        "ffmpeg_all": [t["frames"] / t["cpu"] for t in theirs],
+        "ffmpeg_wall": statistics.median(t["frames"] / t["wall"] for t in theirs),
+        "ratio": statistics.median(ratios),
+        "ratios": ratios,
+        "video_mb": video.stat().st_size / 2**20,
+    }
 
 
 def bench_decoders(jpegs: list[bytes], repeat: int) -> dict[str, float]:
@@ -186,8 +273,8 @@ def bench_baseline(folder: Path, samples: int, batch_size: int) -> dict[str, flo
 
 
 def bench_ours(
-    shards: str, samples: int, batch_size: int, photometric: str = "batch"
-) -> tuple[dict[str, float], dict[str, float], list]:
+    shards: str, samples: int, batch_size: int, photometric: str = "batch", batch_part: bool = True
+) -> tuple[dict[str, float], dict[str, float] | None, list]:
     from r900ssl.data.loader import make_frame_loader
     from r900ssl.data.views import build_views
 
@@ -208,6 +295,8 @@ def bench_ours(
         "per_core": n / (time.process_time() - c0),
         "wall": n / (time.perf_counter() - t0),
     }
+    if not batch_part:
+        return cpu_part, None, batches
     m, c0, t0 = 0, time.process_time(), time.perf_counter()
     with torch.no_grad():
         for views in batches:
@@ -227,6 +316,10 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=1024, help="two-view samples for our loader")
     ap.add_argument("--baseline-samples", type=int, default=128, help="two-view samples for the PIL baseline")
     ap.add_argument("--batch-size", type=int, default=64)
+    ap.add_argument(
+        "--h264-frames", type=int, default=600, help="720p H.264 frames for the ffmpeg comparison"
+    )
+    ap.add_argument("--repeats", type=int, default=3, help="alternating runs of each target measurement")
     ap.add_argument("--keep", help="keep the generated data in this directory")
     args = ap.parse_args()
     tmp_ctx = tempfile.TemporaryDirectory(prefix="r900ssl-bench-")
@@ -248,6 +341,11 @@ def main() -> None:
     h, w = cv2.imdecode(np.frombuffer(jpegs[0], np.uint8), cv2.IMREAD_COLOR).shape[:2]
     decoders = bench_decoders(jpegs[:200], repeat=3)
     ours_cpu, ours_batch, _ = bench_ours(f"{shards_dir}", args.samples, args.batch_size)
+    loader_runs = [ours_cpu["per_core"]] + [
+        bench_ours(f"{shards_dir}", args.samples, args.batch_size, batch_part=False)[0]["per_core"]
+        for _ in range(args.repeats - 1)
+    ]
+    versus = bench_h264_vs_ffmpeg(tmp, args.h264_frames, args.repeats)
     all_cpu, all_norm, _ = bench_ours(f"{shards_dir}", args.samples // 2, args.batch_size, photometric="cpu")
     base = bench_baseline(tmp / "imagefolder", args.baseline_samples, args.batch_size)
 
@@ -297,6 +395,39 @@ def main() -> None:
     print(
         "the CPU cost per sample is the CPU-part row. Without a GPU, photometric=cpu is the fast all-CPU choice."
     )
+
+    print(
+        f"\n## CPU targets, side by side (per core = work / CPU s, one thread; median of {args.repeats} runs)"
+    )
+    print("| measurement | ours per core | baseline per core | ours / baseline | target | met |")
+    print("|---|---:|---:|---:|---|:---:|")
+    loader = statistics.median(loader_runs)
+    print(
+        f"| MoCo v3 two-view loader (tar, shuffle, decode, 2 crops, flip, collate), 256-px shards, samples/s "
+        f"| {loader:.0f} | {b:.1f} (torchvision ImageFolder + PIL, with photometric) | {loader / b:.1f} "
+        f"| >= 1200 samples/s | {'yes' if loader >= 1200 else 'no'} |"
+    )
+    if versus is None:
+        print("| sharding 720p H.264 vs ffmpeg | skipped: no ffmpeg on PATH | - | - | >= 0.9x ffmpeg | - |")
+    else:
+        print(
+            f"| sharding {versus['frames']} frames of 720p H.264 -> 256-px JPEG shards, frames/s "
+            f"| {versus['ours']:.0f} | {versus['ffmpeg']:.0f} (`ffmpeg {FFMPEG_BASELINE}`) | {versus['ratio']:.2f} "
+            f"| >= 0.9x ffmpeg | {'yes' if versus['ratio'] >= 0.9 else 'no'} |"
+        )
+    print(f"\nloader runs: {', '.join(f'{r:.0f}' for r in loader_runs)} samples/s per core")
+    if versus is not None:
+        print(
+            "sharder runs: "
+            + ", ".join(f"{r:.0f}" for r in versus["ours_all"])
+            + "; ffmpeg runs: "
+            + ", ".join(f"{r:.0f}" for r in versus["ffmpeg_all"])
+            + "; per-pair ratios: "
+            + ", ".join(f"{r:.2f}" for r in versus["ratios"])
+            + f" frames/s per core (wall: {versus['ours_wall']:.0f} vs {versus['ffmpeg_wall']:.0f}; "
+            f"ffmpeg wrote {versus['ffmpeg_frames']} frames; sharder CPU counted after its imports, "
+            "ffmpeg's whole process)"
+        )
 
 
 if __name__ == "__main__":

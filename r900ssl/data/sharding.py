@@ -47,8 +47,8 @@ from r900ssl.data.shards import (
     ShardInfo,
     check_jpeg_quality,
     encode_jpeg_bgr,
-    sample_bytes,
     sample_key,
+    sample_parts,
     sha256_file,
     shard_name,
     tar_trailer,
@@ -209,6 +209,7 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
     image_skips: list[Skipped] = []
     video: dict[str, Any] = {}
     pending = 0
+    episode = job.source.episode if job.source.kind == "episode" else Path(job.source.label).stem
     try:
         for frame_index, bgr, timestamp in iter_frames(
             job.source, wanted, image_skips, job.threads, resize=st.resize, status=video
@@ -222,15 +223,13 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
                 counts[shard] = 0
             meta = {
                 "source": job.source.label,
-                "episode": job.source.episode
-                if job.source.kind == "episode"
-                else Path(job.source.label).stem,
+                "episode": episode,
                 "frame": frame_index,
                 "timestamp": None if timestamp is None else round(timestamp, 6),
                 "camera": job.source.camera,
             }
             jpeg = encode_jpeg_bgr(bgr, st.jpeg_quality)
-            files[shard].write(sample_bytes(sample_key(shard, slot), jpeg, meta))
+            files[shard].write_parts(sample_parts(sample_key(shard, slot), jpeg, meta))
             counts[shard] += 1
             pending += 1
             if pending >= 50:

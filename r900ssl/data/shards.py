@@ -94,22 +94,62 @@ def meta_json(meta: dict[str, Any]) -> bytes:
         raise DataError(f"sample metadata {meta!r} is not JSON-serialisable ({err})") from None
 
 
-def tar_member(name: str, data: bytes) -> bytes:
-    """One tar member (USTAR header + data padded to 512 bytes) with fixed metadata."""
+# The fixed fields of a regular-file USTAR header as ``tarfile`` writes them: mode, uid and gid at
+# 100..124; mtime at 136..148; type, empty link name, magic, version and empty owner names at
+# 156..329 (the device numbers stay NUL, as tarfile leaves them for regular files). Only the name,
+# size and checksum change from member to member.
+_HEAD_IDS = b"%07o\0%07o\0%07o\0" % (TAR_MODE, 0, 0)
+_HEAD_MTIME = b"%011o\0" % TAR_MTIME
+_HEAD_TAIL = b"0" + bytes(100) + b"ustar\x0000" + bytes(64)
+_HEAD_SUM = sum(_HEAD_IDS) + sum(_HEAD_MTIME) + sum(_HEAD_TAIL) + 8 * 32  # checksum field as spaces
+_PADS = [bytes(n) for n in range(_BLOCK)]
+
+
+def tar_header(name: str, size: int) -> bytes:
+    """The 512-byte USTAR header of a regular file with fixed metadata: the bytes that
+    ``tarfile.TarInfo.tobuf(USTAR_FORMAT)`` gives, built directly for short ASCII names (the sample
+    names), through ``tarfile`` otherwise."""
+    raw = name.encode("utf-8")
+    if len(raw) < 100 and raw.isascii() and size < 8**11:
+        size_field = b"%011o\0" % size
+        checksum = sum(raw) + sum(size_field) + _HEAD_SUM
+        fields = (
+            raw.ljust(100, b"\0"),
+            _HEAD_IDS,
+            size_field,
+            _HEAD_MTIME,
+            b"%06o\0 " % checksum,
+            _HEAD_TAIL,
+        )
+        return b"".join(fields).ljust(_BLOCK, b"\0")
     info = tarfile.TarInfo(name)
-    info.size = len(data)
+    info.size = size
     info.mtime = TAR_MTIME
     info.mode = TAR_MODE
     info.uid = info.gid = 0
     info.uname = info.gname = ""
-    header = info.tobuf(format=tarfile.USTAR_FORMAT, encoding="utf-8", errors="strict")
-    pad = (-len(data)) % _BLOCK
-    return header + data + b"\0" * pad
+    return info.tobuf(format=tarfile.USTAR_FORMAT, encoding="utf-8", errors="strict")
+
+
+def tar_member_parts(name: str, data: bytes) -> tuple[bytes, bytes, bytes]:
+    """One tar member as ``(header, data, padding to 512 bytes)``: written one after the other, the
+    data is never copied into a joined buffer."""
+    return tar_header(name, len(data)), data, _PADS[(-len(data)) % _BLOCK]
+
+
+def tar_member(name: str, data: bytes) -> bytes:
+    """One tar member (USTAR header + data padded to 512 bytes) with fixed metadata."""
+    return b"".join(tar_member_parts(name, data))
+
+
+def sample_parts(key: str, jpeg: bytes, meta: dict[str, Any]) -> tuple[bytes, ...]:
+    """The two tar members of one sample, ``<key>.jpg`` then ``<key>.json``, as consecutive parts."""
+    return tar_member_parts(f"{key}.jpg", jpeg) + tar_member_parts(f"{key}.json", meta_json(meta))
 
 
 def sample_bytes(key: str, jpeg: bytes, meta: dict[str, Any]) -> bytes:
     """The two tar members of one sample: ``<key>.jpg`` then ``<key>.json``."""
-    return tar_member(f"{key}.jpg", jpeg) + tar_member(f"{key}.json", meta_json(meta))
+    return b"".join(sample_parts(key, jpeg, meta))
 
 
 def tar_trailer(length: int) -> bytes:
@@ -131,6 +171,13 @@ class HashingFile:
         self._f.write(data)
         self._sha.update(data)
         self.length += len(data)
+
+    def write_parts(self, parts: tuple[bytes, ...]) -> None:
+        """Write ``parts`` one after the other (the bytes of ``b"".join(parts)``, without joining)."""
+        for data in parts:
+            self._f.write(data)
+            self._sha.update(data)
+            self.length += len(data)
 
     def hexdigest(self) -> str:
         return self._sha.hexdigest()
@@ -217,7 +264,7 @@ class ShardWriter:
                 raise DataError(f"shard {str(final)!r} already exists; completed shards are never rewritten")
             self._file = HashingFile(self._partial_path(self._index))
         key = sample_key(self._index, self._count)
-        self._file.write(sample_bytes(key, jpeg, meta))
+        self._file.write_parts(sample_parts(key, jpeg, meta))
         self._count += 1
         if self._count == self.frames_per_shard:
             self._finish()

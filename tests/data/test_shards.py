@@ -122,3 +122,27 @@ def test_index_round_trip(tmp_path):
     assert index["total_frames"] == 3 and [s["frames"] for s in index["shards"]] == [2, 1]
     assert index["skipped"][0]["input"] == "x.mp4" and index["config"] == {"stride": 1}
     assert json.loads((tmp_path / "index.json").read_text())["shards"][0]["sha256"] == shards[0].sha256
+
+
+@pytest.mark.parametrize(
+    "name", ["000000-000001.jpg", "a.json", "x" * 99, "dir/ü.jpg", "d" * 60 + "/" + "k" * 60]
+)
+@pytest.mark.parametrize("size", [0, 1, 511, 512, 513, 45000])
+def test_tar_member_is_tarfiles_ustar_member(name, size):
+    """The directly built header is byte for byte what tarfile writes (so shards keep their sha256)."""
+    from r900ssl.data.shards import TAR_MODE, TAR_MTIME, sample_bytes, sample_parts, tar_member
+
+    data = np.random.default_rng(size).integers(0, 256, size, dtype=np.uint8).tobytes()
+    info = tarfile.TarInfo(name)
+    info.size, info.mtime, info.mode, info.uid, info.gid, info.uname, info.gname = (
+        size,
+        TAR_MTIME,
+        TAR_MODE,
+        0,
+        0,
+        "",
+        "",
+    )
+    want = info.tobuf(format=tarfile.USTAR_FORMAT, encoding="utf-8", errors="strict")
+    assert tar_member(name, data) == want + data + bytes((-size) % 512)
+    assert b"".join(sample_parts("k", data, {"frame": 1})) == sample_bytes("k", data, {"frame": 1})
