@@ -272,3 +272,30 @@ def test_parts_running_at_the_same_time(inputs, tmp_path):
     assert [p.wait() for p in procs] == [0, 0, 0]
     assert shard_bytes(tmp_path / "out") == shard_bytes(tmp_path / "ref")
     assert read_index(tmp_path / "out")["shards"] == read_index(tmp_path / "ref")["shards"]
+
+
+FAULTS_CHILD = """
+import resource, sys
+import numpy as np
+from r900ssl.data.sharding import keep_frame_buffers
+if not keep_frame_buffers():
+    print("unsupported"); sys.exit()
+def touch():  # a frame-sized buffer, written (faulted in), freed
+    a = np.empty(720 * 1280 * 3, np.uint8); a[::4096] = 1
+    b = np.empty(256 * 455 * 3, np.uint8); b[::4096] = 1
+touch()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(50):
+    touch()
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 50)
+"""
+
+
+def test_frame_buffers_are_reused_not_faulted_in_again():
+    """After keep_frame_buffers, freed frame-sized buffers (a 720p BGR frame, a 256-px one) are
+    reused without new page faults (glibc's defaults give about 15 per pair here, and about 260 per
+    frame in the sharder)."""
+    out = subprocess.run([sys.executable, "-c", FAULTS_CHILD], capture_output=True, text=True, check=True)
+    if out.stdout.strip() == "unsupported":
+        pytest.skip("the C library has no mallopt")
+    assert float(out.stdout) < 5
