@@ -99,14 +99,34 @@ class CropView:
         """The ``(size, size, 3)`` view of ``img``; with ``out`` (a C-contiguous uint8 array of that
         shape) it is written there, with no other allocation."""
         top, left, h, w = random_resized_crop_params(rng, img.shape[0], img.shape[1], self.scale, self.ratio)
-        crop = img[top : top + h, left : left + w]  # a view: cv2.resize reads the strided region
-        # Bilinear up to a 2x shrink (from 256-px frames to 224 px it is at most 1.5x); the box filter
-        # (INTER_AREA, antialiased like PIL's resize) beyond, where bilinear would alias.
-        interp = cv2.INTER_AREA if min(h, w) >= 2 * self.size else cv2.INTER_LINEAR
-        out = cv2.resize(crop, (self.size, self.size), dst=out, interpolation=interp)
+        crop = img[top : top + h, left : left + w]  # a view: OpenCV reads the strided region
+        size = self.size
+        if min(h, w) >= 2 * size:
+            # Beyond a 2x shrink the box filter (INTER_AREA, antialiased like PIL's resize), where
+            # bilinear would alias; then the flip, in place (OpenCV swaps the columns pairwise).
+            out = cv2.resize(crop, (size, size), dst=out, interpolation=cv2.INTER_AREA)
+            if rng.random() < self.flip_p:
+                out = cv2.flip(out, 1, dst=out)
+            return out
+        # Up to a 2x shrink (from 256-px frames to 224 px it is at most 1.5x) bilinear, as one
+        # cv2.warpAffine that also flips: output pixel x samples the crop at (x + 0.5) * w / size - 0.5
+        # (cv2.resize's pixel-centre mapping), or at (size - 0.5 - x) * w / size - 0.5 when flipped, with
+        # the crop's edge pixels repeated outside it as cv2.resize does. Within 1 grey level of
+        # cv2.resize + cv2.flip (warpAffine rounds the sample positions to 1/32 px) at about 2/3 of
+        # the cost.
+        sx, sy = w / size, h / size
         if rng.random() < self.flip_p:
-            out = cv2.flip(out, 1, dst=out)  # in place: OpenCV swaps the columns pairwise
-        return out
+            m = np.array([[-sx, 0.0, (size - 0.5) * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5]])
+        else:
+            m = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5]])
+        return cv2.warpAffine(
+            crop,
+            m,
+            (size, size),
+            dst=out,
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
 
 
 class MultiView:

@@ -274,14 +274,17 @@ def test_write_views_gives_the_views_and_draws_of_call(name, kw):
     assert a.rng.random() == b.rng.random()  # the streams stayed in step
 
 
-def test_crop_view_matches_the_copying_reference():
-    """In-place resize and flip give the pixels of the copying version, and the same random stream."""
+def test_crop_view_matches_the_resize_and_flip_reference():
+    """The one-warp crop/flip gives the pixels of cv2.resize + flip to within 1 grey level (exactly
+    for box-filtered crops), from the same random stream: the same crops and flips."""
     cpu, _ = build_views("moco_v3", image_size=40, seed=5)
     rng = np.random.default_rng(5)
-    for i in range(30):
-        img = frame(i, (70, 99) if i % 2 else (180, 240))
-        got = cpu(img)
-        for v in got:
-            np.testing.assert_array_equal(
-                v.permute(1, 2, 0).numpy(), reference_crop_view(img, rng, 40, (0.08, 1.0))
-            )
+    diffs = []
+    for i in range(40):
+        img = frame(i, (70, 99) if i % 2 else (180, 240))  # bilinear and box-filtered crops
+        for v in cpu(img):
+            got = v.permute(1, 2, 0).numpy().astype(int)
+            want = reference_crop_view(img, rng, 40, (0.08, 1.0)).astype(int)
+            assert np.abs(got - want).max() <= 1
+            diffs.append(np.abs(got - want).mean())
+    assert np.mean(diffs) < 0.3 and max(diffs) > 0  # rounding differences only, in some views
