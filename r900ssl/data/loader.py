@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
+from r900ssl.data.shards import keep_frame_buffers
 from r900ssl.engine import dist
 from r900ssl.errors import ConfigError, DataError
 
@@ -362,6 +363,7 @@ class FrameStream(IterableDataset):
         skip = max(0, -(-(self.start - worker) // num_workers))
         rng = random.Random(_stream_seed(self.seed, self.epoch, self.rank, worker))
         cv2.setNumThreads(1)
+        keep_frame_buffers()
         tally = _Tally()
         batch: list[tuple[Any, dict[str, Any]]] = []
         # A view transform with ``write_views`` (MultiView) writes each sample's views straight into

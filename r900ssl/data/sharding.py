@@ -27,7 +27,6 @@ How it stays deterministic and resumable:
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import hashlib
 import json
 import logging
@@ -48,6 +47,7 @@ from r900ssl.data.shards import (
     ShardInfo,
     check_jpeg_quality,
     encode_jpeg_bgr,
+    keep_frame_buffers,
     sample_key,
     sample_parts,
     sha256_file,
@@ -191,31 +191,6 @@ def _init_worker(progress: Any) -> None:
     global _progress
     _progress = progress
     cv2.setNumThreads(1)  # one process per core: OpenCV's own thread pool would oversubscribe
-
-
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
-_malloc_tuned = False
-
-
-def keep_frame_buffers() -> bool:
-    """Let glibc's malloc reuse freed frame-sized buffers instead of unmapping and remapping them.
-
-    A 720p frame converted to BGR is a fresh 2.7 MB buffer (FFmpeg's, then OpenCV's and numpy's
-    smaller ones) per frame. With glibc's defaults such buffers are often returned to the kernel and
-    faulted in again: about 260 minor page faults per frame, a fifth of the sharder's CPU time spent
-    in the kernel. Serving allocations up to 32 MB from the heap and keeping up to 64 MB of free
-    heap mapped removes them (at most 64 MB more resident memory). Called once per process that
-    decodes frames; a no-op (False) where the C library has no ``mallopt`` (not glibc)."""
-    global _malloc_tuned
-    if _malloc_tuned:
-        return True
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
-        return False
-    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
-    _malloc_tuned = bool(mallopt(_M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(_M_TRIM_THRESHOLD, 64 << 20))
-    return _malloc_tuned
 
 
 def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, Any]:

@@ -18,6 +18,7 @@ so a reader never sees a half-written shard.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import hashlib
 import json
 import os
@@ -68,6 +69,32 @@ def sample_key(shard: int, slot: int) -> str:
     """Webdataset key of a sample: shard number and slot in the shard (no dots: webdataset splits
     the extension at the first dot)."""
     return f"{shard:06d}-{slot:06d}"
+
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
+_malloc_tuned = False
+
+
+def keep_frame_buffers() -> bool:
+    """Let glibc's malloc reuse freed frame-sized buffers instead of unmapping and remapping them.
+
+    A 720p frame converted to BGR is a fresh 2.7 MB buffer (FFmpeg's, then OpenCV's and numpy's
+    smaller ones) per frame, and a loader batch of two 224-px views two fresh 9.6 MB arrays. With
+    glibc's defaults such buffers are often returned to the kernel and faulted in again: about 260
+    minor page faults per frame, a fifth of the sharder's CPU time spent in the kernel. Serving
+    allocations up to 32 MB from the heap and keeping up to 64 MB of free heap mapped removes them
+    (at most 64 MB more resident memory). Called by the sharding jobs and the loader streams (once
+    per process); a no-op (False) where the C library has no ``mallopt`` (not glibc)."""
+    global _malloc_tuned
+    if _malloc_tuned:
+        return True
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    _malloc_tuned = bool(mallopt(_M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(_M_TRIM_THRESHOLD, 64 << 20))
+    return _malloc_tuned
 
 
 def check_jpeg_quality(quality: int) -> int:

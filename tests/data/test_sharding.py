@@ -277,7 +277,7 @@ def test_parts_running_at_the_same_time(inputs, tmp_path):
 FAULTS_CHILD = """
 import resource, sys
 import numpy as np
-from r900ssl.data.sharding import keep_frame_buffers
+from r900ssl.data.shards import keep_frame_buffers
 if not keep_frame_buffers():
     print("unsupported"); sys.exit()
 def touch():  # a frame-sized buffer, written (faulted in), freed
