@@ -47,8 +47,9 @@ from r900ssl.data.shards import (
     ShardInfo,
     check_jpeg_quality,
     encode_jpeg_bgr,
-    sample_bytes,
+    keep_frame_buffers,
     sample_key,
+    sample_parts,
     sha256_file,
     shard_name,
     tar_trailer,
@@ -195,6 +196,7 @@ def _init_worker(progress: Any) -> None:
 def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, Any]:
     """Decode one source into its segments; return the job marker (also written to disk)."""
     report = report or (lambda n: _progress.put(n) if _progress is not None else None)
+    keep_frame_buffers()
     st = job.settings
     f = st.frames_per_shard
     first_shard = job.shards[0]
@@ -209,6 +211,7 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
     image_skips: list[Skipped] = []
     video: dict[str, Any] = {}
     pending = 0
+    episode = job.source.episode if job.source.episode is not None else Path(job.source.label).stem
     try:
         for frame_index, bgr, timestamp in iter_frames(
             job.source, wanted, image_skips, job.threads, resize=st.resize, status=video
@@ -222,15 +225,13 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
                 counts[shard] = 0
             meta = {
                 "source": job.source.label,
-                "episode": job.source.episode
-                if job.source.episode is not None
-                else Path(job.source.label).stem,
+                "episode": episode,
                 "frame": frame_index,
                 "timestamp": None if timestamp is None else round(timestamp, 6),
                 "camera": job.source.camera,
             }
             jpeg = encode_jpeg_bgr(bgr, st.jpeg_quality)
-            files[shard].write(sample_bytes(sample_key(shard, slot), jpeg, meta))
+            files[shard].write_parts(sample_parts(sample_key(shard, slot), jpeg, meta))
             counts[shard] += 1
             pending += 1
             if pending >= 50:
