@@ -19,6 +19,7 @@ CONFIG_DIR = str(Path(__file__).resolve().parents[1] / "configs")
 def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn an :class:`R900Error` into one line on stderr and exit status 2 (no traceback).
 
+    Ctrl-C outside training (which saves and stops by itself) prints ``interrupted`` and exits 130.
     Set ``R900_TRACEBACK=1`` to see the traceback anyway.
     """
 
@@ -31,5 +32,10 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
                 raise
             print(f"error: {err}", file=sys.stderr)
             sys.exit(2)
+        except KeyboardInterrupt:
+            if os.environ.get("R900_TRACEBACK"):
+                raise
+            print("interrupted", file=sys.stderr)
+            sys.exit(130)
 
     return wrapper

@@ -10,7 +10,8 @@ frames from shards through the objective's view recipe (``r900ssl.data``), train
     python -m r900ssl.pretrain -m +experiment=moco_vits,moco_r18 hydra/launcher=slurm frames.shards=...
 
 Rerunning the same command resumes from ``run_dir/checkpoints/last.pt``. After SIGTERM/SIGUSR1/SIGUSR2
-(SLURM preemption) the run saves and exits with status 75 so that the job can be requeued.
+(SLURM preemption) the run saves and exits with status 75 so that the job can be requeued; after Ctrl-C (SIGINT)
+it saves and exits with status 130.
 """
 
 from __future__ import annotations
@@ -211,7 +212,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             )
             knn = {k: result[k] for k in ("knn_trained", "knn_random", "knn_chance")}
             atomic_write_json(run_dir / "knn.json", to_plain(knn), indent=None)
-        log.info("exported %s (%d steps, final loss %s)", cfg.export, trainer.step, result.get("loss"))
+        skipped = f", {result['skipped_samples']} skipped samples" if "skipped_samples" in result else ""
+        log.info("exported %s (%d steps, final loss %s%s)", cfg.export, trainer.step, result.get("loss"), skipped)
     dist.barrier()
     return result
 

@@ -47,12 +47,16 @@ from r900ssl.engine.logging import RunLogger
 from r900ssl.engine.optim import OPTIMIZERS, build_optimizer
 from r900ssl.engine.schedules import SCHEDULES, cosine_value, lr_at
 from r900ssl.errors import ConfigError, DataError, R900Error
-from r900ssl.io import atomic_torch_save, safe_torch_load
+from r900ssl.io import TMP_MARK, atomic_torch_save, safe_torch_load
+
+log = logging.getLogger("r900ssl.trainer")
 
 CHECKPOINT_FORMAT = "r900ssl-run/1"
 #: Exit status after a preemption signal was handled (checkpoint saved): EX_TEMPFAIL, "try again".
 PREEMPTED_EXIT_CODE = 75
-PREEMPT_SIGNALS = ("SIGTERM", "SIGUSR1", "SIGUSR2")
+#: Exit status after Ctrl-C (SIGINT) was handled and the run state saved: 128 + SIGINT, as a shell reports it.
+INTERRUPTED_EXIT_CODE = 130
+PREEMPT_SIGNALS = ("SIGTERM", "SIGINT", "SIGUSR1", "SIGUSR2")
 PRECISIONS = ("fp32", "bf16")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -62,14 +66,23 @@ class TrainingDiverged(R900Error):
 
 
 class TrainingPreempted(Exception):
-    """A preemption signal arrived; the run state was saved and the process should exit to be requeued."""
+    """A stop signal arrived; the run state was saved and the process should exit (and may be requeued).
+
+    ``exit_code`` is 75 (EX_TEMPFAIL) after SIGTERM/SIGUSR1/SIGUSR2, 130 after SIGINT (Ctrl-C).
+    """
 
     exit_code = PREEMPTED_EXIT_CODE
 
-    def __init__(self, message: str, step: int, checkpoint: Path):
+    def __init__(self, message: str, step: int, checkpoint: Path, exit_code: int = PREEMPTED_EXIT_CODE):
         super().__init__(message)
         self.step = step
         self.checkpoint = checkpoint
+        self.exit_code = exit_code
+
+
+class _StopWhileWaiting(BaseException):
+    """Raised by the signal handler when a stop signal arrives while no step is in progress (the trainer
+    waits for data). A BaseException, so that a loader's ``except Exception`` cannot swallow it."""
 
 
 class TrainModule(nn.Module):
@@ -375,7 +388,9 @@ class Trainer:
         self.device = torch.device("cpu")
         self.optimizer: torch.optim.Optimizer | None = None
         self._stop_signal: str | None = None
+        self._waiting_for_data = False
         self._last_good_step: int | None = None
+        self.skipped_samples: int | None = None  # samples the loader skipped (batches' ``skipped_samples``)
         self.last_metrics: dict[str, float] = {}
 
     # ----------------------------------------------------------------- setup
@@ -384,6 +399,8 @@ class Trainer:
         self.device = resolve_device(cfg.device)
         dist.init_distributed(self.device)
         seed_everything(cfg.seed + dist.rank())
+        if dist.is_main():
+            self._remove_stale_temp_files()
         module = self.module.to(self.device)
         if dist.world_size() > 1 and self.device.type == "cuda" and cfg.sync_batchnorm:
             module = nn.SyncBatchNorm.convert_sync_batchnorm(module)
@@ -420,6 +437,18 @@ class Trainer:
             if any(t.device != self.device for t in tensors):
                 self.batch_transform.to(self.device)
 
+    def _remove_stale_temp_files(self) -> None:
+        """Delete temp files of atomic writes (``<name>.tmp-*``) that a killed earlier run left in ``run_dir``.
+
+        Called at start-up, before this run writes anything, so no temp file found can be in use by it."""
+        if not self.run_dir.is_dir():
+            return
+        for path in self.run_dir.rglob(f"*{TMP_MARK}*"):
+            if path.is_file() and not path.is_symlink():
+                with contextlib.suppress(OSError):
+                    path.unlink()
+                    log.info("removed stale temp file %s", path)
+
     def _set_schedules(self, step: int) -> tuple[float, float]:
         cfg = self.cfg
         lr = lr_at(
@@ -440,6 +469,7 @@ class Trainer:
     def save_checkpoint(self) -> Path:
         """Write the whole run state to ``checkpoints/last.pt`` atomically (temp file + ``os.replace``)."""
         rngs = dist.all_gather_object(self._rng_state())
+        skipped = self._skipped_total()
         if dist.is_main():
             state = {
                 "format": CHECKPOINT_FORMAT,
@@ -451,6 +481,8 @@ class Trainer:
                 "rng": rngs,
                 "config": self.cfg.to_dict(),
             }
+            if skipped is not None:
+                state["skipped_samples"] = skipped
             atomic_torch_save(state, self.ckpt_path)
         dist.barrier()
         self._last_good_step = self.step
@@ -473,7 +505,9 @@ class Trainer:
         self.step = int(state["step"])
         self.data_position = int(state["data_position"])
         self._last_good_step = self.step
-        logging.getLogger("r900ssl.trainer").info("resumed from %s at step %d", self.ckpt_path, self.step)
+        if "skipped_samples" in state:  # the global count, carried on by the main rank
+            self.skipped_samples = int(state["skipped_samples"]) if dist.is_main() else 0
+        log.info("resumed from step %d (%s)", self.step, self.ckpt_path)
         rngs = state["rng"]
         if len(rngs) == dist.world_size():
             self._set_rng_state(rngs[dist.rank()])
@@ -507,16 +541,22 @@ class Trainer:
     # ----------------------------------------------------------------- signals
     @contextlib.contextmanager
     def _preemption_handlers(self):
-        """SIGTERM (SLURM preemption), SIGUSR1 and SIGUSR2 (submitit's timeout/preemption signal) set a flag.
+        """SIGTERM (SLURM preemption), SIGINT (Ctrl-C), SIGUSR1 and SIGUSR2 (submitit's timeout/preemption
+        signal) set a flag.
 
         The step in flight finishes, the state is saved, then a handler that was installed before ours
         (submitit's, which requeues the job) is called; without one, ``TrainingPreempted`` is raised.
+        While the trainer waits for data no step is in flight, and a loader may block for ever (a shard
+        that never arrives): then the handler raises at once and the trainer saves what exists.
         """
         self._previous_handlers = {}
 
         def handler(signum, frame):
             self._stop_signal = signal.Signals(signum).name
             self._stop_frame = frame
+            if self._waiting_for_data:
+                self._waiting_for_data = False
+                raise _StopWhileWaiting
 
         if _in_main_thread():
             for name in PREEMPT_SIGNALS:
@@ -535,6 +575,50 @@ class Trainer:
         if callable(previous) and previous not in (signal.default_int_handler,):
             signal.signal(sig, previous)
             previous(sig, getattr(self, "_stop_frame", None))
+
+    def _next_batch(self, stream: DataStream) -> Any:
+        """The next batch; a stop signal during the wait raises :class:`_StopWhileWaiting` (see the handler)."""
+        if self._stop_signal is not None and dist.world_size() == 1:
+            raise _StopWhileWaiting  # a signal seen during an earlier step: stop before waiting again
+        self._waiting_for_data = True
+        try:
+            batch = next(stream)
+        finally:
+            self._waiting_for_data = False
+        if isinstance(batch, Mapping) and "skipped_samples" in batch:
+            self.skipped_samples = (self.skipped_samples or 0) + int(batch["skipped_samples"])
+        return batch
+
+    def _skipped_total(self) -> int | None:
+        """Samples skipped by the loader so far, summed over ranks (None when the data does not count them)."""
+        if dist.world_size() == 1:
+            return self.skipped_samples
+        counts = dist.all_gather_object(self.skipped_samples)
+        known = [c for c in counts if c is not None]
+        return sum(known) if known else None
+
+    def _stopped_while_waiting(self) -> TrainingPreempted:
+        """Save the state of the last finished step (one process; with several, a collective save could
+        meet ranks that are inside a step, so the last checkpoint is kept) and build the stop."""
+        if dist.world_size() == 1 and self.optimizer is not None:
+            self.save_checkpoint()
+        self._chain_previous_handler()
+        return self._preempted(self.step if dist.world_size() == 1 else self._last_good_step or 0)
+
+    def _preempted(self, saved_step: int) -> TrainingPreempted:
+        interrupted = self._stop_signal == "SIGINT"
+        code = INTERRUPTED_EXIT_CODE if interrupted else PREEMPTED_EXIT_CODE
+        where = (
+            f"run state saved to {self.ckpt_path}"
+            if self.ckpt_path.exists()
+            else "no checkpoint was written yet"
+        )
+        return TrainingPreempted(
+            f"stopped at step {saved_step}; rerun to resume ({self._stop_signal}; {where}; exit code {code})",
+            saved_step,
+            self.ckpt_path,
+            exit_code=code,
+        )
 
     def _stop_requested(self) -> bool:
         flag = self._stop_signal is not None
@@ -559,7 +643,6 @@ class Trainer:
         """
         self._setup()
         cfg = self.cfg
-        stream = DataStream(self.data, self.data_position)
         window: dict[str, list[torch.Tensor]] = {}
         samples = 0
         data_time = 0.0
@@ -571,10 +654,15 @@ class Trainer:
         module.train()
         try:
             with self._preemption_handlers():
+                self._waiting_for_data = True  # opening the stream may already wait (fast-forward on resume)
+                try:
+                    stream = DataStream(self.data, self.data_position)
+                finally:
+                    self._waiting_for_data = False
                 while self.step < cfg.max_steps:
                     step = self.step
                     t0 = time.perf_counter()
-                    batch = next(stream)
+                    batch = self._next_batch(stream)
                     data_time += time.perf_counter() - t0
                     batch = to_device(batch, self.device)
                     if self.batch_transform is not None:
@@ -621,7 +709,12 @@ class Trainer:
                         )
                         if self.on_log is not None and dist.is_main():
                             metrics.update(self.on_log(self.step, dict(metrics)) or {})
+                        skipped = self._skipped_total()
+                        if skipped is not None:
+                            metrics["skipped_samples"] = skipped
                         self.logger.log(self.step, metrics)
+                        if dist.is_main() and (bar is None or bar.disable):  # no bar (not a TTY): a log line
+                            log.info("step %d/%d loss %.4g lr %.3g", self.step, cfg.max_steps, metrics["loss"], lr)
                         self.last_metrics = metrics
                         if bar is not None:
                             bar.set_postfix(loss=f"{metrics['loss']:.4g}", lr=f"{lr:.2e}")
@@ -630,17 +723,17 @@ class Trainer:
                         self.save_checkpoint()
                     if stop:
                         self._chain_previous_handler()
-                        raise TrainingPreempted(
-                            f"stopped by {self._stop_signal} after step {self.step}; run state saved to "
-                            f"{self.ckpt_path}; rerun the same command to resume (exit code {PREEMPTED_EXIT_CODE})",
-                            self.step,
-                            self.ckpt_path,
-                        )
+                        raise self._preempted(self.step)
+        except _StopWhileWaiting:
+            raise self._stopped_while_waiting() from None
         finally:
             if bar is not None:
                 bar.close()
             self.logger.close()
-        return {**self.last_metrics, "step": self.step, "checkpoint": str(self.ckpt_path)}
+        result = {**self.last_metrics, "step": self.step, "checkpoint": str(self.ckpt_path)}
+        if self.skipped_samples is not None:
+            result["skipped_samples"] = self.last_metrics.get("skipped_samples", self.skipped_samples)
+        return result
 
     def _check_finite(self, losses: list[torch.Tensor], first_step: int) -> None:
         values = torch.stack(losses)

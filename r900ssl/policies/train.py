@@ -138,5 +138,5 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             "val_fraction": float(cfg.data.val_fraction)}
     summary["policy_path"] = str(policy.save(run_dir / "policy.pt", meta=meta))
     atomic_write_json(run_dir / "train_summary.json", to_plain(summary), sort_keys=False)
-    log.info("policy written to %s", summary["policy_path"])
+    log.info("policy written to %s (%d steps)", summary["policy_path"], summary["steps"])
     return summary

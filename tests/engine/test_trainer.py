@@ -76,20 +76,91 @@ def test_resume_of_a_plain_iterable_fast_forwards(tmp_path):
     assert torch.equal(ref.module.net[0].weight, resumed.module.net[0].weight)
 
 
-def test_sigterm_saves_at_end_of_step_and_resumes_identically(tmp_path):
+class SignalInStep(Toy):
+    """Sends itself ``signum`` during the training step ``at`` (a signal while a step is in flight)."""
+
+    def __init__(self, at: int, signum: int):
+        super().__init__()
+        self.at, self.signum = at, signum
+
+    def training_step(self, batch, step):
+        if step == self.at:
+            os.kill(os.getpid(), self.signum)
+        return super().training_step(batch, step)
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 75), (signal.SIGINT, 130)])
+def test_a_signal_during_a_step_saves_at_its_end_and_resumes_identically(tmp_path, signum, code):
+    _fit(tmp_path / "ref")
+    name = signal.Signals(signum).name
+    with pytest.raises(TrainingPreempted, match=rf"stopped at step 7; rerun to resume \({name}; .*exit code {code}\)") as info:
+        torch.manual_seed(0)  # the same initial weights as _fit's Toy()
+        _fit(tmp_path / "run", module=SignalInStep(at=6, signum=signum))
+    assert info.value.exit_code == code and info.value.step == 7
+    assert torch.load(info.value.checkpoint, weights_only=True)["step"] == 7
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    _fit(tmp_path / "run")
+    assert _losses(tmp_path / "run") == _losses(tmp_path / "ref")
+
+
+def test_a_signal_while_waiting_for_data_saves_the_last_step_and_resumes_identically(tmp_path):
     _fit(tmp_path / "ref")
 
-    def preempt(position):
+    def preempt(position):  # the signal arrives while the trainer waits for batch 6: no step in flight
         if position == 6:
             os.kill(os.getpid(), signal.SIGTERM)
 
-    with pytest.raises(TrainingPreempted, match=r"stopped by SIGTERM after step 7; .*exit code 75") as info:
+    with pytest.raises(TrainingPreempted, match=r"stopped at step 6; rerun to resume \(SIGTERM; .*exit code 75") as info:
         _fit(tmp_path / "run", Source(hook=preempt))
-    assert info.value.exit_code == 75 and info.value.step == 7
-    assert torch.load(info.value.checkpoint, weights_only=True)["step"] == 7
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
+    assert info.value.step == 6 and torch.load(info.value.checkpoint, weights_only=True)["step"] == 6
     _fit(tmp_path / "run")
     assert _losses(tmp_path / "run") == _losses(tmp_path / "ref")
+
+
+def test_a_loader_that_blocks_for_ever_is_stopped_by_a_signal(tmp_path):
+    import threading
+    import time
+
+    def blocking(position):
+        while position >= 3:  # a loader stuck on a shard that never arrives; no exception reaches us
+            try:
+                time.sleep(0.05)
+            except Exception:  # noqa: BLE001, S110 - a loader swallowing errors must not swallow the stop
+                pass
+        yield batch_at(position)
+        yield from blocking(position + 1)
+
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(TrainingPreempted, match=r"stopped at step 3; rerun to resume \(SIGINT") as info:
+            _fit(tmp_path, blocking, ckpt_every=100)
+    finally:
+        timer.cancel()
+    assert info.value.exit_code == 130
+    assert torch.load(tmp_path / "checkpoints/last.pt", weights_only=True)["step"] == 3
+
+
+def test_stale_temp_files_are_removed_on_start_and_skipped_samples_are_counted(tmp_path):
+    (tmp_path / "checkpoints").mkdir(parents=True)
+    stale = tmp_path / "checkpoints" / "last.pt.tmp-abc123"
+    stale.write_bytes(b"half a checkpoint")
+    keep = tmp_path / "notes.txt"
+    keep.write_text("mine")
+
+    def counted(position):
+        while True:
+            yield {**batch_at(position), "skipped_samples": position % 2}
+            position += 1
+
+    _, result = _fit(tmp_path, counted, max_steps=6, log_every=3)
+    assert not stale.exists() and keep.read_text() == "mine"
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [r["skipped_samples"] for r in rows] == [1, 3] and result["skipped_samples"] == 3
+    assert torch.load(tmp_path / "checkpoints/last.pt", weights_only=True)["skipped_samples"] == 3
+    _, result = _fit(tmp_path, counted, max_steps=8, log_every=1)  # resumed: the count goes on
+    assert result["skipped_samples"] == 4
 
 
 def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
@@ -191,7 +262,7 @@ def test_a_previous_handler_runs_after_the_save(tmp_path):
             _fit(tmp_path, Source(hook=lambda p: p == 2 and os.kill(os.getpid(), signal.SIGUSR2)))
     finally:
         signal.signal(signal.SIGUSR2, previous)
-    assert seen["step"] == 3
+    assert seen["step"] == 2  # the signal came while waiting for batch 2: the state after step 2 is saved
 
 
 class Augment(torch.nn.Module):

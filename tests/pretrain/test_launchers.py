@@ -62,7 +62,7 @@ def test_torchrun_two_processes_train_checkpoint_on_rank0_resume_and_augment_per
         "trainer.max_steps=8",
         env=_env(PROBE_DIR=str(probe)),
     )
-    assert "resumed from" in proc.stdout + proc.stderr and "at step 4" in proc.stdout + proc.stderr
+    assert "resumed from step 4" in proc.stdout + proc.stderr
     assert [r["step"] for r in _rows(run_dir)] == [2, 4, 6, 8]
     assert torch.load(run_dir / "checkpoints/last.pt", weights_only=True)["step"] == 8
     # one checkpoint (at step 8), written by rank 0 only (through a temporary file, then renamed)

@@ -106,7 +106,7 @@ def test_sigterm_to_the_entry_point_saves_exits_75_and_the_rerun_resumes(compose
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 75, err
-    assert "stopped by SIGTERM after step" in err and "rerun the same command to resume" in err
+    assert "stopped at step" in err and "rerun to resume (SIGTERM" in err and "Traceback" not in err
     saved = torch.load(tmp_path / "checkpoints/last.pt", weights_only=True)["step"]
     assert saved >= 1 and _losses(tmp_path)[-1][0] == saved
     result = run(

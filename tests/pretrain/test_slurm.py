@@ -26,7 +26,7 @@ SMOKE = (
 )
 # CPU-sized launcher settings for the 2-core test machine: one core per job
 LAUNCHER = ("hydra/launcher=slurm_cpu", "hydra.launcher.cpus_per_task=1", "hydra.launcher.mem_gb=1")
-RESUMED = re.compile(r"resumed from \S+ at step (\d+)")
+RESUMED = re.compile(r"resumed from step (\d+)")
 
 
 @pytest.fixture(scope="module")
@@ -208,6 +208,6 @@ def test_scontrol_requeue_preempts_and_the_job_resumes_from_its_checkpoint(slurm
     _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", sweep)
     text = _log_text(sweep)
     # SLURM's SIGTERM: the trainer saved after its step and exited 75; the requeued job resumed there
-    assert f"stopped by SIGTERM after step {resumed}" in text and resumed >= 3
+    assert f"stopped at step {resumed}; rerun to resume (SIGTERM" in text and resumed >= 3
     steps = [r["step"] for r in _rows(run_dir)]
     assert steps == list(range(1, len(steps) + 1))
