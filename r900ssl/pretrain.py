@@ -147,6 +147,33 @@ def knn_report(cfg: DictConfig, encoder) -> dict[str, float]:
     }
 
 
+def final_loss(run_dir: Path, step: int) -> float | None:
+    """The loss logged at ``step`` in ``run_dir/metrics.jsonl`` (the trainer always logs its last step)."""
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return None
+    for line in reversed(path.read_text().splitlines()):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if row.get("step") == step:
+            return row.get("loss")
+    return None
+
+
+def finished_export(export: Path, steps: int) -> dict[str, Any] | None:
+    """The metadata of an export written after ``steps`` steps, if there is one (a finished run's)."""
+    meta_path = Path(f"{export}.json")
+    if not (export.exists() and meta_path.exists()):
+        return None
+    try:
+        meta = json.loads(meta_path.read_text()).get("meta", {})
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return None
+    return meta if meta.get("steps") == steps else None
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Pre-train and export; returns the final metrics (plus ``export`` and, with ``knn.enabled``, k-NN)."""
     from r900ssl.data.views import build_views
@@ -159,7 +186,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     encoder, objective = build_model(cfg)
     if dist.is_main():
         run_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        text = OmegaConf.to_yaml(cfg)
+        config_path = run_dir / "config.yaml"
+        if not (config_path.exists() and config_path.read_text() == text):  # a rerun leaves the file alone
+            atomic_write_text(config_path, text)
     cpu_transform, batch_augment = build_views(
         objective.views,
         image_size=encoder.image_size,
@@ -186,13 +216,20 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         sys.exit(stop.exit_code)
     exported = objective.export_encoder() if hasattr(objective, "export_encoder") else objective.encoder
     result = {k: v for k, v in result.items()}
-    if dist.is_main():
+    if "loss" not in result:  # no step in this process (a finished run again): the loss logged at the end
+        result["loss"] = final_loss(run_dir, trainer.step)
+    done = finished_export(Path(cfg.export), trainer.step) if "loss" not in trainer.last_metrics else None
+    if done is not None:  # a finished run rerun: nothing to train, nothing to rewrite
+        result["export"] = str(cfg.export)
+        log.info("already finished: %s (%d steps, final loss %s)", cfg.export, trainer.step, done.get("final_loss"))
+    elif dist.is_main():
         from r900ssl.encoders import save_encoder
 
         meta = {
             "objective": cfg.objective.name,
             "data": data_desc,
-            "num_frames": cfg.frames.num_frames,
+            "num_frames": trainer.step * trainer_cfg.batch_size,  # frames seen: steps x global batch
+            "schedule_frames": cfg.frames.num_frames,  # the frame count the step schedule was derived from
             "steps": trainer.step,
             "config_hash": config_hash(cfg),
             "experiment": cfg.name,

@@ -116,3 +116,18 @@ def test_sigterm_to_the_entry_point_saves_exits_75_and_the_rerun_resumes(compose
     )
     assert result["step"] == saved + 1
     assert [s for s, _ in _losses(tmp_path)] == list(range(1, saved + 2))
+
+
+def test_export_records_frames_seen_and_a_finished_run_rerun_changes_nothing(compose_pretrain, tmp_path):
+    args = ("+experiment=moco_vits", *SMOKE, "trainer.max_steps=3", f"run_dir={tmp_path}")
+    first = run(compose_pretrain(*args))
+    meta_path = tmp_path / "encoder.pt.json"
+    meta = json.loads(meta_path.read_text())["meta"]
+    batch = int(compose_pretrain(*args).trainer.batch_size)
+    assert meta["num_frames"] == 3 * batch  # frames seen, not the schedule's frame count
+    assert meta["final_loss"] == first["loss"] == _losses(tmp_path)[-1][1]
+    files = [tmp_path / "encoder.pt", meta_path, tmp_path / "config.yaml", tmp_path / "metrics.jsonl"]
+    before = [(p.read_bytes(), p.stat().st_mtime_ns) for p in files]
+    again = run(compose_pretrain(*args))
+    assert again["loss"] == first["loss"] and again["step"] == 3
+    assert [(p.read_bytes(), p.stat().st_mtime_ns) for p in files] == before
