@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import functools
 import os
 import sys
@@ -10,27 +11,193 @@ from pathlib import Path
 from typing import Any
 
 import r900ssl.configs  # noqa: F401  (registers the configs' OmegaConf resolvers)
-from r900ssl.errors import R900Error
+from r900ssl.errors import ConfigError, R900Error
 
 # The Hydra config tree lives at the repository root (the package is installed editable).
 CONFIG_DIR = str(Path(__file__).resolve().parents[1] / "configs")
 
 
+#: Where each entry point writes (config key -> "dir" or "file"); checked before the entry point does any work.
+OUTPUT_KEYS: dict[str, dict[str, str]] = {
+    "shard": {"output": "dir"},
+    "generate": {"out": "dir"},
+    "evaluate": {"run_dir": "dir"},
+    "pretrain": {"run_dir": "dir", "export": "file"},
+    "train_policy": {"run_dir": "dir"},
+    "collect": {"output": "dir"},
+    "study": {"run_dir": "dir"},
+    "saliency": {"output": "file"},
+}
+
+
+def one_line(err: BaseException) -> str:
+    """One line from an OmegaConf/Hydra error and its causes: the first line of each, the key it names."""
+    parts: list[str] = []
+    seen: set[int] = set()
+    cur: BaseException | None = err
+    while cur is not None and id(cur) not in seen:
+        seen.add(id(cur))
+        msg = getattr(cur, "msg", None) or str(cur)
+        first = msg.strip().splitlines()[0].strip() if msg and msg.strip() else ""
+        key = getattr(cur, "full_key", None)
+        if key and f"'{key}'" not in first and key not in first:
+            first = f"{first} (key {key})"
+        if first and first not in parts and "$VALUE" not in first and "$KEY" not in first:
+            parts.append(first)
+        if key:  # an OmegaConf error naming its key says all that its causes would
+            break
+        cur = cur.__cause__ or cur.__context__
+    return "; ".join(parts) or type(err).__name__
+
+
+def _is_group(key: str) -> bool:
+    return "/" in key or (Path(CONFIG_DIR) / key.replace(".", "/")).is_dir()
+
+
+def _parsed_overrides(overrides: list[str]):
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    return OverridesParser.create().parse_overrides(list(overrides))
+
+
+def _reference_config(config_name: str, overrides) -> Any:
+    """The primary config with this run's group choices but none of its value overrides."""
+    from hydra import compose
+
+    groups = [o.input_line for o in overrides if _is_group(o.key_or_group) and not o.key_or_group.startswith("hydra")]
+    return compose(config_name=config_name, overrides=groups)
+
+
+def _select(cfg: Any, key: str) -> tuple[bool, Any]:
+    from omegaconf import OmegaConf
+
+    try:
+        node = OmegaConf.select(cfg, key, default=_ABSENT, throw_on_missing=False)
+    except Exception:  # noqa: BLE001 - an unresolvable reference value is no reference
+        return False, None
+    return node is not _ABSENT, node
+
+
+_ABSENT = object()
+_TYPE_NAMES = {bool: "a boolean (true/false)", int: "an integer", float: "a number"}
+
+
+def check_overrides(cfg: Any, config_name: str, overrides: list[str]) -> None:
+    """Refuse ``+key=value`` for keys the primary config does not have (typos such as ``+frames.shard``)
+    and values whose type differs from the default's (``n_rollouts=ten``), naming key, value and type."""
+    from omegaconf import DictConfig, OmegaConf
+
+    parsed = [o for o in _parsed_overrides(overrides) if not o.key_or_group.startswith("hydra")]
+    values = [o for o in parsed if not _is_group(o.key_or_group) and not o.is_delete()]
+    if not values:
+        return
+    ref = _reference_config(config_name, parsed)
+    added = {o.key_or_group for o in values if o.is_add() and not o.is_force_add()}
+    for o in values:
+        key = o.key_or_group
+        parent, _, leaf = key.rpartition(".")
+        exists, default = _select(ref, key)
+        if key in added and not exists:
+            parent_node = _select(ref, parent)[1] if parent else ref
+            if isinstance(parent_node, DictConfig) and len(parent_node) == 0:
+                continue  # a free-form mapping (e.g. views: {}): any key is allowed
+            siblings = list(parent_node.keys()) if isinstance(parent_node, DictConfig) else []
+            close = difflib.get_close_matches(leaf, [str(s) for s in siblings], n=3, cutoff=0.6)
+            hint = (
+                "; close matches: " + ", ".join(f"{parent + '.' if parent else ''}{c}" for c in close)
+                if close
+                else "; known keys there: " + ", ".join(sorted(str(s) for s in siblings))
+            )
+            raise ConfigError(f"unknown key {key!r} (from {o.input_line}){hint}")
+        if not exists or o.is_sweep_override():
+            continue
+        want = type(default)
+        if want not in _TYPE_NAMES:
+            continue
+        _, got = _select(cfg, key)
+        ok = isinstance(got, bool) if want is bool else (
+            isinstance(got, (int, float)) and not isinstance(got, bool) and (want is float or isinstance(got, int))
+        )
+        if not ok and got is not None:
+            raise ConfigError(f"{key}={OmegaConf.to_yaml(got).strip() if OmegaConf.is_config(got) else got!r}: "
+                              f"expected {_TYPE_NAMES[want]} (default {default!r})")
+
+
+def check_missing(cfg: Any) -> None:
+    """Refuse a run whose required keys (``???`` in the yaml) are unset."""
+    from omegaconf import OmegaConf
+
+    missing = sorted(k for k in OmegaConf.missing_keys(cfg) if not k.startswith("hydra"))
+    if missing:
+        example = " ".join(f"{k}=<value>" for k in missing)
+        raise ConfigError(f"missing required option(s) {', '.join(missing)}; set them, e.g. {example}")
+
+
+def check_writable(path: str | os.PathLike, key: str, kind: str = "dir") -> None:
+    """Fail with one line, before any work, when ``path`` (a folder, or a file's folder) cannot be written."""
+    target = Path(path)
+    if kind == "dir" and target.exists() and not target.is_dir():
+        raise ConfigError(f"{key}={str(path)!r} is an existing file, expected a folder")
+    if kind == "file" and target.is_dir():
+        raise ConfigError(f"{key}={str(path)!r} is a folder, expected a file path")
+    folder = target if kind == "dir" else target.parent
+    probe = folder
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise ConfigError(f"{key}={str(path)!r} cannot be created: {str(probe)!r} is a file")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"{key}={str(path)!r} is not writable (no write permission on {str(probe)!r})")
+
+
+def validate_job(cfg: Any) -> None:
+    """The checks every entry point runs on its composed config before any side effect."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import DictConfig
+
+    if not isinstance(cfg, DictConfig) or not HydraConfig.initialized():
+        return
+    hc = HydraConfig.get()
+    name = hc.job.config_name
+    check_missing(cfg)
+    check_overrides(cfg, name, list(hc.overrides.task))
+    for key, kind in OUTPUT_KEYS.get(name, {}).items():
+        exists, value = _select(cfg, key)
+        if exists and value not in (None, ""):
+            check_writable(str(value), key, kind)
+
+
 def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn an :class:`R900Error` into one line on stderr and exit status 2 (no traceback).
 
-    Ctrl-C outside training (which saves and stops by itself) prints ``interrupted`` and exits 130.
-    Set ``R900_TRACEBACK=1`` to see the traceback anyway.
+    Before ``fn`` runs, the composed config is checked (:func:`validate_job`: required keys, ``+``-added
+    keys, value types, writable outputs), so a mistake fails before any side effect. OmegaConf errors (a
+    missing or misspelt key read by the code, a value of the wrong type), also those Hydra raises while
+    composing, become one line too. Ctrl-C outside training (which saves and stops by itself) prints
+    ``interrupted`` and exits 130. Set ``R900_TRACEBACK=1`` to see the traceback anyway.
     """
+    _install_one_line_compose_errors()
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from omegaconf.errors import OmegaConfBaseException
+
+        _TASK_STARTED[0] = True
         try:
+            if args:
+                validate_job(args[0])
             return fn(*args, **kwargs)
         except R900Error as err:
             if os.environ.get("R900_TRACEBACK"):
                 raise
             print(f"error: {err}", file=sys.stderr)
+            sys.exit(2)
+        except OmegaConfBaseException as err:
+            if os.environ.get("R900_TRACEBACK"):
+                raise
+            print(f"error: {one_line(err)}", file=sys.stderr)
             sys.exit(2)
         except KeyboardInterrupt:
             if os.environ.get("R900_TRACEBACK"):
@@ -39,3 +206,111 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             sys.exit(130)
 
     return wrapper
+
+
+_TASK_STARTED = [False]  # set once an entry point's task function runs (Hydra's set-up is over)
+
+
+def _install_one_line_compose_errors() -> None:
+    """Make Hydra's composition errors (a value of the wrong type for a typed key, an unknown key, a bad
+    override) one ``error:`` line with exit status 2, like every other user mistake.
+
+    Hydra reports them itself, on several lines with exit status 1, before the task function runs; its
+    reporter (``hydra._internal.utils.run_and_report``) is wrapped once so that these errors are printed
+    here instead. ``HYDRA_FULL_ERROR=1`` or ``R900_TRACEBACK=1`` keep the full traceback."""
+    from hydra._internal import utils as hydra_utils
+
+    original = hydra_utils.run_and_report
+    if getattr(original, "_r900ssl_one_line", False):
+        return
+
+    def run_and_report(func: Callable[[], Any]) -> Any:
+        from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
+        from omegaconf.errors import OmegaConfBaseException
+
+        def guarded() -> Any:
+            try:
+                return func()
+            except (
+                ConfigCompositionException,
+                MissingConfigException,
+                OverrideParseException,
+                OmegaConfBaseException,
+            ) as err:
+                if os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
+                    raise
+                print(f"error: {one_line(err)}", file=sys.stderr)
+                sys.exit(2)
+            except OSError as err:  # Hydra creates its output folder (often the run folder) before the task
+                if _TASK_STARTED[0] or os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
+                    raise
+                print(f"error: cannot create the output folder {err.filename!r}: {err.strerror}", file=sys.stderr)
+                sys.exit(2)
+
+        return original(guarded)
+
+    run_and_report._r900ssl_one_line = True  # type: ignore[attr-defined]
+    hydra_utils.run_and_report = run_and_report
+
+
+#: Keys a rerun in an existing run folder may change: how long and how visibly it runs, not what it trains.
+RERUN_MAY_CHANGE = (
+    "trainer.max_steps",
+    "trainer.ckpt_every",
+    "trainer.log_every",
+    "trainer.progress",
+    "trainer.num_workers",
+    "trainer.device",
+    "device",
+    "logger",
+    "knn",
+    "eval",
+    "frames.prefetch_factor",
+    "data.num_workers",
+)
+
+
+def _flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(value, dict):
+        out: dict[str, Any] = {}
+        for k, v in value.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+        return out or {prefix.rstrip("."): {}}
+    return {prefix.rstrip("."): value}
+
+
+def config_changes(old: Any, new: Any, may_change: tuple[str, ...] = RERUN_MAY_CHANGE) -> list[str]:
+    """``key: old -> new`` for every leaf that differs between two plain config dicts, except ``may_change``."""
+    a, b = _flatten(old), _flatten(new)
+    changed = []
+    for key in sorted(set(a) | set(b)):
+        if any(key == m or key.startswith(m + ".") for m in may_change):
+            continue
+        if a.get(key, "<unset>") != b.get(key, "<unset>"):
+            changed.append(f"{key}: {a.get(key, '<unset>')!r} -> {b.get(key, '<unset>')!r}")
+    return changed
+
+
+def check_run_folder(run_dir: str | os.PathLike, config: Any, resume: bool = True) -> None:
+    """Refuse to continue a run folder whose ``config.yaml`` was written by a run with another config.
+
+    ``config`` is the new run's plain (resolved) config. With ``resume=False`` the folder is started
+    afresh and any earlier config is allowed."""
+    import yaml
+
+    path = Path(run_dir) / "config.yaml"
+    if not resume or not path.is_file():
+        return
+    try:
+        old = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError):
+        return
+    if not isinstance(old, dict):
+        return
+    changed = config_changes(old, config)
+    if changed:
+        shown = "; ".join(changed[:5]) + (f"; and {len(changed) - 5} more" if len(changed) > 5 else "")
+        raise ConfigError(
+            f"run folder {str(run_dir)!r} holds a run with another config ({shown}); "
+            "use a new run_dir, or trainer.resume=false to start it again"
+        )

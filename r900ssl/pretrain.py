@@ -27,7 +27,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import CONFIG_DIR, check_run_folder, friendly_errors
 from r900ssl.engine import dist
 from r900ssl.engine.logging import RunLogger, WandbConfig
 from r900ssl.engine.trainer import Trainer, TrainerConfig, TrainingPreempted, resolve_device, seed_everything
@@ -183,13 +183,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(cfg.run_dir)
     dist.init_distributed(resolve_device(trainer_cfg.device))
     seed_everything(trainer_cfg.seed)  # same initial weights on every rank (DDP also broadcasts rank 0's)
+    check_run_folder(run_dir, OmegaConf.to_container(cfg), resume=trainer_cfg.resume)
     encoder, objective = build_model(cfg)
-    if dist.is_main():
-        run_dir.mkdir(parents=True, exist_ok=True)
-        text = OmegaConf.to_yaml(cfg)
-        config_path = run_dir / "config.yaml"
-        if not (config_path.exists() and config_path.read_text() == text):  # a rerun leaves the file alone
-            atomic_write_text(config_path, text)
     cpu_transform, batch_augment = build_views(
         objective.views,
         image_size=encoder.image_size,
@@ -207,6 +202,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         trainer_cfg.batch_size,
         run_dir,
     )
+    if dist.is_main():  # written once the run has started cleanly (model and data built)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        text = OmegaConf.to_yaml(cfg)
+        config_path = run_dir / "config.yaml"
+        if not (config_path.exists() and config_path.read_text() == text):  # a rerun leaves the file alone
+            atomic_write_text(config_path, text)
     logger = RunLogger(run_dir, config=OmegaConf.to_container(cfg), wandb=WandbConfig(**cfg.logger.wandb))
     trainer = Trainer(objective, trainer_cfg, run_dir, data, batch_transform=batch_augment, logger=logger)
     try:

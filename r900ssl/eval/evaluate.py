@@ -32,16 +32,21 @@ def held_out_episodes(policy, cfg: DictConfig):
 
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
-    """Run the configured evaluation and write the results; returns the results dict."""
+    """Run the configured evaluation and write the results; returns the results dict.
+
+    Each finished rollout is appended to ``<run_dir>/rollouts.jsonl`` as it ends; rerunning the same
+    command after a kill or a failed write runs only the rollouts that are missing."""
+    from r900ssl.cli import check_writable
     from r900ssl.eval.pe import evaluate_pe
     from r900ssl.eval.results import write_results
     from r900ssl.eval.runner import SimRunner
     from r900ssl.policies.base import load_policy
 
-    policy = load_policy(cfg.policy_checkpoint)
-    meta = getattr(policy, "checkpoint_meta", {}) or {}
     task = cfg.task.name
     run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(cfg.policy_checkpoint).parent / f"eval_{task}_seed{cfg.seed}"
+    check_writable(run_dir, "run_dir")  # before any rollout: the results must have somewhere to go
+    policy = load_policy(cfg.policy_checkpoint)
+    meta = getattr(policy, "checkpoint_meta", {}) or {}
     results: dict[str, Any] = {"policy": str(cfg.policy_checkpoint), "policy_name": policy.name,
                                "encoder": policy.config.get("encoder"), "task": task}
     if cfg.pe.enabled:
@@ -60,6 +65,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
             video_dir=run_dir / "videos" if cfg.video.save else None, n_videos=int(cfg.video.n),
             env_factory=cfg.env_factory, work_dir=run_dir, start_method=cfg.start_method,
             env_options={k: v for k, v in cfg.task.items() if k != "name"},
+            log_path=run_dir / "rollouts.jsonl",
+            log_settings={"policy": str(Path(cfg.policy_checkpoint).resolve()), "n_rollouts": int(cfg.n_rollouts),
+                          "seed": int(cfg.seed)},
         )
         results["success"] = runner.run(policy)
         for name, rate in results["success"]["metrics"].items():

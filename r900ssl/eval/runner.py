@@ -15,6 +15,8 @@ listed and *excluded* from the success rates (``trials`` counts completed rollou
 from __future__ import annotations
 
 import collections
+import json
+import logging
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
 import os
@@ -30,6 +32,9 @@ from tqdm.auto import tqdm
 from r900ssl.errors import ConfigError, R900Error
 from r900ssl.eval.metrics import success_rate
 from r900ssl.eval.rollout import DEFAULT_ENV_FACTORY, resolve_factory, run_rollout, task_metrics
+from r900ssl.io import to_plain
+
+log = logging.getLogger(__name__)
 
 # A worker that dies this many times without having started a rollout means the setup is broken.
 _MAX_IDLE_DEATHS = 3
@@ -85,6 +90,57 @@ def _worker(slot: int, spec: dict[str, Any], conn) -> None:
         env.close()
 
 
+class RolloutLog:
+    """``rollouts.jsonl``: one line per finished rollout, appended (and fsynced) as each one ends, so a kill
+    or a later write error loses none; a rerun with the same settings continues from it.
+
+    The first line records the settings (task, environment, policy); a log written with other settings
+    is refused with one line naming the first differing one."""
+
+    def __init__(self, path: str | os.PathLike, settings: dict[str, Any]):
+        self.path = Path(path)
+        self.settings = to_plain(settings)
+
+    def finished(self, starts: list[dict]) -> dict[int, dict]:
+        """Completed rollouts recorded earlier whose index and seed match ``starts``."""
+        if not self.path.exists():
+            return {}
+        lines = self.path.read_text().splitlines()
+        records = []
+        for line in lines:
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line cut off by a kill
+        if records and "settings" in records[0]:
+            old = records[0]["settings"]
+            if old != self.settings:
+                key = next(k for k in sorted(set(old) | set(self.settings)) if old.get(k) != self.settings.get(k))
+                raise ConfigError(
+                    f"{self.path} holds rollouts of another evaluation ({key}: {old.get(key)!r} -> "
+                    f"{self.settings.get(key)!r}); use a new run_dir or delete that file"
+                )
+        done = {}
+        for r in records[1:]:
+            i = r.get("index")
+            if isinstance(i, int) and 0 <= i < len(starts) and r.get("seed") == starts[i]["seed"]:
+                done[i] = r
+        return done
+
+    def add(self, record: dict[str, Any]) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        cut = not new and not self.path.read_bytes().endswith(b"\n")
+        with self.path.open("a") as f:
+            if cut:
+                f.write("\n")  # end the line a kill cut off, so the next record stands on its own
+            if new:
+                f.write(json.dumps({"settings": self.settings}) + "\n")
+            f.write(json.dumps(to_plain(record)) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
 class SimRunner:
     """Runs a policy ``n_rollouts`` times in the simulator and reports the task's success rates.
 
@@ -101,6 +157,9 @@ class SimRunner:
         starts: explicit start list (``[{"seed": s, "green_start"?: .., "red_start"?: ..}]``), replacing the
             seeded draw; e.g. a demonstration's ``seed`` attribute reproduces its start exactly.
         env_options: further keyword arguments of the env factory (e.g. a task config's ``gripper_max_gap``).
+        log_path / log_settings: a :class:`RolloutLog` (``rollouts.jsonl``) that records each finished rollout
+            and lets a rerun skip those already done; ``log_settings`` (e.g. the policy's path) join the
+            task and environment settings a rerun must match.
         start_method: multiprocessing start method; ``forkserver`` (default) imports torch once in a
             clean server process and forks workers from it, ``spawn`` starts each from scratch.
     """
@@ -121,6 +180,8 @@ class SimRunner:
         start_method: str = "forkserver",
         starts: list[dict] | None = None,
         env_options: dict[str, Any] | None = None,
+        log_path: str | os.PathLike | None = None,
+        log_settings: dict[str, Any] | None = None,
     ):
         self.metrics = task_metrics(task)
         if start_method not in mp.get_all_start_methods():
@@ -140,6 +201,9 @@ class SimRunner:
         self.n_videos = int(n_videos) if self.video_dir else 0
         self.env_factory = env_factory
         self.work_dir = Path(work_dir) if work_dir else None
+        settings = {"task": task, "env_kwargs": self.env_kwargs, "env_factory": env_factory, **(log_settings or {})}
+        self.log = RolloutLog(log_path, settings) if log_path else None
+        self._done: dict[int, dict] = {}
 
     def _video_path(self, index: int) -> str | None:
         if self.video_dir is None or index >= self.n_videos:
@@ -150,7 +214,12 @@ class SimRunner:
     def run(self, policy) -> dict[str, Any]:
         """Roll out ``policy`` (a Policy object or a checkpoint path) and summarise (see :func:`summarise`)."""
         t0 = time.perf_counter()
-        if self.workers == 0:
+        self._done = self.log.finished(self.starts) if self.log is not None else {}
+        if self._done:
+            log.info("%d of %d rollouts already in %s", len(self._done), len(self.starts), self.log.path)
+        if len(self._done) == len(self.starts):
+            rollouts, crashes = [self._done[i] for i in sorted(self._done)], []
+        elif self.workers == 0:
             rollouts, crashes = self._run_inline(policy)
         else:
             rollouts, crashes = self._run_workers(policy)
@@ -164,16 +233,26 @@ class SimRunner:
             policy = load_policy(policy)
         policy.eval()
         env = resolve_factory(self.env_factory)(self.task, **self.env_kwargs)
-        rollouts, crashes = [], []
+        done = self._done
+        rollouts, crashes = [done[i] for i in sorted(done)], []
         try:
-            for i, start in enumerate(tqdm(self.starts, desc=f"rollouts {self.task}", unit="ep", disable=None)):
+            todo = [i for i in range(len(self.starts)) if i not in done]
+            for i in tqdm(todo, desc=f"rollouts {self.task}", unit="ep", disable=None):
+                start = self.starts[i]
                 try:
-                    rollouts.append({"index": i, **run_rollout(policy, env, self.task, start, self._video_path(i))})
+                    record = {"index": i, **run_rollout(policy, env, self.task, start, self._video_path(i))}
                 except Exception as err:  # noqa: BLE001
                     crashes.append({"index": i, "seed": start["seed"], "error": f"{type(err).__name__}: {err}"})
+                    continue
+                self._record(record)
+                rollouts.append(record)
         finally:
             env.close()
-        return rollouts, crashes
+        return sorted(rollouts, key=lambda r: r["index"]), crashes
+
+    def _record(self, record: dict[str, Any]) -> None:
+        if self.log is not None:
+            self.log.add(record)
 
     def _run_workers(self, policy) -> tuple[list[dict], list[dict]]:
         if self.work_dir is not None:
@@ -194,10 +273,11 @@ class SimRunner:
             # The server imports torch once; each worker (and each replacement) is a cheap fork of it
             # that shares no MuJoCo / OpenGL / CUDA state with this process.
             ctx.set_forkserver_preload(["torch", "r900ssl.eval.rollout", "r900ssl.policies.base", *spec["preload"]])
-        pending = collections.deque(range(len(self.starts)))
+        done = self._done
+        pending = collections.deque(i for i in range(len(self.starts)) if i not in done)
         workers: dict[int, tuple[Any, Any]] = {}  # slot -> (process, parent end of its pipe)
         assigned: dict[int, int | None] = {}  # slot -> rollout index it is running
-        rollouts: dict[int, dict] = {}
+        rollouts: dict[int, dict] = dict(done)
         crashes: dict[int, dict] = {}
         idle_deaths = 0
         total = len(self.starts)
@@ -223,9 +303,10 @@ class SimRunner:
             crashes[index] = {"index": index, "seed": self.starts[index]["seed"], "error": error}
             bar.update(1)
 
-        for slot in range(self.workers):
+        for slot in range(min(self.workers, len(pending))):
             spawn(slot)
-        bar = tqdm(total=total, desc=f"rollouts {self.task} ({self.workers} workers)", unit="ep", disable=None)
+        bar = tqdm(total=total, initial=len(done), desc=f"rollouts {self.task} ({self.workers} workers)", unit="ep",
+                   disable=None)
         try:
             while len(rollouts) + len(crashes) < total:
                 if not workers:
@@ -246,6 +327,7 @@ class SimRunner:
                     if kind in ("ready", "done", "error"):
                         if kind == "done":
                             rollouts[index] = {"index": index, **payload}
+                            self._record(rollouts[index])
                             bar.update(1)
                         elif kind == "error":
                             crashed(index, payload)

@@ -15,6 +15,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from r900ssl.cli import check_run_folder
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 
 log = logging.getLogger("r900ssl.train_policy")
@@ -105,6 +106,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     seed_everything(int(cfg.seed))
     run_dir = Path(cfg.run_dir)
+    check_run_folder(run_dir, OmegaConf.to_container(cfg, resolve=True), resume=bool(cfg.trainer.get("resume", True)))
     policy, train_set, val_set, info = build_from_config(cfg)
     log.info("%s: %s | train %s | val %s", cfg.name, type(policy).__name__, train_set,
              f"{len(val_set.episodes)} episodes" if val_set else "none")

@@ -79,3 +79,42 @@ def test_videos_are_readable_mp4s(fake_env_path, policy, tmp_path):
         frames += 1
     cap.release()
     assert frames == out["rollouts"][0]["steps"] + 1  # the first observation and one frame per step
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_each_rollout_is_logged_as_it_ends_and_a_rerun_runs_only_the_missing_ones(
+    fake_env_path, policy, tmp_path, workers
+):
+    log = tmp_path / "rollouts.jsonl"
+    kw = {"n_rollouts": 4, "seed": 0, "workers": workers, "image_size": 16, "env_factory": FAKE}
+    full = SimRunner("stack_two_layer", **kw, log_path=log, log_settings={"policy": "p.pt"}).run(policy)
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert lines[0]["settings"]["policy"] == "p.pt" and sorted(r["index"] for r in lines[1:]) == [0, 1, 2, 3]
+    # a kill after two rollouts (and half a line): the rerun keeps those two and runs the other two
+    log.write_text("".join(json.dumps(r) + "\n" for r in lines[:3]) + '{"index": 2, "se')
+    calls = []
+    import r900ssl.eval.runner as runner_module
+
+    original = runner_module.run_rollout
+
+    def counting(*args, **kwargs):
+        calls.append(args[3]["seed"])
+        return original(*args, **kwargs)
+
+    if workers == 0:
+        runner_module.run_rollout = counting
+    try:
+        again = SimRunner("stack_two_layer", **kw, log_path=log, log_settings={"policy": "p.pt"}).run(policy)
+    finally:
+        runner_module.run_rollout = original
+    if workers == 0:
+        assert sorted(calls) == sorted(r["seed"] for r in full["rollouts"] if r["index"] >= 2)
+    assert [r["seed"] for r in again["rollouts"]] == [r["seed"] for r in full["rollouts"]]
+    assert again["metrics"] == full["metrics"]
+    records = []
+    for line in log.read_text().splitlines()[1:]:
+        if line.endswith("}"):
+            records.append(json.loads(line)["index"])
+    assert sorted(records) == [0, 1, 2, 3]  # the cut line stays alone; the new records are whole
+    with pytest.raises(ConfigError, match=r"another evaluation \(policy: 'p.pt' -> 'q.pt'\)"):
+        SimRunner("stack_two_layer", **kw, log_path=log, log_settings={"policy": "q.pt"}).run(policy)

@@ -1,0 +1,116 @@
+"""User mistakes at the entry points: one ``error:`` line, exit status 2, nothing written or changed."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from r900ssl.cli import check_run_folder, check_writable, config_changes, one_line
+from r900ssl.errors import ConfigError
+
+
+def _run(tmp_path, name, *overrides):
+    env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="disabled")
+    env.pop("R900_TRACEBACK", None)
+    env.pop("HYDRA_FULL_ERROR", None)
+    return subprocess.run(
+        [sys.executable, "-m", f"r900ssl.{name}", *overrides],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300, check=False,
+    )
+
+
+def _one_error_line(proc) -> str:
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+    return lines[0]
+
+
+SMOKE = ("+experiment=moco_vits", "trainer=cpu_smoke")
+
+
+@pytest.mark.parametrize(
+    ("override", "words"),
+    [
+        ("trainer.lr=abc", ("trainer.lr", "'abc'", "Float")),
+        ("trainer.max_steps=ten", ("trainer.max_steps", "'ten'", "Integer")),
+        ("+frames.shard=somewhere", ("unknown key 'frames.shard'", "frames.shards")),
+        ("frames.shard=somewhere", ("frames.shard",)),
+        ("seed=abc", ("seed", "'abc'")),
+        ("knn.k=many", ("knn.k", "'many'", "integer")),
+    ],
+)
+def test_a_bad_pretrain_override_is_one_line_and_the_run_folder_is_untouched(tmp_path, override, words):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("finished: true\n")
+    line = _one_error_line(_run(tmp_path, "pretrain", *SMOKE, override, f"run_dir={run_dir}"))
+    assert all(w in line for w in words), line
+    # only Hydra's own .hydra/ (written before any task runs) may appear
+    assert sorted(p.name for p in run_dir.iterdir() if p.name != ".hydra") == ["config.yaml"]
+    assert (run_dir / "config.yaml").read_text() == "finished: true\n"
+
+
+def test_typos_and_missing_keys_of_other_entry_points(tmp_path):
+    line = _one_error_line(_run(tmp_path, "evaluate", "policy_checkpoint=p.pt", "+n_rolouts=1"))
+    assert "'n_rolouts'" in line and "n_rollouts" in line
+    line = _one_error_line(_run(tmp_path, "train_policy", "policy=bc_gmm_tiny", f"run_dir={tmp_path / 'r'}"))
+    assert "missing" in line and "data.episodes" in line
+    assert not (tmp_path / "r" / "config.yaml").exists()
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides", "key"),
+    [
+        ("shard", ("input=in",), "output"),
+        ("generate", (), "out"),
+        ("evaluate", ("policy_checkpoint=p.pt",), "run_dir"),
+        ("pretrain", SMOKE, "run_dir"),
+        ("train_policy", ("policy=bc_gmm_tiny", "data.episodes=demos"), "run_dir"),
+    ],
+)
+def test_an_output_that_cannot_be_a_folder_fails_before_any_work(tmp_path, name, overrides, key):
+    existing = tmp_path / "a_file"
+    existing.write_text("keep me")
+    for target in (existing, existing / "sub"):
+        line = _one_error_line(_run(tmp_path, name, *overrides, f"{key}={target}"))
+        assert str(existing) in line, line
+    assert existing.read_text() == "keep me"
+
+
+def test_check_writable_names_the_folder_without_permission(tmp_path):
+    if os.geteuid() == 0:
+        pytest.skip("root may write anywhere")
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    with pytest.raises(ConfigError, match="not writable"):
+        check_writable(locked / "run", "run_dir")
+
+
+def test_a_run_folder_with_another_config_is_refused_with_the_differing_keys(tmp_path):
+    import yaml
+
+    old = {"trainer": {"lr": 0.1, "max_steps": 10}, "encoder": {"name": "vit_tiny"}}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(old))
+    longer = {"trainer": {"lr": 0.1, "max_steps": 20}, "encoder": {"name": "vit_tiny"}}
+    check_run_folder(tmp_path, longer)  # a longer schedule continues the run
+    other = {"trainer": {"lr": 0.2, "max_steps": 10}, "encoder": {"name": "resnet_tiny"}}
+    with pytest.raises(ConfigError) as info:
+        check_run_folder(tmp_path, other)
+    msg = str(info.value)
+    assert "trainer.lr: 0.1 -> 0.2" in msg and "encoder.name: 'vit_tiny' -> 'resnet_tiny'" in msg and "\n" not in msg
+    check_run_folder(tmp_path, other, resume=False)
+    assert config_changes(old, old) == []
+
+
+def test_one_line_of_an_omegaconf_error_names_the_key():
+    from omegaconf import OmegaConf
+    from omegaconf.errors import MissingMandatoryValue
+
+    cfg = OmegaConf.create({"data": {"episodes": "???"}})
+    with pytest.raises(MissingMandatoryValue) as info:
+        _ = cfg.data.episodes
+    line = one_line(info.value)
+    assert "data.episodes" in line and "\n" not in line
