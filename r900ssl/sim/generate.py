@@ -276,11 +276,41 @@ def _run_job(job: Job) -> dict:
     return _run_stack_chunk(job)
 
 
+#: Settings that do not change what a chunk holds: a rerun may change them (more episodes extend the set).
+FREE_SETTINGS = ("out", "workers", "progress", "episodes")
+SETTINGS_FILE = "settings.json"
+
+
+def check_settings(out: Path, cfg: dict) -> None:
+    """Record the settings in ``out/settings.json``; refuse a folder made with other settings (its chunks
+    would be skipped as complete and the old data kept)."""
+    from r900ssl.cli import config_changes
+    from r900ssl.io import atomic_write_json, to_plain
+
+    settings = to_plain({k: v for k, v in cfg.items() if k not in FREE_SETTINGS})
+    path = out / SETTINGS_FILE
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            old = None
+        if isinstance(old, dict):
+            changed = config_changes(old, settings, may_change=())
+            if changed:
+                raise ConfigError(
+                    f"out={str(out)!r} was made with other settings ({'; '.join(changed[:3])}); "
+                    "use a new out= folder"
+                )
+            return
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, settings)
+
+
 def generate(cfg: dict) -> dict:
     """Make every chunk that is missing; return a summary (chunks made and skipped, success counts)."""
     check_config(cfg)
     out = Path(cfg["out"])
-    out.mkdir(parents=True, exist_ok=True)
+    check_settings(out, cfg)
     n, size = int(cfg["episodes"]), int(cfg["chunk"])
     jobs = [Job(c, c * size, min(size, n - c * size), cfg) for c in range(math.ceil(n / size))]
     results = []

@@ -108,3 +108,18 @@ def test_cli_prints_one_line_error(module):
         .splitlines()[-1]
         .startswith("error: actor 'random_stack' does not fit task 'stack_extended'")
     )
+
+
+def test_a_folder_made_with_other_settings_is_refused(tmp_path):
+    cfg = config(tmp_path, episodes=0, chunk=1, image_size=48)
+    generate(cfg)
+    recorded = json.loads((tmp_path / "settings.json").read_text())
+    assert recorded["image_size"] == 48 and recorded["actor"] == "expert" and "out" not in recorded
+    generate({**cfg, "workers": 2, "episodes": 0})  # how it runs may change
+    for change, key in (({"image_size": 64}, "image_size"), ({"actor": "random_grasp"}, "actor")):
+        with pytest.raises(ConfigError, match=rf"other settings \({key}: "):
+            generate({**cfg, **change})
+    other_task = config(tmp_path, task="stack_extended", episodes=0, chunk=1, image_size=48)
+    with pytest.raises(ConfigError, match=r"other settings \(task\."):
+        generate(other_task)
+    assert json.loads((tmp_path / "settings.json").read_text()) == recorded
