@@ -57,3 +57,23 @@ def test_cache_invalidates_when_the_data_or_preprocessing_change(tmp_path):
     _write_demos(tmp_path / "demos.hdf5", seed=1)  # rewritten file
     second = cache.get(enc, DemoDataset(tmp_path / "demos.hdf5"))
     assert cache.last_hit is False and not torch.allclose(first[0], second[0])
+
+
+def test_feature_cache_policy_and_episode_files_follow_the_umask(tmp_path):
+    import os
+
+    from r900ssl.policies import build_policy
+
+    old = os.umask(0o022)
+    try:
+        _write_demos(tmp_path / "demos.hdf5")
+        ds = DemoDataset(tmp_path / "demos.hdf5")
+        cache = FeatureCache(tmp_path / "cache")
+        cache.get(PolicyEncoder({"name": "resnet_tiny"}), ds)
+        policy = build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, hidden_dims=[8])
+        written = [tmp_path / "demos.hdf5", *(tmp_path / "cache").iterdir(), policy.save(tmp_path / "policy.pt")]
+    finally:
+        os.umask(old)
+    assert len(written) >= 3
+    for path in written:
+        assert path.stat().st_mode & 0o777 == 0o644, path
