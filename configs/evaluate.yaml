@@ -26,16 +26,3 @@ run_dir: null  # results.json, results.md, success_map.png, videos/; null = <pol
 hydra:
   run:
     dir: outputs/hydra/evaluate/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's own logs (results go to run_dir)
-  help:
-    template: |-
-      python -m r900ssl.evaluate policy_checkpoint=PATH [key=value ...]
-
-      Evaluate a trained policy (R900 Sec. IV-C): PE on held-out demonstrations (mean |predicted - demonstrated
-      action|, env units: metres, radians, gripper opening) and success rates over N seeded rollouts in the
-      simulator, each with a 95 % Wilson interval, plus a map of success over the start positions.
-      Writes results.json, results.md and success_map.png into run_dir.
-
-      Example: python -m r900ssl.evaluate policy_checkpoint=runs/policy/bc_gmm_resnet_tiny/policy.pt task=stack_two_layer n_rollouts=20 workers=2
-
-      Options (defaults):
-      $CONFIG

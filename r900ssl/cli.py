@@ -5,6 +5,7 @@ from __future__ import annotations
 import difflib
 import functools
 import os
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -179,6 +180,7 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     ``interrupted`` and exits 130. Set ``R900_TRACEBACK=1`` to see the traceback anyway.
     """
     _install_one_line_compose_errors()
+    _install_entry_help()
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -314,3 +316,98 @@ def check_run_folder(run_dir: str | os.PathLike, config: Any, resume: bool = Tru
             f"run folder {str(run_dir)!r} holds a run with another config ({shown}); "
             "use a new run_dir, or trainer.resume=false to start it again"
         )
+
+
+# ------------------------------------------------------------------------------------------ --help
+_KEY_LINE = re.compile(r"^(?P<indent> *)(?P<key>[A-Za-z_][\w-]*):(?P<value>[^#]*?)\s*(?:#\s*(?P<comment>.*))?$")
+_GROUP_LINE = re.compile(r"^ *- (?P<key>[\w/]+):\s*(?P<value>[^#]*?)\s*(?:#\s*(?P<comment>.*))?$")
+
+
+def _entry_docstring(name: str) -> str:
+    """The docstring of ``python -m r900ssl.<name>``'s module, read without importing it."""
+    import ast
+
+    package = Path(__file__).resolve().parent
+    for path in (package / name / "__main__.py", package / f"{name}.py"):
+        if path.is_file():
+            return ast.get_docstring(ast.parse(path.read_text())) or ""
+    return ""
+
+
+def config_keys(name: str) -> list[tuple[str, str, str]]:
+    """``(key, default, comment)`` of the primary config's groups, top-level keys and their children
+    (one level down), in file order, from ``configs/<name>.yaml``'s one-line comments."""
+    path = Path(CONFIG_DIR) / f"{name}.yaml"
+    rows: list[tuple[str, str, str]] = []
+    parent: str | None = None
+    section: str | None = None
+    for line in path.read_text().splitlines():
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        group = _GROUP_LINE.match(line)
+        if section == "defaults" and group:
+            key = group["key"]
+            if not key.startswith(("override", "hydra")) and key != "_self_":
+                rows.append((key, group["value"] or "", group["comment"] or ""))
+            continue
+        m = _KEY_LINE.match(line)
+        if not m:
+            continue
+        depth = len(m["indent"])
+        if depth == 0:
+            section = m["key"]
+            parent = m["key"]
+            if section in ("defaults", "hydra"):
+                continue
+            rows.append((m["key"], m["value"].strip(), m["comment"] or ""))
+        elif depth == 2 and parent not in ("defaults", "hydra") and parent is not None:
+            rows.append((f"{parent}.{m['key']}", m["value"].strip(), m["comment"] or ""))
+    return rows
+
+
+def entry_help(name: str) -> str:
+    """``--help`` of ``python -m r900ssl.<name>``: usage, what it does and writes (its docstring), the main
+    keys with their defaults and one-line comments (its primary config), and an example."""
+    doc = _entry_docstring(name)
+    plain = doc.replace("``", "`")
+    examples = re.findall(r"(?:^|`|\s)((?:python|torchrun) [^`\n]*-m r900ssl\.[^`\n#]*)", doc)
+    example = examples[0].strip() if examples else f"python -m r900ssl.{name}"
+    keys = config_keys(name)
+    width = min(34, max((len(k) + len(v) + 3 for k, v, _ in keys), default=0))
+    lines = [f"usage: python -m r900ssl.{name} [key=value ...] [group=choice ...] [--cfg job] [-m]", "", plain, ""]
+    outputs = OUTPUT_KEYS.get(name, {})
+    if outputs:
+        comments = {k: c for k, _, c in keys}
+        lines.append("Writes:")
+        lines += [f"  {k}: {comments.get(k, '')}".rstrip() for k in outputs]
+        lines.append("")
+    lines.append("Main keys (default  # what it is for):")
+    for key, value, comment in keys:
+        left = f"  {key}: {value}" if value else f"  {key}:"
+        lines.append(f"{left:<{width + 2}}  # {comment}" if comment else left)
+    lines += [
+        "",
+        f"Example: {example}",
+        "",
+        f"Every key: python -m r900ssl.{name} --cfg job (the composed config); configs/{name}.yaml has the rest.",
+    ]
+    return "\n".join(lines)
+
+
+def _install_entry_help() -> None:
+    """``--help`` of every entry point is :func:`entry_help` of its primary config (Hydra's app help is
+    replaced for the configs that belong to an entry point; ``--hydra-help`` stays Hydra's)."""
+    from hydra._internal.hydra import Hydra
+
+    original = Hydra.app_help
+    if getattr(original, "_r900ssl_help", False):
+        return
+
+    def app_help(self, config_name, args_parser, args):
+        if config_name and (Path(CONFIG_DIR) / f"{config_name}.yaml").is_file() and _entry_docstring(config_name):
+            print(entry_help(config_name))
+            return None
+        return original(self, config_name, args_parser, args)
+
+    app_help._r900ssl_help = True  # type: ignore[attr-defined]
+    Hydra.app_help = app_help

@@ -3,6 +3,8 @@
 import ast
 from pathlib import Path
 
+import pytest
+
 import r900ssl
 from r900ssl.cli import CONFIG_DIR
 
@@ -35,3 +37,35 @@ def test_each_entry_point_has_its_own_primary_config_and_is_thin():
     # ``r900ssl.generate.main``.
     nested = [p for p in PACKAGE.glob("*/**/*.py") if p.name != "__main__.py" and _hydra_config_names(p)]
     assert not nested, nested
+
+
+def _entry_points() -> list[str]:
+    names = [p.stem for p in PACKAGE.glob("*.py") if _hydra_config_names(p)]
+    return sorted(names + [p.parent.name for p in PACKAGE.glob("*/__main__.py")])
+
+
+@pytest.mark.parametrize("name", _entry_points())
+def test_help_prints_usage_outputs_keys_with_comments_and_an_example(name, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from r900ssl.cli import OUTPUT_KEYS, config_keys
+
+    out = subprocess.run(
+        [sys.executable, "-m", f"r900ssl.{name}", "--help"],
+        capture_output=True, text=True, timeout=120, check=False, cwd=tmp_path,
+        env=dict(os.environ, OMP_NUM_THREADS="1"),
+    )
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    assert text.startswith(f"usage: python -m r900ssl.{name} ")
+    assert "\nExample: " in text and f"-m r900ssl.{name}" in text.split("\nExample: ")[1].splitlines()[0]
+    for key in OUTPUT_KEYS.get(name, {}):
+        assert f"\n  {key}: " in text.split("Writes:")[1], key
+    commented = [(k, c) for k, _, c in config_keys(name) if c]
+    assert commented, name
+    for key, comment in commented:
+        assert any(line.startswith(f"  {key}:") and line.endswith(f"# {comment}") for line in text.splitlines()), key
+    assert "$CONFIG" not in text and "== Config ==" not in text  # not Hydra's raw dump
+    assert not any(tmp_path.iterdir())  # --help writes nothing
