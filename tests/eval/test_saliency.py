@@ -149,3 +149,53 @@ def test_bias_layers_lists_every_kind():
     )
     kinds = [type(m).__name__ for _, m in bias_layers(model)]
     assert kinds == ["Conv2d", "GroupNorm", "BatchNorm2d", "LayerNorm", "Linear"]
+
+
+def _idiap_post_process(input, eps=1e-6):
+    """idiap/fullgrad-saliency, saliency/fullgrad.py, ``FullGrad._postProcess`` (transcribed)."""
+    # Absolute value
+    input = abs(input)
+    # Rescale operations to ensure gradients lie between 0 and 1
+    flatin = input.view((input.size(0), -1))
+    temp, _ = flatin.min(1, keepdim=True)
+    input = input - temp.unsqueeze(1).unsqueeze(1)
+    flatin = input.view((input.size(0), -1))
+    temp, _ = flatin.max(1, keepdim=True)
+    input = input / (temp.unsqueeze(1).unsqueeze(1) + eps)
+    return input
+
+
+def _idiap_saliency(grd, bias_grad, im_size, align_corners=True):
+    """idiap's ``FullGrad.saliency`` after the decomposition: ``grd`` = input-gradient x image,
+    ``bias_grad`` = the per-layer bias-gradient terms (B, C, h, w)."""
+    import torch.nn.functional as F
+
+    gradient = _idiap_post_process(grd).sum(1, keepdim=True)
+    cam = gradient
+    for i in range(len(bias_grad)):
+        if len(bias_grad[i].size()) == len(im_size):  # select only conv layers
+            temp = _idiap_post_process(bias_grad[i])
+            gradient = F.interpolate(temp, size=(im_size[2], im_size[3]), mode="bilinear", align_corners=align_corners)
+            cam += gradient.sum(1, keepdim=True)
+    return cam
+
+
+def test_fullgrad_postprocessing_matches_the_official_implementation():
+    net = _tiny_resnet()
+    x = torch.randn(2, 3, 48, 48)
+    fullgrad = FullGrad(ScalarTarget(net, index=1), layers_from=net, layer_types=(nn.Conv2d, nn.BatchNorm2d))
+    t = fullgrad.terms(x)
+    terms = list(t.spatial_channels.values())
+    assert any(term.shape[-1] != 48 for term in terms)  # some maps are resized
+
+    def minmax(cam):
+        cam = cam[:, 0]
+        cam = cam - cam.amin(dim=(1, 2), keepdim=True)
+        return cam / (cam.amax(dim=(1, 2), keepdim=True) + 1e-7)
+
+    official = minmax(_idiap_saliency(t.input, terms, x.size()))
+    ours = fullgrad(x, postprocess="fullgrad")
+    torch.testing.assert_close(ours, official, atol=1e-5, rtol=1e-5)
+    # align_corners matters at these sizes: the test would see the other resize
+    other = minmax(_idiap_saliency(t.input, terms, x.size(), align_corners=False))
+    assert (other - official).abs().max() > 1e-3

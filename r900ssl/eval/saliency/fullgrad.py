@@ -222,34 +222,37 @@ class FullGrad:
     def __call__(self, images: Tensor, postprocess: str = "fullgrad") -> Tensor:
         """Saliency maps ``(B, H, W)`` in [0, 1] for float images ``(B, 3, H, W)``.
 
-        ``postprocess``: ``fullgrad`` (the official implementation: each term's |.| is rescaled to
-        [0, 1] over all its channels together, then summed over channels) or ``gradcam``
-        (pytorch-grad-cam: every channel rescaled on its own, the 3 input channels too).
+        ``postprocess``: ``fullgrad`` (the official implementation, idiap/fullgrad-saliency's
+        ``FullGrad.saliency``: each term's |.| is rescaled to [0, 1] over all its channels together
+        (subtract the min, divide by max + 1e-6), resized bilinearly with ``align_corners=True``, then
+        summed over channels and layers) or ``gradcam`` (pytorch-grad-cam: every channel rescaled on its
+        own, the 3 input channels too, eps 1e-7, resized like ``cv2.resize``: ``align_corners=False``).
         """
         if postprocess not in POSTPROCESS:
             raise ConfigError(f"unknown postprocess {postprocess!r}; choices: {', '.join(POSTPROCESS)}")
         t = self.terms(images)
         size = tuple(images.shape[-2:])
-        per_channel = postprocess == "gradcam"
-        total = _psi(t.input.abs(), size, per_channel).sum(1)
+        official = postprocess == "fullgrad"
+        kw = {"per_channel": not official, "align_corners": official, "eps": 1e-6 if official else 1e-7}
+        total = _psi(t.input.abs(), size, **kw).sum(1)
         for term in t.spatial_channels.values():
-            total = total + _psi(term.abs(), size, per_channel).sum(1)
+            total = total + _psi(term.abs(), size, **kw).sum(1)
         return _rescale(total)
 
 
-def _rescale(maps: Tensor, dims: tuple[int, ...] | None = None) -> Tensor:
+def _rescale(maps: Tensor, dims: tuple[int, ...] | None = None, eps: float = 1e-7) -> Tensor:
     """Min-max to [0, 1] per sample (over ``dims``, default all but the batch dim)."""
     dims = dims or tuple(range(1, maps.dim()))
     lo = maps.amin(dim=dims, keepdim=True)
     maps = maps - lo
-    return maps / (maps.amax(dim=dims, keepdim=True) + 1e-7)
+    return maps / (maps.amax(dim=dims, keepdim=True) + eps)
 
 
-def _psi(term: Tensor, size: tuple[int, int], per_channel: bool) -> Tensor:
+def _psi(term: Tensor, size: tuple[int, int], per_channel: bool, align_corners: bool, eps: float) -> Tensor:
     """``|term|`` (B, C, h, w) rescaled to [0, 1] (per channel or per sample), then bilinear to ``size``."""
-    term = _rescale(term, (2, 3) if per_channel else None)
+    term = _rescale(term, (2, 3) if per_channel else None, eps=eps)
     if tuple(term.shape[-2:]) != size:
-        term = F.interpolate(term, size=size, mode="bilinear", align_corners=False)
+        term = F.interpolate(term, size=size, mode="bilinear", align_corners=align_corners)
     return term
 
 
