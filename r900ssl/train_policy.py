@@ -5,7 +5,7 @@ demonstrations (``DemoDataset``), fits the action/proprio normaliser on the trai
 frozen-encoder features once (``FeatureCache``), trains with the one ``Trainer`` (``r900ssl.engine``),
 reports PE on the held-out episodes and writes ``<run_dir>/policy.pt`` (see docs/policies.md).
 
-    python -m r900ssl.train_policy policy=bc_gmm encoder=vit_small encoder.checkpoint=runs/pretrain/moco_vits/encoder.pt data.episodes=data/demos
+    python -m r900ssl.train_policy policy=bc_gmm encoder=vit_small encoder.checkpoint=runs/pretrain/moco_vits-default/encoder.pt data.episodes=data/demos
     python -m r900ssl.train_policy policy=bc_gmm_tiny data.episodes=data/demos          # CPU smoke run
     python -m r900ssl.train_policy policy=bc_gmm_e2e data.episodes=data/demos           # "BC" of Tab. VII
     python -m r900ssl.train_policy -m policy=bc_gmm_tiny encoder=resnet_tiny,vit_tiny data.episodes=...
