@@ -37,16 +37,3 @@ hydra:
   sweep:
     dir: runs/eval/multirun  # -m: every job's results folder is a sub-folder of this one
     subdir: ${hydra.job.num}_${task.name}_seed${seed}  # e.g. 0_stack_two_layer_seed0
-  help:
-    template: |-
-      python -m r900ssl.evaluate policy_checkpoint=PATH [key=value ...]
-
-      Evaluate a trained policy (R900 Sec. IV-C): PE on held-out demonstrations (mean |predicted - demonstrated
-      action|, env units: metres, radians, gripper opening) and success rates over N seeded rollouts in the
-      simulator, each with a 95 % Wilson interval, plus a map of success over the start positions.
-      Writes results.json, results.md and success_map.png into run_dir.
-
-      Example: python -m r900ssl.evaluate policy_checkpoint=runs/policy/bc_gmm_resnet_tiny/policy.pt task=stack_two_layer n_rollouts=20 workers=2
-
-      Options (defaults):
-      $CONFIG

@@ -10,7 +10,8 @@ frames from shards through the objective's view recipe (``r900ssl.data``), train
     python -m r900ssl.pretrain -m +experiment=moco_vits,moco_r18 hydra/launcher=slurm frames.shards=...
 
 Rerunning the same command resumes from ``run_dir/checkpoints/last.pt``. After SIGTERM/SIGUSR1/SIGUSR2
-(SLURM preemption) the run saves and exits with status 75 so that the job can be requeued.
+(SLURM preemption) the run saves and exits with status 75 so that the job can be requeued; after Ctrl-C (SIGINT)
+it saves and exits with status 130.
 """
 
 from __future__ import annotations
@@ -19,13 +20,14 @@ import hashlib
 import json
 import logging
 import sys
+from pathlib import Path
 from typing import Any
 
 import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import CONFIG_DIR, check_run_folder, friendly_errors
 from r900ssl.configs import run_dir_of
 from r900ssl.engine import dist
 from r900ssl.engine.logging import RunLogger, WandbConfig
@@ -146,6 +148,33 @@ def knn_report(cfg: DictConfig, encoder) -> dict[str, float]:
     }
 
 
+def final_loss(run_dir: Path, step: int) -> float | None:
+    """The loss logged at ``step`` in ``run_dir/metrics.jsonl`` (the trainer always logs its last step)."""
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return None
+    for line in reversed(path.read_text().splitlines()):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if row.get("step") == step:
+            return row.get("loss")
+    return None
+
+
+def finished_export(export: Path, steps: int) -> dict[str, Any] | None:
+    """The metadata of an export written after ``steps`` steps, if there is one (a finished run's)."""
+    meta_path = Path(f"{export}.json")
+    if not (export.exists() and meta_path.exists()):
+        return None
+    try:
+        meta = json.loads(meta_path.read_text()).get("meta", {})
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return None
+    return meta if meta.get("steps") == steps else None
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Pre-train and export; returns the final metrics (plus ``export`` and, with ``knn.enabled``, k-NN)."""
     from r900ssl.data.views import build_views
@@ -155,10 +184,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir = run_dir_of(cfg)
     dist.init_distributed(resolve_device(trainer_cfg.device))
     seed_everything(trainer_cfg.seed)  # same initial weights on every rank (DDP also broadcasts rank 0's)
+    check_run_folder(run_dir, OmegaConf.to_container(cfg), resume=trainer_cfg.resume)
     encoder, objective = build_model(cfg)
-    if dist.is_main():
-        run_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     cpu_transform, batch_augment = build_views(
         objective.views,
         image_size=encoder.image_size,
@@ -177,6 +204,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         trainer_cfg.batch_size,
         run_dir,
     )
+    if dist.is_main():  # written once the run has started cleanly (model and data built)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        text = OmegaConf.to_yaml(cfg)
+        config_path = run_dir / "config.yaml"
+        if not (config_path.exists() and config_path.read_text() == text):  # a rerun leaves the file alone
+            atomic_write_text(config_path, text)
     logger = RunLogger(run_dir, config=OmegaConf.to_container(cfg), wandb=WandbConfig(**cfg.logger.wandb))
     trainer = Trainer(objective, trainer_cfg, run_dir, data, batch_transform=batch_augment, logger=logger)
     try:
@@ -186,13 +219,20 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         sys.exit(stop.exit_code)
     exported = objective.export_encoder() if hasattr(objective, "export_encoder") else objective.encoder
     result = {k: v for k, v in result.items()}
-    if dist.is_main():
+    if "loss" not in result:  # no step in this process (a finished run again): the loss logged at the end
+        result["loss"] = final_loss(run_dir, trainer.step)
+    done = finished_export(Path(cfg.export), trainer.step) if "loss" not in trainer.last_metrics else None
+    if done is not None:  # a finished run rerun: nothing to train, nothing to rewrite
+        result["export"] = str(cfg.export)
+        log.info("already finished: %s (%d steps, final loss %s)", cfg.export, trainer.step, done.get("final_loss"))
+    elif dist.is_main():
         from r900ssl.encoders import save_encoder
 
         meta = {
             "objective": cfg.objective.name,
             "data": data_desc,
-            "num_frames": cfg.frames.num_frames,
+            "num_frames": trainer.step * trainer_cfg.batch_size,  # frames seen: steps x global batch
+            "schedule_frames": cfg.frames.num_frames,  # the frame count the step schedule was derived from
             "steps": trainer.step,
             "config_hash": config_hash(cfg),
             "experiment": cfg.name,
@@ -212,7 +252,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             )
             knn = {k: result[k] for k in ("knn_trained", "knn_random", "knn_chance")}
             atomic_write_json(run_dir / "knn.json", to_plain(knn), indent=None)
-        log.info("exported %s (%d steps, final loss %s)", cfg.export, trainer.step, result.get("loss"))
+        skipped = f", {result['skipped_samples']} skipped samples" if "skipped_samples" in result else ""
+        log.info("exported %s (%d steps, final loss %s%s)", cfg.export, trainer.step, result.get("loss"), skipped)
     dist.barrier()
     return result
 

@@ -14,6 +14,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from r900ssl.cli import check_run_folder
 from r900ssl.configs import run_dir_of
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 
@@ -117,6 +118,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     seed_everything(int(cfg.seed))
     run_dir = run_dir_of(cfg)
+    check_run_folder(run_dir, OmegaConf.to_container(cfg, resolve=True), resume=bool(cfg.trainer.get("resume", True)))
     policy, train_set, val_set, info = build_from_config(cfg)
     log.info("%s: %s | train %s | val %s", cfg.name, type(policy).__name__, train_set,
              f"{len(val_set.episodes)} episodes" if val_set else "none")
@@ -151,5 +153,5 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             "val_fraction": float(cfg.data.val_fraction)}
     summary["policy_path"] = str(policy.save(run_dir / "policy.pt", meta=meta))
     atomic_write_json(run_dir / "train_summary.json", to_plain(summary), sort_keys=False)
-    log.info("policy written to %s", summary["policy_path"])
+    log.info("policy written to %s (%d steps)", summary["policy_path"], summary["steps"])
     return summary
