@@ -56,6 +56,7 @@ collect:  # Paradigm I at test scale (tests/collect/test_bootstrap.py): S1 rando
     - policy.kwargs.hidden_dims=[128,128]  # small GMM head
     - policy.trainer.max_steps=3000  # BC iterations
     - +policy.kwargs.eval_sampling=mode  # deterministic mixture mode
+    - +policy.kwargs.mean_activation=none  # unbounded GMM means: this setting was tuned with them (tanh: 0/20 in the test)
     - policy.trainer.lr=1e-3  # learning rate
     - policy.trainer.progress=false  # no bar inside the study's output
   stages:

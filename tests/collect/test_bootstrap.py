@@ -34,6 +34,9 @@ SMALL = [
     "policy.kwargs.hidden_dims=[128,128]",
     "policy.trainer.max_steps=3000",
     "+policy.kwargs.eval_sampling=mode",
+    # tuned with unbounded mixture means; with robomimic's tanh means (the default) this 3000-step,
+    # 12-episode setting measured 0/20 closes on the cube
+    "+policy.kwargs.mean_activation=none",
     "policy.trainer.lr=1e-3",
     "policy.trainer.progress=false",
     "report=false",

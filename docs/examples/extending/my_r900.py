@@ -92,12 +92,15 @@ class MyMLPPolicy(Policy):
     n_obs_steps = 1  # observation steps the head sees
     n_action_steps = 1  # actions it predicts per call; horizon = n_obs_steps - 1 + n_action_steps
 
-    def __init__(self, encoder: dict[str, Any], hidden_dim: int = 256, normalizer_mode: str = "minmax"):
+    def __init__(self, encoder: dict[str, Any], hidden_dim: int = 256, normalizer_mode: str = "minmax",
+                 action_dim: int = ACTION_DIM, proprio_dim: int = PROPRIO_DIM):
+        # train_policy passes the data's action and proprio widths (5 in the simulator)
         enc = PolicyEncoder(encoder)
-        super().__init__({"encoder": enc.spec, "hidden_dim": int(hidden_dim), "normalizer_mode": normalizer_mode})
+        super().__init__({"encoder": enc.spec, "hidden_dim": int(hidden_dim), "normalizer_mode": normalizer_mode,
+                          "action_dim": int(action_dim), "proprio_dim": int(proprio_dim)})
         self.encoder = enc
         self.head = nn.Sequential(
-            nn.Linear(enc.feature_dim + PROPRIO_DIM, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, ACTION_DIM)
+            nn.Linear(enc.feature_dim + proprio_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, action_dim)
         )
 
     @property
