@@ -119,6 +119,7 @@ def _free_port() -> int:
 @pytest.mark.timeout(900)
 def test_resumed_two_rank_gloo_run_on_shards_equals_the_uninterrupted_one(six_shards, tmp_path):
     import torch.multiprocessing as mp
+
     from tests._helpers.pretrain_ddp import run_rank
 
     def launch(run_dir, preempt_at=None):
