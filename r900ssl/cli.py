@@ -63,10 +63,15 @@ def _parsed_overrides(overrides: list[str]):
 
 def _reference_config(config_name: str, overrides) -> Any:
     """The primary config with this run's group choices but none of its value overrides."""
-    from hydra import compose
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
 
     groups = [o.input_line for o in overrides if _is_group(o.key_or_group) and not o.key_or_group.startswith("hydra")]
-    return compose(config_name=config_name, overrides=groups)
+    if GlobalHydra.instance().is_initialized():
+        return compose(config_name=config_name, overrides=groups)
+    # e.g. a job that a launcher (submitit) runs in a fresh process, outside Hydra's app context
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+        return compose(config_name=config_name, overrides=groups)
 
 
 def _select(cfg: Any, key: str) -> tuple[bool, Any]:

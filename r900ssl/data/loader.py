@@ -471,6 +471,8 @@ class FrameLoader:
         kwargs: dict[str, Any] = {}
         if self.num_workers > 0 and self.prefetch_factor is not None:
             kwargs["prefetch_factor"] = self.prefetch_factor
+        if self.num_workers > 0:
+            kwargs["worker_init_fn"] = ignore_sigint
         loader = DataLoader(
             self.stream, batch_size=None, num_workers=self.num_workers, pin_memory=self.pin_memory, **kwargs
         )
@@ -480,6 +482,14 @@ class FrameLoader:
             self.corrupt += int(batch["corrupt"])
             if batch["views"]:
                 yield batch
+
+
+def ignore_sigint(_worker_id: int) -> None:
+    """DataLoader ``worker_init_fn``: Ctrl-C reaches the whole process group, workers too; they ignore it,
+    so the main process (whose trainer saves and stops on SIGINT) does not see its workers die mid-batch."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def make_frame_loader(

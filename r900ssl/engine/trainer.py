@@ -57,6 +57,9 @@ PREEMPTED_EXIT_CODE = 75
 #: Exit status after Ctrl-C (SIGINT) was handled and the run state saved: 128 + SIGINT, as a shell reports it.
 INTERRUPTED_EXIT_CODE = 130
 PREEMPT_SIGNALS = ("SIGTERM", "SIGINT", "SIGUSR1", "SIGUSR2")
+#: With several processes, a rank that got a stop signal while waiting for data stops on its own only if the
+#: wait lasts this long (seconds): a batch that comes sooner is trained and all ranks stop together after it.
+STUCK_WAIT_S = 60.0
 PRECISIONS = ("fp32", "bf16")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -547,7 +550,10 @@ class Trainer:
         The step in flight finishes, the state is saved, then a handler that was installed before ours
         (submitit's, which requeues the job) is called; without one, ``TrainingPreempted`` is raised.
         While the trainer waits for data no step is in flight, and a loader may block for ever (a shard
-        that never arrives): then the handler raises at once and the trainer saves what exists.
+        that never arrives): then, on one process, the handler raises at once and the trainer saves what
+        exists. With several processes the others may be inside a step (a collective save would hang), so
+        a rank stops on its own only when its wait outlasts :data:`STUCK_WAIT_S` (SIGALRM), keeping the
+        last checkpoint.
         """
         self._previous_handlers = {}
 
@@ -555,6 +561,13 @@ class Trainer:
             self._stop_signal = signal.Signals(signum).name
             self._stop_frame = frame
             if self._waiting_for_data:
+                if dist.world_size() == 1:
+                    self._waiting_for_data = False
+                    raise _StopWhileWaiting
+                _arm_stuck_timer()
+
+        def stuck(signum, frame):
+            if self._waiting_for_data and self._stop_signal is not None:
                 self._waiting_for_data = False
                 raise _StopWhileWaiting
 
@@ -563,11 +576,17 @@ class Trainer:
                 sig = getattr(signal, name, None)
                 if sig is not None:
                     self._previous_handlers[sig] = signal.signal(sig, handler)
+            if dist.world_size() > 1 and hasattr(signal, "SIGALRM"):
+                self._alarm_handler = signal.signal(signal.SIGALRM, stuck)
         try:
             yield
         finally:
             for sig, previous in self._previous_handlers.items():
                 signal.signal(sig, previous)
+            if getattr(self, "_alarm_handler", None) is not None:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, self._alarm_handler)
+                self._alarm_handler = None
 
     def _chain_previous_handler(self) -> None:
         sig = getattr(signal, self._stop_signal or "", None)
@@ -578,8 +597,10 @@ class Trainer:
 
     def _next_batch(self, stream: DataStream) -> Any:
         """The next batch; a stop signal during the wait raises :class:`_StopWhileWaiting` (see the handler)."""
-        if self._stop_signal is not None and dist.world_size() == 1:
-            raise _StopWhileWaiting  # a signal seen during an earlier step: stop before waiting again
+        if self._stop_signal is not None:
+            if dist.world_size() == 1:
+                raise _StopWhileWaiting  # a signal seen during an earlier step: stop before waiting again
+            _arm_stuck_timer()
         self._waiting_for_data = True
         try:
             batch = next(stream)
@@ -759,6 +780,12 @@ class Trainer:
             f"training diverged: loss is {values[bad].item()} at step {first_step + bad}; {kept}; "
             "lower trainer.lr, set trainer.grad_clip or use precision=fp32"
         )
+
+
+def _arm_stuck_timer() -> None:
+    """SIGALRM after :data:`STUCK_WAIT_S` (several processes; see ``Trainer._preemption_handlers``)."""
+    if hasattr(signal, "setitimer") and signal.getitimer(signal.ITIMER_REAL)[0] == 0:
+        signal.setitimer(signal.ITIMER_REAL, STUCK_WAIT_S)
 
 
 def _in_main_thread() -> bool:

@@ -149,10 +149,13 @@ class RandomBatches:
         g = torch.Generator().manual_seed(self.seed * 1_000_003 + int(position))
         if self._tensors is not None:
             return self._from_tensors(g)
+        from r900ssl.data.loader import ignore_sigint
+
         sampler = torch.utils.data.RandomSampler(self.dataset, replacement=True, num_samples=10**9, generator=g)
         return iter(torch.utils.data.DataLoader(
             self.dataset, batch_size=self.batch_size, sampler=sampler, num_workers=self.num_workers,
-            persistent_workers=False, drop_last=True))
+            persistent_workers=False, drop_last=True,
+            worker_init_fn=ignore_sigint if self.num_workers > 0 else None))
 
     def _from_tensors(self, g: torch.Generator):
         t = self._tensors

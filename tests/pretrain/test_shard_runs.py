@@ -90,7 +90,7 @@ def test_resumed_run_on_shards_equals_the_uninterrupted_one(
 
         def factory(position):
             for i, batch in enumerate(data(position), start=position):
-                if i == 15:  # SIGTERM while step 16 trains: the trainer saves after it and exits 75
+                if i == 15:  # SIGTERM while waiting for batch 16: the trainer saves after step 15, exits 75
                     os.kill(os.getpid(), signal.SIGTERM)
                 yield batch
 
@@ -101,7 +101,7 @@ def test_resumed_run_on_shards_equals_the_uninterrupted_one(
     with pytest.raises(SystemExit) as info:
         pretrain.run(compose_pretrain(*args, *run))
     assert info.value.code == 75
-    assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 17))
+    assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 16))
     monkeypatch.setattr(pretrain, "build_data", original)
     pretrain.run(compose_pretrain(*args, *run))
     assert _losses(tmp_path / "run") == reference
