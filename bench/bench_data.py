@@ -341,9 +341,11 @@ def main() -> None:
     h, w = cv2.imdecode(np.frombuffer(jpegs[0], np.uint8), cv2.IMREAD_COLOR).shape[:2]
     decoders = bench_decoders(jpegs[:200], repeat=3)
     ours_cpu, ours_batch, _ = bench_ours(f"{shards_dir}", args.samples, args.batch_size)
-    loader_runs = [ours_cpu["per_core"]] + [
+    # The target is the loader's steady rate: the runs after the first one above (whose first batches
+    # fault the process's buffers in; it is printed beside them).
+    loader_runs = [
         bench_ours(f"{shards_dir}", args.samples, args.batch_size, batch_part=False)[0]["per_core"]
-        for _ in range(args.repeats - 1)
+        for _ in range(args.repeats)
     ]
     versus = bench_h264_vs_ffmpeg(tmp, args.h264_frames, args.repeats)
     all_cpu, all_norm, _ = bench_ours(f"{shards_dir}", args.samples // 2, args.batch_size, photometric="cpu")
@@ -415,7 +417,10 @@ def main() -> None:
             f"| {versus['ours']:.0f} | {versus['ffmpeg']:.0f} (`ffmpeg {FFMPEG_BASELINE}`) | {versus['ratio']:.2f} "
             f"| >= 0.9x ffmpeg | {'yes' if versus['ratio'] >= 0.9 else 'no'} |"
         )
-    print(f"\nloader runs: {', '.join(f'{r:.0f}' for r in loader_runs)} samples/s per core")
+    print(
+        f"\nloader runs: {', '.join(f'{r:.0f}' for r in loader_runs)} samples/s per core, after a first run "
+        f"in this process of {ours_cpu['per_core']:.0f} (the CPU-part row above)"
+    )
     if versus is not None:
         print(
             "sharder runs: "
