@@ -98,6 +98,15 @@ def _reference_config(config_name: str, overrides) -> Any:
     from hydra.core.global_hydra import GlobalHydra
 
     groups = [o.input_line for o in overrides if _is_group(o.key_or_group) and not o.key_or_group.startswith("hydra")]
+    # the user's config folders (plugins' groups) must be searched for those choices too; Hydra keeps
+    # hydra.* overrides out of the task's, so a running app's search path comes from its HydraConfig
+    searchpath = [o.input_line for o in overrides if o.key_or_group == "hydra.searchpath"]
+    if not searchpath:
+        from hydra.core.hydra_config import HydraConfig
+
+        if HydraConfig.initialized() and HydraConfig.get().searchpath:
+            searchpath = [f"hydra.searchpath=[{','.join(HydraConfig.get().searchpath)}]"]
+    groups += searchpath
     if GlobalHydra.instance().is_initialized():
         return compose(config_name=config_name, overrides=groups)
     # e.g. a job that a launcher (submitit) runs in a fresh process, outside Hydra's app context
@@ -128,7 +137,7 @@ def check_overrides(cfg: Any, config_name: str, overrides: list[str]) -> None:
     values = [o for o in parsed if not _is_group(o.key_or_group) and not o.is_delete()]
     if not values:
         return
-    ref = _reference_config(config_name, parsed)
+    ref = _reference_config(config_name, _parsed_overrides(overrides))  # hydra.searchpath included
     added = {o.key_or_group for o in values if o.is_add() and not o.is_force_add()}
     for o in values:
         key = o.key_or_group

@@ -118,12 +118,19 @@ def test_the_docs_hold_commands_of_every_kind():
     assert any("{000000..000127}" in c for _, c in COMMANDS)
 
 
+# Pages whose commands run from another folder (the one the page says to run them from).
+WORKING_DIRS = {"extending.md": ROOT / "docs" / "examples" / "extending"}
+
+
 @pytest.mark.parametrize(("where", "command"), COMMANDS, ids=[w for w, _ in COMMANDS])
-def test_documented_command_composes(where, command):
+def test_documented_command_composes(where, command, monkeypatch):
     prepared = _prepare(command)
     if prepared is None:
         pytest.skip("not an entry-point run")
     name, runs = prepared
+    page = where.split(":")[0]
+    if page in WORKING_DIRS:  # relative paths such as hydra.searchpath=[file://configs] resolve there
+        monkeypatch.chdir(WORKING_DIRS[page])
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
         for overrides in runs:
             cfg = compose(config_name=name, overrides=overrides)

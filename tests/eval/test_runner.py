@@ -77,9 +77,7 @@ def test_videos_are_readable_mp4s(policy, tmp_path):
 
 
 @pytest.mark.parametrize("workers", [0, 2])
-def test_each_rollout_is_logged_as_it_ends_and_a_rerun_runs_only_the_missing_ones(
-    fake_env_path, policy, tmp_path, workers
-):
+def test_each_rollout_is_logged_as_it_ends_and_a_rerun_runs_only_the_missing_ones(policy, tmp_path, workers):
     log = tmp_path / "rollouts.jsonl"
     kw = {"n_rollouts": 4, "seed": 0, "workers": workers, "image_size": 16, "env_factory": FAKE}
     full = SimRunner("stack_two_layer", **kw, log_path=log, log_settings={"policy": "p.pt"}).run(policy)
