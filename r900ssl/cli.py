@@ -128,6 +128,10 @@ _ABSENT = object()
 _TYPE_NAMES = {bool: "a boolean (true/false)", int: "an integer", float: "a number"}
 
 
+#: Tables of named entries that a user adds to with ``+table.<name>={...}`` (the study's encoders, policies).
+NAMED_ENTRIES = frozenset({"encoders", "policies"})
+
+
 def check_overrides(cfg: Any, config_name: str, overrides: list[str]) -> None:
     """Refuse ``+key=value`` for keys the primary config does not have (typos such as ``+frames.shard``)
     and values whose type differs from the default's (``n_rollouts=ten``), naming key, value and type."""
@@ -145,8 +149,8 @@ def check_overrides(cfg: Any, config_name: str, overrides: list[str]) -> None:
         exists, default = _select(ref, key)
         if key in added and not exists:
             parent_node = _select(ref, parent)[1] if parent else ref
-            if isinstance(parent_node, DictConfig) and len(parent_node) == 0:
-                continue  # a free-form mapping (e.g. views: {}): any key is allowed
+            if isinstance(parent_node, DictConfig) and (len(parent_node) == 0 or parent in NAMED_ENTRIES):
+                continue  # a free-form mapping (e.g. views: {}) or a name -> entry table: any key is allowed
             siblings = list(parent_node.keys()) if isinstance(parent_node, DictConfig) else []
             close = difflib.get_close_matches(leaf, [str(s) for s in siblings], n=3, cutoff=0.6)
             hint = (

@@ -114,3 +114,17 @@ def test_one_line_of_an_omegaconf_error_names_the_key():
         _ = cfg.data.episodes
     line = one_line(info.value)
     assert "data.episodes" in line and "\n" not in line
+
+
+def test_named_entry_tables_take_new_entries_but_other_added_keys_must_exist():
+    from hydra import compose, initialize_config_dir
+
+    from r900ssl.cli import CONFIG_DIR, check_overrides
+    from r900ssl.errors import ConfigError
+
+    ok = ["+study=micro", "+encoders.mine={objective:moco_v3,arch:vit_tiny,steps:3}"]
+    bad = ["+study=micro", "+frames.episode=3"]
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+        check_overrides(compose(config_name="study", overrides=ok), "study", ok)
+        with pytest.raises(ConfigError, match="unknown key 'frames.episode'.*close matches: frames.episodes"):
+            check_overrides(compose(config_name="study", overrides=bad), "study", bad)

@@ -183,7 +183,9 @@ def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_unin
     last = len(rows)
 
     def stop_after(self, position):
-        if position == last - 1:
+        # SIGTERM while the batch after step `last` is drawn: a signal during a data wait stops at once,
+        # with the state of the last finished step
+        if position == last:
             os.kill(os.getpid(), signal.SIGTERM)
         return original(self, position)
 
