@@ -149,8 +149,9 @@ def check_overrides(cfg: Any, config_name: str, overrides: list[str]) -> None:
         exists, default = _select(ref, key)
         if key in added and not exists:
             parent_node = _select(ref, parent)[1] if parent else ref
-            if isinstance(parent_node, DictConfig) and (len(parent_node) == 0 or parent in NAMED_ENTRIES):
-                continue  # a free-form mapping (e.g. views: {}) or a name -> entry table: any key is allowed
+            if isinstance(parent_node, DictConfig) and (len(parent_node) == 0 or parent in NAMED_ENTRIES
+                                                        or parent.rpartition(".")[2] == "kwargs"):
+                continue  # a free-form mapping (views: {}, a head's kwargs) or a name -> entry table: any key
             siblings = list(parent_node.keys()) if isinstance(parent_node, DictConfig) else []
             close = difflib.get_close_matches(leaf, [str(s) for s in siblings], n=3, cutoff=0.6)
             hint = (

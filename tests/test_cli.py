@@ -128,3 +128,6 @@ def test_named_entry_tables_take_new_entries_but_other_added_keys_must_exist():
         check_overrides(compose(config_name="study", overrides=ok), "study", ok)
         with pytest.raises(ConfigError, match="unknown key 'frames.episode'.*close matches: frames.episodes"):
             check_overrides(compose(config_name="study", overrides=bad), "study", bad)
+        # a head's constructor keyword arguments are free-form (the quickstart's collection sets one)
+        kw = ["+stage=s1", "+policy.kwargs.eval_sampling=mode"]
+        check_overrides(compose(config_name="collect", overrides=kw), "collect", kw)
