@@ -40,7 +40,7 @@ class PolicyActor:
         self.seed = int(seed)
         self.done = False
         self._queue: deque = deque()
-        self._history: deque = deque(maxlen=int(getattr(policy, "n_obs_steps", 1)))
+        self._history: deque = deque(maxlen=int(policy.n_obs_steps))
 
     def reset(self, env=None, seed: int | None = None) -> None:
         self.done = False

@@ -8,6 +8,14 @@ history in env units to a chunk of actions in env units::
 
 BC-GMM has ``n_obs_steps = n_action_steps = 1``; Diffusion Policy 2 and 8. A runner executes the
 ``n_action_steps`` actions, then asks again (re-plans); ``reset()`` is called at each episode start.
+
+What training reads from a head (``r900ssl.policies.fitting``, the one training path):
+
+- ``horizon``: steps of one training window (its first ``n_obs_steps`` are the observation history, all
+  of them the action chunk); by default ``n_obs_steps - 1 + n_action_steps``, the executed chunk.
+  Diffusion Policy denoises a longer sequence (16) than it executes (8) and says so.
+- ``supports_cached_features``: whether the head may train on per-frame encoder features computed once
+  (``obs["feature"]`` instead of ``top_rgb``); false by default, true for BC-GMM on a frozen encoder.
 The normaliser (fitted on the training set) is a sub-module, so it is saved in the checkpoint.
 
 Training goes through the one trainer (``r900ssl.engine.trainer``): a policy is a ``TrainModule``
@@ -62,6 +70,17 @@ class Policy(TrainModule):
         self.action_dim = int(self.config.get("action_dim") or ACTION_DIM)
         self.proprio_dim = int(self.config.get("proprio_dim") or PROPRIO_DIM)
         self.normalizer = Normalizer({"action": self.action_dim, "proprio": self.proprio_dim})
+
+    @property
+    def horizon(self) -> int:
+        """Steps of one training window: the observation history and the executed actions after it."""
+        return int(self.n_obs_steps) - 1 + int(self.n_action_steps)
+
+    @property
+    def supports_cached_features(self) -> bool:
+        """Whether training may feed cached per-frame features (``obs["feature"]``) instead of frames:
+        only sound when the encoder never changes (frozen) and sees each frame as it was stored."""
+        return False
 
     # --- inference -----------------------------------------------------------------------------
     def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:

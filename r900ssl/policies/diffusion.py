@@ -184,7 +184,6 @@ class DiffusionPolicy(Policy):
             raise ConfigError(f"unknown diffusion policy option(s) {sorted(unused)}")
         self.n_obs_steps = int(n_obs_steps)
         self.n_action_steps = int(n_action_steps)
-        self.horizon = int(horizon)
         self.num_inference_steps = num_inference_steps
         self.sample_seed = sample_seed
 
@@ -235,6 +234,11 @@ class DiffusionPolicy(Policy):
         self._generator: torch.Generator | None = None
         self._seed: int | None = None
         self.reset()
+
+    @property
+    def horizon(self) -> int:
+        """The configured prediction horizon (16): the denoised sequence is longer than the executed chunk."""
+        return int(self.config["horizon"])
 
     def set_sampler(self, sampler: str, num_inference_steps: int | None = None) -> DiffusionPolicy:
         """Switch the reverse process of a trained policy (e.g. DDPM 100 -> DDIM 10) without retraining:

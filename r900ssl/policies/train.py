@@ -1,9 +1,9 @@
 """Train a policy head from a composed ``train_policy`` config (``python -m r900ssl.train_policy``).
 
-Builds the policy (``r900ssl.policies``: BC-GMM, Diffusion Policy) on its encoder, windows the
-demonstrations (``DemoDataset``), fits the action/proprio normaliser on the training episodes, caches
-frozen-encoder features once (``FeatureCache``), trains with the one ``Trainer`` (``r900ssl.engine``),
-reports PE on the held-out episodes and writes ``<run_dir>/policy.pt`` (see docs/policies.md).
+Builds the policy (``r900ssl.policies``: BC-GMM, Diffusion Policy) on its encoder, prepares and trains
+it through the one training path (:mod:`r900ssl.policies.fitting`: ``DemoDataset`` windows, frozen-encoder
+features cached once in a ``FeatureCache``, the normaliser fitted on the training episodes, the one
+``Trainer``), reports PE on the held-out episodes and writes ``<run_dir>/policy.pt`` (see docs/policies.md).
 """
 
 from __future__ import annotations
@@ -46,8 +46,8 @@ def merge_encoder_spec(policy_encoder: dict[str, Any] | None, override: dict[str
 def build_from_config(cfg: DictConfig | dict):
     """(policy, train set, validation set or None, info) from a composed ``train_policy`` config."""
     from r900ssl.policies import build_policy
-    from r900ssl.policies.dataset import DemoDataset, read_demo_episodes
-    from r900ssl.policies.features import FeatureCache
+    from r900ssl.policies.dataset import read_demo_episodes
+    from r900ssl.policies.fitting import prepare_training_data
 
     cfg = OmegaConf.create(cfg) if not isinstance(cfg, DictConfig) else cfg
     policy_cfg = OmegaConf.to_container(cfg.policy, resolve=True)
@@ -62,34 +62,22 @@ def build_from_config(cfg: DictConfig | dict):
     demos = read_demo_episodes(episodes, only_success=bool(data.only_success), fmt=fmt, keys=keys)
     policy_cfg.update(action_dim=int(demos[0].actions.shape[-1]), proprio_dim=int(demos[0].proprio.shape[-1]))
     policy = build_policy(name, **policy_cfg)
-
-    n_obs, n_act = int(policy.n_obs_steps), int(policy.n_action_steps)
-    horizon = int(getattr(policy, "horizon", n_obs - 1 + n_act))
-    skip_idle = data.get("skip_idle_steps")
-    # auto: a one-step policy (BC-GMM) cannot tell a pause from the moment it ends; a history can
-    skip_idle = (n_obs == 1 and n_act == 1) if skip_idle is None else bool(skip_idle)
-    full = DemoDataset(demos, n_obs_steps=n_obs, horizon=horizon, camera=data.camera,
-                       image_size=data.image_size, pad_after=n_act - 1, only_success=bool(data.only_success),
-                       skip_idle=skip_idle)
-    if data.max_episodes:
-        full = full.subset(range(min(int(data.max_episodes), len(full.episodes))))
-    info: dict[str, Any] = {"n_episodes": len(full.episodes), "frame_size": None, "cached_features": False,
-                            "skip_idle_steps": skip_idle}
-    if getattr(policy, "supports_cached_features", False) and cfg.features.cache:
-        cache = FeatureCache(cfg.features.cache_dir, batch_size=cfg.features.batch_size)
-        t0 = time.perf_counter()
-        full.attach_features(cache.get(policy.encoder, full))
-        info.update(cached_features=True, cache_hit=cache.last_hit, cache_s=round(time.perf_counter() - t0, 2))
-        log.info("features %s in %.1f s (%s)", "loaded" if cache.last_hit else "computed", info["cache_s"],
-                 cache.dir)
-    train_set, val_set = full.split(float(data.val_fraction), seed=int(data.split_seed))
-    mode = getattr(policy, "config", {}).get("normalizer_mode", "minmax")
-    policy.set_normalizer(train_set.get_normalizer(mode))
-    info.update(n_train_episodes=len(train_set.episodes), n_val_episodes=len(val_set.episodes) if val_set else 0,
-                n_train_windows=len(train_set))
-    first = full.episodes[0]
-    info["frame_size"] = int(first.frames.shape[1]) if first.frames is not None else _frame_size(full)
+    train_set, val_set, info = prepare_training_data(policy, demos, demo_options(cfg))
     return policy, train_set, val_set, info
+
+
+def demo_options(cfg: DictConfig):
+    """The ``data`` and ``features`` nodes of a ``train_policy`` config as :class:`DemoOptions`."""
+    from r900ssl.policies.fitting import DemoOptions
+
+    data, features = cfg.data, cfg.features
+    skip_idle = data.get("skip_idle_steps")
+    fmt, keys = data_format(cfg)
+    return DemoOptions(
+        camera=str(data.camera), image_size=data.image_size, only_success=bool(data.only_success),
+        skip_idle=None if skip_idle is None else bool(skip_idle), val_fraction=float(data.val_fraction),
+        split_seed=int(data.split_seed), max_episodes=data.max_episodes, cache_features=bool(features.cache),
+        feature_cache_dir=str(features.cache_dir), feature_batch_size=int(features.batch_size), fmt=fmt, keys=keys)
 
 
 def data_format(cfg: DictConfig) -> tuple[str, dict[str, Any] | None]:
@@ -100,21 +88,11 @@ def data_format(cfg: DictConfig) -> tuple[str, dict[str, Any] | None]:
     return str(data.get("format") or "auto"), keys
 
 
-def _frame_size(ds) -> int | None:
-    from r900ssl.data.episodes import EpisodeReader
-
-    ep = ds.episodes[0]
-    try:
-        return int(EpisodeReader(ep.path).frame(ep.name, 0, camera=ds.camera).shape[0])
-    except Exception:  # noqa: BLE001 - informative only
-        return None
-
-
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Train as configured; returns the summary written to ``<run_dir>/train_summary.json``."""
-    from r900ssl.engine.trainer import Trainer, TrainerConfig, seed_everything
+    from r900ssl.engine.trainer import TrainerConfig, seed_everything
     from r900ssl.eval.pe import evaluate_pe
-    from r900ssl.policies.dataset import RandomBatches
+    from r900ssl.policies.fitting import fit_policy
 
     seed_everything(int(cfg.seed))
     run_dir = run_dir_of(cfg)
@@ -123,7 +101,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     log.info("%s: %s | train %s | val %s", cfg.name, type(policy).__name__, train_set,
              f"{len(val_set.episodes)} episodes" if val_set else "none")
     tcfg = TrainerConfig.from_dict(OmegaConf.to_container(cfg.trainer, resolve=True))
-    batches = RandomBatches(train_set, tcfg.batch_size, seed=int(cfg.seed), num_workers=int(cfg.data.num_workers))
 
     def on_log(step: int, metrics: dict[str, float]) -> dict[str, float] | None:
         every = int(cfg.eval.val_every)
@@ -136,7 +113,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     t0 = time.perf_counter()
-    fit = Trainer(policy, tcfg, run_dir, batches, on_log=on_log).fit()
+    fit = fit_policy(policy, train_set, tcfg, run_dir, seed=int(cfg.seed), num_workers=int(cfg.data.num_workers),
+                     on_log=on_log)
     train_s = time.perf_counter() - t0
     summary: dict[str, Any] = {"name": cfg.name, "policy": policy.name, "steps": int(fit["step"]),
                                "train_s": round(train_s, 2), "data": {**info, "episodes": str(cfg.data.episodes)},
