@@ -17,6 +17,8 @@ normalizer_mode: minmax  # action/proprio normalisation fitted on the training s
 feature_norm: false  # true: standardise frozen features per dimension (statistics fitted on the training set's cached features)
 readout: pooled  # how the head reads the frozen encoder: pooled (R900: the encoder's vector) | keypoints (fixed spatial softmax of every token channel, 2C) | spatial_softmax (robomimic SpatialSoftmax trained with the head on the cached token grid); beyond the paper except pooled
 num_kp: 32  # keypoints of readout=spatial_softmax
+action_frame: absolute  # absolute: the commanded target (R900, robomimic) | relative: on relative_dims, the move from the current proprio to the target (beyond the paper; docs/resolving_power.md)
+relative_dims: [0, 1, 2, 3]  # action dimensions read relative to the proprio with action_frame=relative (x, y, z, yaw; the gripper stays absolute)
 use_proprio: true  # concatenate the normalised 5-D proprio to the image feature (R900: "visual and proprioceptive")
 n_obs_steps: 1  # observation steps (BC-GMM: the current step only)
 n_action_steps: 1  # actions executed per prediction (BC-GMM: one)

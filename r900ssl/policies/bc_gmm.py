@@ -18,7 +18,14 @@ L2 weight decay of 1e-4 and 50,000 iterations", following robomimic's BC-GMM (Ma
   its mean plus 1e-4 noise; ``eval_sampling="mode"`` returns the mean of the most probable component
   (deterministic). ``low_noise_eval=false`` samples from the fitted mixture as trained.
 
-``n_obs_steps = n_action_steps = 1``: one observation in, one absolute target action out (10 Hz).
+``n_obs_steps = n_action_steps = 1``: one observation in, one target action out (10 Hz).
+
+``action_frame`` (beyond the paper): ``absolute`` (default, robomimic and R900) models the commanded
+target itself; ``relative`` models, on ``relative_dims`` (default x, y, z, yaw), the move from the
+current proprio to the target, and adds the proprio back at inference. The simulator's controller
+reaches a target within one step, so an absolute target is "the current pose plus a few millimetres":
+a regression of it from a weak image feature shrinks toward the demonstrations' mean position, while
+the move itself is what the image has to supply (docs/resolving_power.md measures both).
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from r900ssl.policies.readout import SpatialSoftmaxReadout, check_readout
 from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 EVAL_SAMPLING = ("sample", "mode")
+ACTION_FRAMES = ("absolute", "relative")
 MEAN_ACTIVATIONS = ("tanh", "none")
 
 
@@ -91,6 +99,8 @@ class BCGMMPolicy(Policy):
         num_kp: int = 32,
         action_dim: int = ACTION_DIM,
         proprio_dim: int = PROPRIO_DIM,
+        action_frame: str = "absolute",
+        relative_dims: list[int] | tuple[int, ...] = (0, 1, 2, 3),
     ):
         if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
             raise ConfigError(
@@ -102,6 +112,14 @@ class BCGMMPolicy(Policy):
         if mean_activation not in MEAN_ACTIVATIONS:
             raise ConfigError(
                 f"unknown mean_activation {mean_activation!r}; choices: {', '.join(MEAN_ACTIVATIONS)}"
+            )
+        if action_frame not in ACTION_FRAMES:
+            raise ConfigError(f"unknown action_frame {action_frame!r}; choices: {', '.join(ACTION_FRAMES)}")
+        relative_dims = sorted({int(d) for d in relative_dims})
+        shared = min(int(action_dim), int(proprio_dim))
+        if action_frame == "relative" and (not relative_dims or relative_dims[0] < 0 or relative_dims[-1] >= shared):
+            raise ConfigError(
+                f"relative_dims {relative_dims} must be action dimensions that the proprio shares: 0..{shared - 1}"
             )
         if int(num_modes) < 1:
             raise ConfigError(f"num_modes must be >= 1; found {num_modes}")
@@ -129,6 +147,8 @@ class BCGMMPolicy(Policy):
             "num_kp": int(num_kp),
             "action_dim": int(action_dim),
             "proprio_dim": int(proprio_dim),
+            "action_frame": action_frame,
+            "relative_dims": relative_dims,
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -149,6 +169,12 @@ class BCGMMPolicy(Policy):
         self.normalizer.add_field("feature", head_in, "gaussian")
         in_dim = head_in + (self.proprio_dim if use_proprio else 0)
         self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"], action_dim=self.action_dim)
+        self.action_frame = action_frame
+        self.relative_dims = relative_dims
+        if action_frame == "relative":
+            # What the mixture models: the action with relative_dims replaced by (action - proprio),
+            # min-max scaled per dimension like the action (statistics from the training set).
+            self.normalizer.add_field("target", self.action_dim, normalizer_mode)
         self._generator = torch.Generator().manual_seed(0)
 
     def set_normalizer(self, normalizer) -> None:
@@ -157,6 +183,37 @@ class BCGMMPolicy(Policy):
         statistics are not loaded and ``feature_norm`` leaves the keypoints as they are."""
         fields = [f for f in self.normalizer.fields if not (f == "feature" and self.readout_name == "spatial_softmax")]
         self.normalizer.load_from(normalizer, fields=[f for f in fields if f in normalizer.fields])
+        if self.action_frame == "relative":
+            if "action_relative" not in normalizer.fields:
+                raise DataError("action_frame=relative needs the dataset's 'action_relative' statistics "
+                                "(DemoDataset.get_normalizer); found fields " + ", ".join(normalizer.fields))
+            target = self.normalizer["target"]
+            dims = torch.tensor(self.relative_dims)
+            for name in ("offset", "scale"):
+                values = getattr(normalizer["action"], name).clone()
+                values[dims] = getattr(normalizer["action_relative"], name)[dims]
+                getattr(target, name).copy_(values)
+            target.fitted.fill_(True)
+
+    def _target_field(self):
+        return self.normalizer["target" if self.action_frame == "relative" else "action"]
+
+    def action_to_target(self, action: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+        """Env-unit actions (B, A) -> what the mixture models, in env units (the action itself, or on
+        ``relative_dims`` the move from ``proprio`` (B, P))."""
+        if self.action_frame == "absolute":
+            return action
+        target = action.clone()
+        target[:, self.relative_dims] -= proprio[:, self.relative_dims].to(action)
+        return target
+
+    def target_to_action(self, target: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+        """Inverse of :meth:`action_to_target`."""
+        if self.action_frame == "absolute":
+            return target
+        action = target.clone()
+        action[:, self.relative_dims] += proprio[:, self.relative_dims].to(target)
+        return action
 
     @property
     def supports_cached_features(self) -> bool:
@@ -196,10 +253,12 @@ class BCGMMPolicy(Policy):
         action = batch["action"][:, 0].to(self.head.mean.weight.device, torch.float32)
         if action.shape[-1] != self.action_dim:
             raise DataError(f"actions have size {action.shape[-1]}; expected {self.action_dim}")
+        proprio = torch.as_tensor(batch["obs"]["proprio"])[:, -1].to(action)
         means, stds, logits = self.mixture(batch["obs"])
-        nll = gmm_nll(means, stds, logits, self.normalizer["action"].normalize(action)).mean()
+        field = self._target_field()
+        nll = gmm_nll(means, stds, logits, field.normalize(self.action_to_target(action, proprio))).mean()
         with torch.no_grad():
-            pred = self.normalizer["action"].unnormalize(gmm_mode(means, logits))
+            pred = self.target_to_action(field.unnormalize(gmm_mode(means, logits)), proprio)
             pe = (pred - action).abs().mean()
         return {"loss": nll, "nll": nll.detach(), "pe": pe}
 
@@ -223,7 +282,9 @@ class BCGMMPolicy(Policy):
             if self.low_noise_eval:
                 stds = torch.full_like(stds, self.min_std)
             action = gmm_sample(means.cpu(), stds.cpu(), logits.cpu(), generator=self._generator)
-        return self.normalizer["action"].unnormalize(action.to(means.device)).unsqueeze(1)
+        target = self._target_field().unnormalize(action.to(means.device))
+        proprio = torch.as_tensor(obs["proprio"])[:, -1].to(target)
+        return self.target_to_action(target, proprio).unsqueeze(1)
 
     def saliency_target(self, obs: dict[str, np.ndarray], component: int | None, **kw: Any):
         """The low-noise mode action (mean of the most probable mixture component) in normalised action
@@ -251,7 +312,8 @@ class BCGMMPolicy(Policy):
             layers_from=enc.encoder,
             num_prefix_tokens=int(getattr(enc.encoder.backbone, "num_prefix_tokens", 0)),
             to_frame=resize_to(frame.shape[:2]),
-            describe="BC-GMM low-noise mode action (mean of the most probable component), normalised units",
+            describe="BC-GMM low-noise mode action (mean of the most probable component), normalised units"
+            + (" (the move from the current pose on relative_dims)" if self.action_frame == "relative" else ""),
         )
 
     def predict_action(self, obs: dict[str, np.ndarray]) -> np.ndarray:

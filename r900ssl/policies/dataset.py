@@ -156,6 +156,18 @@ def idle_steps(proprio: np.ndarray, tolerance: np.ndarray = IDLE_TOLERANCE) -> n
     return idle
 
 
+def relative_actions(actions: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+    """``actions`` with their first ``min(action_dim, proprio_dim)`` dimensions minus the proprio's.
+
+    For the simulator both are ``[x, y, z, yaw, gripper]``-shaped, so the first four become the move
+    from the current pose to the commanded target; which dimensions a head actually reads this way is
+    the head's choice (BC-GMM ``relative_dims``)."""
+    out = np.array(actions, dtype=np.float32, copy=True)
+    k = min(out.shape[-1], np.shape(proprio)[-1])
+    out[..., :k] -= np.asarray(proprio, dtype=np.float32)[..., :k]
+    return out
+
+
 def _describe(episodes: Any) -> str:
     if isinstance(episodes, (str, os.PathLike)):
         return repr(str(episodes))
@@ -354,13 +366,18 @@ class DemoDataset(Dataset):
 
     # --- statistics and splits -------------------------------------------------------------------
     def get_normalizer(self, mode: str = "minmax") -> Normalizer:
-        """Action and proprio normaliser (``mode``) fitted on every step of this dataset's episodes; with
+        """Action and proprio normaliser (``mode``) fitted on every step of this dataset's episodes (and
+        ``action_relative``: the actions minus the proprio where both have a dimension, for heads that
+        predict targets relative to the current state); with
         attached features also a per-dimension ``gaussian`` ``feature`` normaliser (as MAE's linear probe
         standardises frozen features with an affine-free BatchNorm)."""
+        actions = np.concatenate([ep.actions for ep in self.episodes])
+        proprio = np.concatenate([ep.proprio for ep in self.episodes])
         norm = Normalizer.fit(
             {
-                "action": torch.from_numpy(np.concatenate([ep.actions for ep in self.episodes])),
-                "proprio": torch.from_numpy(np.concatenate([ep.proprio for ep in self.episodes])),
+                "action": torch.from_numpy(actions),
+                "proprio": torch.from_numpy(proprio),
+                "action_relative": torch.from_numpy(relative_actions(actions, proprio)),
             },
             mode=mode,
         )
