@@ -12,7 +12,7 @@ jpeg_quality: 90  # JPEG quality of the stored frames, 1..100
 frames_per_shard: 10000  # samples per shard (the last shard may hold fewer; a skipped input leaves gaps)
 workers: 1  # worker processes on this machine (one source at a time each)
 part: 0/1  # i/n: run the i-th of n parts of the job (SLURM array: part=$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT)
-strict: false  # true: stop with an error naming the first corrupt or cut input (default: skip a corrupt one, keep the decoded frames of a cut video)
+strict: false  # true: skip a cut video whole and stop with an error naming the first other corrupt input (default: keep a cut video's decoded frames, skip a corrupt input)
 verify: true  # on resume, re-hash completed shards against their sha256 records before trusting them
 merge_only: false  # true: only merge the parts' index files into index.json (after all parts finished)
 progress: null  # progress bar: null = only on a terminal, true = always, false = never

@@ -14,7 +14,8 @@ How it stays deterministic and resumable:
    ``.r900ssl-shard/segments/``, then a job marker. A source that turns out corrupt is skipped as a
    whole (its slots stay empty, so the other shards do not move); a video that stops mid-stream
    keeps the frames that decoded (the slots of the missing ones stay empty) and is listed under
-   ``truncated`` in the index. With ``strict`` either stops the run.
+   ``truncated`` in the index. With ``strict`` a cut video is skipped as a whole instead (listed under
+   ``skipped`` with both counts), and any other bad input stops the run.
 4. **Assembly.** When every job touching shard ``k`` is done, its segments are concatenated into
    ``.frames-k.tar.partial``, fsynced, its sidecar ``.r900ssl-shard/done/frames-k.json`` (sha256,
    frames) is written atomically, and the partial is renamed to ``frames-k.tar``.
@@ -106,6 +107,7 @@ class Plan:
     sources: list[Source]
     skipped: list[Skipped]  # inputs whose header could not be read
     settings: ShardSettings
+    strict: bool = False  # a cut video is skipped whole: the shards' bytes depend on it
 
     def __post_init__(self) -> None:
         self.kept = [math.ceil(s.frames / self.settings.stride) for s in self.sources]
@@ -125,6 +127,8 @@ class Plan:
                 "settings": self.settings.__dict__,
                 "sources": [(s.kind, s.label, s.episode, s.frames, s.bytes) for s in self.sources],
                 "skipped": [(k.input, k.reason) for k in self.skipped],
+                # only when set, so that the plans of outputs made before strict mattered stay the same
+                **({"strict": True} if self.strict else {}),
             },
             sort_keys=True,
         )
@@ -160,7 +164,7 @@ def make_plan(inputs: Any, settings: ShardSettings, strict: bool = False) -> Pla
         log.warning("skipping %s: %s", s.input, s.reason)
     if not sources:
         raise DataError(f"input {inputs!r} holds no readable frames ({len(skipped)} inputs skipped)")
-    return Plan(sources, skipped, settings)
+    return Plan(sources, skipped, settings, strict)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -239,10 +243,16 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
                 pending = 0
         report(pending)
         status, reason = "ok", None
-        if video.get("truncated"):
+        if video.get("truncated") and job.strict:
+            # a cut video is bad input, not a broken run: skipped whole, with both counts in the index
+            for hf in files.values():
+                hf.close(fsync=False)
+                hf.path.unlink(missing_ok=True)
+            files, counts = {}, {}
+            status = "skipped"
+            reason = f"truncated: decoded {video['decoded']} of {video['claimed']} frames (strict=true)"
+        elif video.get("truncated"):
             reason = truncation_reason(job.source.label, video["claimed"], video["decoded"])
-            if job.strict:
-                raise CorruptInput(reason)
             status = "truncated"  # its decoded frames stay; the slots of the missing ones stay empty
     except CorruptInput as err:
         for hf in files.values():
@@ -265,6 +275,7 @@ def run_job(job: Job, report: Callable[[int], None] | None = None) -> dict[str, 
         "frames": {str(k): v for k, v in sorted(counts.items())},
         "claimed": video.get("claimed"),
         "decoded": video.get("decoded"),
+        "cut": bool(video.get("truncated")),
         "skipped_images": [s.to_dict() for s in image_skips],
     }
     atomic_write_json(job.marker, marker)
@@ -511,7 +522,10 @@ class ShardingRun:
                 marker = json.loads(marker_path.read_text())
                 label = marker["source"] + (f":{marker['episode']}" if marker["episode"] else "")
                 if marker["status"] == "skipped":
-                    skipped.append({"input": label, "reason": marker["reason"]})
+                    entry = {"input": label, "reason": marker["reason"]}
+                    if marker.get("cut"):  # a cut video that strict=true left out
+                        entry.update(claimed=marker["claimed"], decoded=marker["decoded"])
+                    skipped.append(entry)
                 elif marker["status"] == "truncated":
                     truncated.append(
                         {"input": label, "claimed": marker["claimed"], "decoded": marker["decoded"]}

@@ -170,12 +170,21 @@ def test_corrupt_video_is_skipped_and_a_truncated_one_keeps_its_decoded_frames(i
     assert kept == list(range(cut["decoded"]))
 
 
-def test_strict_stops_with_the_file_name(inputs, tmp_path):
+def test_strict_skips_a_cut_video_and_stops_at_other_bad_input(inputs, tmp_path, caplog):
     truncated_avi(inputs / "cut.avi")
-    with pytest.raises(
-        DataError, match=r"video 'in/cut.avi' is truncated: decoded \d+ of 13 frames \(strict=true\)"
-    ):
-        shard(inputs, tmp_path / "out", strict=True)
+    with caplog.at_level("WARNING", logger="r900ssl"):
+        index = shard(inputs, tmp_path / "out", strict=True)
+    [cut] = index["skipped"]
+    assert cut["input"] == "in/cut.avi" and cut["claimed"] == 13 and 0 < cut["decoded"] < 13
+    assert cut["reason"] == f"truncated: decoded {cut['decoded']} of 13 frames (strict=true)"
+    assert index["truncated"] == []
+    assert index["total_frames"] == 55  # every good input, nothing of the cut one
+    assert "in/cut.avi" not in {m["source"] for _, _, m in samples(tmp_path / "out")}
+    warned = [r.getMessage() for r in caplog.records if "cut.avi" in r.getMessage()]
+    assert warned == [f"skipping in/cut.avi: {cut['reason']}"]
+    # the same inputs without strict keep the cut video's frames: that output is not strict's to resume
+    with pytest.raises(DataError, match="holds shards of a different input or config"):
+        shard(inputs, tmp_path / "out")
     (inputs / "cut.avi").unlink()
     (inputs / "garbage.mp4").write_bytes(b"junk")
     with pytest.raises(
@@ -183,6 +192,26 @@ def test_strict_stops_with_the_file_name(inputs, tmp_path):
         match=r"input 'in/garbage.mp4': corrupt: neither PyAV nor OpenCV can open the video \(strict=true\)",
     ):
         shard(inputs, tmp_path / "out2", strict=True)
+
+
+def test_strict_stops_at_an_undecodable_image(inputs, tmp_path):
+    (inputs / "imgs" / "img_003.png").write_bytes(b"broken")
+    with pytest.raises(
+        DataError, match=r"^image 'imgs/img_003.png': corrupt: cannot decode the image \(strict=true\)$"
+    ):
+        shard(inputs / "imgs", tmp_path / "out", strict=True)
+
+
+def test_strict_skips_a_cut_video_on_a_part_boundary_once(inputs, tmp_path):
+    truncated_avi(inputs / "b.avi")  # slots 25..37: shards 2 and 3, one in each part of 0/2 (6 shards)
+    shard(inputs, tmp_path / "parts", part="0/2", strict=True, workers=2)
+    merged = shard(inputs, tmp_path / "parts", part="1/2", strict=True)
+    [cut] = merged["skipped"]
+    assert cut["input"] == "in/b.avi" and cut["claimed"] == 13
+    assert merged["total_frames"] == 25 + 6 + 4 + 7
+    whole = shard(inputs, tmp_path / "whole", strict=True)
+    assert shard_bytes(tmp_path / "parts") == shard_bytes(tmp_path / "whole")
+    assert merged["skipped"] == whole["skipped"]
 
 
 def test_corrupt_image_is_skipped_alone(inputs, tmp_path):

@@ -11,7 +11,6 @@ from r900ssl.data import sources
 from r900ssl.data.loader import iter_tar_samples
 from r900ssl.data.sharding import ShardingRun, ShardSettings
 from r900ssl.data.sources import count_video_frames, discover, iter_frames
-from r900ssl.errors import DataError
 
 FIXTURES = Path(__file__).parent / "fixtures"
 PROBED = json.loads((FIXTURES / "ffprobe.json").read_text())
@@ -72,11 +71,20 @@ def test_sharding_keeps_every_decoded_frame_with_its_pts(tmp_path):
         assert times[name] == pytest.approx(PROBED[name]["pts_time"], abs=1e-6)
 
 
-def test_strict_stops_at_the_cut_file(tmp_path):
-    with pytest.raises(
-        DataError, match=r"^video 'videos/cut.mp4' is truncated: decoded 20 of 21 frames \(strict=true\)$"
-    ):
-        _shard_fixtures(tmp_path, strict=True)
+def test_strict_skips_the_cut_file(tmp_path, caplog):
+    with caplog.at_level("WARNING", logger="r900ssl"):
+        index = _shard_fixtures(tmp_path, strict=True)
+    reason = "truncated: decoded 20 of 21 frames (strict=true)"
+    assert index["skipped"] == [{"input": "videos/cut.mp4", "reason": reason, "claimed": 21, "decoded": 20}]
+    assert index["truncated"] == []
+    assert index["total_frames"] == sum(p["nb_read_frames"] for n, p in PROBED.items() if n != "cut.mp4")
+    sources = set()
+    for shard in sorted((tmp_path / "out").glob("frames-*.tar")):
+        sources |= {Path(json.loads(s["json"])["source"]).name for s in iter_tar_samples(str(shard))}
+    assert sources == set(VIDEOS) - {"cut.mp4"}
+    assert [r.getMessage() for r in caplog.records if "cut.mp4" in r.getMessage()] == [
+        f"skipping videos/cut.mp4: {reason}"
+    ]
 
 
 def test_opencv_decodes_when_pyav_is_missing(monkeypatch):
