@@ -76,6 +76,7 @@ policy:  # the data-collection policy pi_i (BC-GMM, paper Sec. V-A)
 plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
 
 hydra:
+  output_subdir: null  # Hydra writes no .hydra/ before the checks; the run writes it once it has started cleanly (r900ssl.cli.record_hydra_files)
   run:
     dir: ${output}/.hydra/${now:%Y%m%d-%H%M%S}  # Hydra's own logs, inside the run folder
   job:

@@ -32,6 +32,7 @@ run_dir: ${hydra:runtime.output_dir}  # results.json, results.md, success_map.pn
 plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
 
 hydra:
+  output_subdir: null  # Hydra writes no .hydra/ before the checks; the run writes it once it has started cleanly (r900ssl.cli.record_hydra_files)
   run:
     dir: ${r900.run_dir:${r900.folder_of:${oc.select:policy_checkpoint,null},outputs/evaluate}/eval_${task.name}_seed${seed}}  # <policy folder>/eval_<task>_seed<seed>; run_dir=X or hydra.run.dir=X moves it
   sweep:

@@ -35,5 +35,6 @@ pusher:
 plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
 
 hydra:
+  output_subdir: null  # Hydra writes no .hydra/ before the checks; the run writes it once it has started cleanly (r900ssl.cli.record_hydra_files)
   run:
     dir: outputs/hydra/generate/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's own logs (data go to `out`)

@@ -62,6 +62,7 @@ device: auto  # auto | cpu | cuda
 plugins: []  # modules imported first: outside code that registers objectives, heads, encoders (docs/extending.md)
 
 hydra:
+  output_subdir: null  # Hydra writes no .hydra/ before the checks; the run writes it once it has started cleanly (r900ssl.cli.record_hydra_files)
   run:
     dir: ${r900.run_dir:runs/policy/${name}}  # the run folder; run_dir=X or hydra.run.dir=X moves it
   sweep:

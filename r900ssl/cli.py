@@ -228,7 +228,9 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     keys, value types, writable outputs), so a mistake fails before any side effect. OmegaConf errors (a
     missing or misspelt key read by the code, a value of the wrong type), also those Hydra raises while
     composing, become one line too. Ctrl-C outside training (which saves and stops by itself) prints
-    ``interrupted`` and exits 130. Set ``R900_TRACEBACK=1`` to see the traceback anyway.
+    ``interrupted`` and exits 130. Set ``R900_TRACEBACK=1`` to see the traceback anyway. The entry points
+    of :data:`HYDRA_RECORD` get their ``.hydra/`` record from :func:`record_hydra_files`, not from Hydra,
+    so a run refused by these checks leaves an existing run folder as it was.
     """
     _install_one_line_compose_errors()
     _install_entry_help()
@@ -240,10 +242,13 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         _TASK_STARTED[0] = True
         try:
             cfg = args[0] if args else kwargs.get("cfg")
+            _snapshot_hydra_record(cfg)
             if cfg is not None and hasattr(cfg, "get"):
                 load_plugins(cfg.get("plugins"))
                 validate_job(cfg)
-            return fn(*args, **kwargs)
+            result = fn(*args, **kwargs)
+            record_hydra_files()  # an entry point that did not record it at its start: now it has run cleanly
+            return result
         except R900Error as err:
             if os.environ.get("R900_TRACEBACK"):
                 raise
@@ -264,6 +269,65 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 
 _TASK_STARTED = [False]  # set once an entry point's task function runs (Hydra's set-up is over)
+
+
+# ------------------------------------------------------------------------------------- .hydra/ record
+#: Entry points whose run folder keeps Hydra's record of the run in ``.hydra/``. Hydra would write it
+#: before the task function runs, i.e. before the checks of :func:`validate_job` and
+#: :func:`check_run_folder`, so that a refused run would overwrite the record of the run it was refused
+#: for. Their primary configs set ``hydra.output_subdir: null`` and :func:`record_hydra_files` writes the
+#: same three files once the run has started cleanly.
+HYDRA_RECORD = frozenset({"pretrain", "train_policy", "evaluate", "generate", "collect"})
+HYDRA_SUBDIR = ".hydra"  # Hydra's default output_subdir
+
+_HYDRA_RECORD: dict[str, Any] = {}  # this job's record, taken as the task function is called
+
+
+def _snapshot_hydra_record(cfg: Any) -> None:
+    """Keep the three texts Hydra writes to ``.hydra/`` as they are when the task function is called
+    (the entry point may change its config afterwards)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    _HYDRA_RECORD.clear()
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        if not isinstance(cfg, DictConfig) or not HydraConfig.initialized():
+            return
+        hc = HydraConfig.get()
+        if hc.job.config_name not in HYDRA_RECORD or hc.output_subdir is not None:
+            return  # not an entry point with a record, or Hydra writes it itself (hydra.output_subdir=...)
+        _HYDRA_RECORD.update(
+            folder=Path(hc.runtime.output_dir) / HYDRA_SUBDIR,
+            texts={
+                "config.yaml": OmegaConf.to_yaml(cfg),  # the job's config, unresolved
+                "hydra.yaml": OmegaConf.to_yaml(HydraConfig.instance().cfg),  # the hydra node
+                "overrides.yaml": OmegaConf.to_yaml(hc.overrides.task),  # the task's overrides
+            },
+        )
+    except Exception:  # noqa: BLE001 - the record is informative; it never stops a run
+        _HYDRA_RECORD.clear()
+
+
+def record_hydra_files() -> Path | None:
+    """Write ``<output dir>/.hydra/{config,hydra,overrides}.yaml`` as Hydra writes them; once per job.
+
+    Called by an entry point of :data:`HYDRA_RECORD` once its run has started cleanly (its checks passed,
+    where it writes its own ``config.yaml``), and by :func:`friendly_errors` after a run that did not.
+    Files whose text is unchanged are left alone. Returns the folder, or ``None`` when there is nothing to
+    record (no entry point running, already recorded, or Hydra records itself)."""
+    from r900ssl.io import atomic_write_text
+
+    if not _HYDRA_RECORD:
+        return None
+    folder, texts = _HYDRA_RECORD["folder"], _HYDRA_RECORD["texts"]
+    _HYDRA_RECORD.clear()
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in texts.items():
+        path = folder / name
+        if not (path.is_file() and path.read_text(encoding="utf-8") == text):
+            atomic_write_text(path, text)
+    return folder
 
 
 def _install_one_line_compose_errors() -> None:

@@ -27,7 +27,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR, check_run_folder, friendly_errors
+from r900ssl.cli import CONFIG_DIR, check_run_folder, friendly_errors, record_hydra_files
 from r900ssl.configs import run_dir_of
 from r900ssl.engine import dist
 from r900ssl.engine.logging import RunLogger, WandbConfig
@@ -210,6 +210,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         config_path = run_dir / "config.yaml"
         if not (config_path.exists() and config_path.read_text() == text):  # a rerun leaves the file alone
             atomic_write_text(config_path, text)
+        record_hydra_files()  # Hydra's .hydra/ record, now that the folder is known to be this run's
     logger = RunLogger(run_dir, config=OmegaConf.to_container(cfg), wandb=WandbConfig(**cfg.logger.wandb))
     trainer = Trainer(objective, trainer_cfg, run_dir, data, batch_transform=batch_augment, logger=logger)
     try:

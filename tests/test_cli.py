@@ -48,8 +48,7 @@ def test_a_bad_pretrain_override_is_one_line_and_the_run_folder_is_untouched(tmp
     (run_dir / "config.yaml").write_text("finished: true\n")
     line = _one_error_line(_run(tmp_path, "pretrain", *SMOKE, override, f"run_dir={run_dir}"))
     assert all(w in line for w in words), line
-    # only Hydra's own .hydra/ (written before any task runs) may appear
-    assert sorted(p.name for p in run_dir.iterdir() if p.name != ".hydra") == ["config.yaml"]
+    assert sorted(p.name for p in run_dir.iterdir()) == ["config.yaml"]  # not even Hydra's .hydra/
     assert (run_dir / "config.yaml").read_text() == "finished: true\n"
 
 
@@ -131,3 +130,43 @@ def test_named_entry_tables_take_new_entries_but_other_added_keys_must_exist():
         # a head's constructor keyword arguments are free-form (the quickstart's collection sets one)
         kw = ["+stage=s1", "+policy.kwargs.eval_sampling=mode"]
         check_overrides(compose(config_name="collect", overrides=kw), "collect", kw)
+
+
+TINY_PRETRAIN = (*SMOKE, "frames.synthetic_frames=32", "trainer.max_steps=1", "logger.wandb.mode=disabled",
+                 "trainer.progress=false")  # fmt: skip
+
+
+def _folder_bytes(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_refused_rerun_changes_no_file_of_the_finished_run(tmp_path):
+    run_dir = tmp_path / "run"
+    first = _run(tmp_path, "pretrain", *TINY_PRETRAIN, "seed=3", f"hydra.run.dir={run_dir}")
+    assert first.returncode == 0, first.stderr[-3000:]
+    before = _folder_bytes(run_dir)
+    assert {".hydra/config.yaml", ".hydra/overrides.yaml", ".hydra/hydra.yaml", "config.yaml"} <= set(before)
+    line = _one_error_line(_run(tmp_path, "pretrain", *TINY_PRETRAIN, "seed=4", f"hydra.run.dir={run_dir}"))
+    assert "holds a run with another config" in line and "seed: 3 -> 4" in line, line
+    line = _one_error_line(_run(tmp_path, "pretrain", *TINY_PRETRAIN, "trainer.lr=abc", f"hydra.run.dir={run_dir}"))
+    assert "trainer.lr" in line
+    assert _folder_bytes(run_dir) == before  # .hydra/* included, and no file added
+
+
+def test_the_hydra_record_is_what_hydra_writes(tmp_path):
+    from omegaconf import OmegaConf
+
+    ours, hydras = tmp_path / "ours", tmp_path / "hydras"
+    for folder, extra in ((ours, ()), (hydras, ("hydra.output_subdir=.hydra",))):
+        proc = _run(tmp_path, "pretrain", *TINY_PRETRAIN, f"hydra.run.dir={folder}", *extra)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ("config.yaml", "overrides.yaml"):
+        assert (ours / ".hydra" / name).read_bytes() == (hydras / ".hydra" / name).read_bytes(), name
+    a = OmegaConf.to_container(OmegaConf.load(ours / ".hydra" / "hydra.yaml"))["hydra"]
+    b = OmegaConf.to_container(OmegaConf.load(hydras / ".hydra" / "hydra.yaml"))["hydra"]
+    assert (a.pop("output_subdir"), b.pop("output_subdir")) == (None, ".hydra")
+    for node in (a, b):  # where each run went, and how it was told to
+        node.pop("run"), node.pop("runtime")
+        node["overrides"]["hydra"] = [o for o in node["overrides"]["hydra"]
+                                      if not o.startswith(("hydra.run.dir", "hydra.output_subdir"))]  # fmt: skip
+    assert a == b

@@ -61,6 +61,9 @@ def test_pretrain_sweep_gives_each_job_a_folder_under_the_sweep_dir(tmp_path):
         assert (tmp_path / "sweep" / job / "encoder.pt").is_file() and _steps(tmp_path / "sweep" / job) == [1]
     seeds = [OmegaConf.load(tmp_path / "sweep" / j / "config.yaml").seed for j in jobs]
     assert seeds == [0, 1]  # job i ran the i-th override
+    recorded = [OmegaConf.load(tmp_path / "sweep" / j / ".hydra" / "overrides.yaml")[-1] for j in jobs]
+    assert recorded == ["seed=0", "seed=1"]  # each job's own .hydra/ record, written by the job
+    assert (tmp_path / "sweep" / "multirun.yaml").is_file()
     assert not (tmp_path / "runs").exists()
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR
+from r900ssl.cli import CONFIG_DIR, record_hydra_files
 from r900ssl.errors import ConfigError
 
 log = logging.getLogger("r900ssl.collect")
@@ -45,6 +45,7 @@ def run_collection(cfg: DictConfig, **runner_kwargs) -> dict[str, Any]:
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    record_hydra_files()
     for stage_cfg in stage_configs(cfg):
         values = OmegaConf.to_container(stage_cfg, resolve=True)
         values["seed_base"] = int(cfg.seed) * 10_000_000 + int(values["seed_base"])

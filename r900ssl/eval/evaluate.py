@@ -45,7 +45,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
     Each finished rollout is appended to ``<run_dir>/rollouts.jsonl`` as it ends; rerunning the same
     command after a kill or a failed write runs only the rollouts that are missing."""
-    from r900ssl.cli import check_writable
+    from r900ssl.cli import check_writable, record_hydra_files
     from r900ssl.eval.pe import evaluate_pe
     from r900ssl.eval.results import write_results
     from r900ssl.eval.runner import SimRunner
@@ -80,6 +80,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
             log_settings={"policy": str(Path(cfg.policy_checkpoint).resolve()), "n_rollouts": int(cfg.n_rollouts),
                           "seed": int(cfg.seed)},
         )
+        if runner.log is not None:
+            runner.log.finished(runner.starts)  # refuses another evaluation's rollouts.jsonl before the record
+        record_hydra_files()  # Hydra's .hydra/ record, now that the folder is known to be this evaluation's
         results["success"] = runner.run(policy)
         for name, rate in results["success"]["metrics"].items():
             if rate is not None:

@@ -14,7 +14,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import check_run_folder
+from r900ssl.cli import check_run_folder, record_hydra_files
 from r900ssl.configs import run_dir_of
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 
@@ -112,6 +112,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    record_hydra_files()  # Hydra's .hydra/ record, now that the folder is known to be this run's
     t0 = time.perf_counter()
     fit = fit_policy(policy, train_set, tcfg, run_dir, seed=int(cfg.seed), num_workers=int(cfg.data.num_workers),
                      on_log=on_log)

@@ -311,6 +311,9 @@ def generate(cfg: dict) -> dict:
     check_config(cfg)
     out = Path(cfg["out"])
     check_settings(out, cfg)
+    from r900ssl.cli import record_hydra_files
+
+    record_hydra_files()  # Hydra's .hydra/ record (under hydra.run.dir), once the settings are known to fit
     n, size = int(cfg["episodes"]), int(cfg["chunk"])
     jobs = [Job(c, c * size, min(size, n - c * size), cfg) for c in range(math.ceil(n / size))]
     results = []
