@@ -74,7 +74,7 @@ def one_line(err: BaseException) -> str:
         key = getattr(cur, "full_key", None)
         if key and f"'{key}'" not in first and key not in first:
             first = f"{first} (key {key})"
-        if first and first not in parts and "$VALUE" not in first and "$KEY" not in first:
+        if first and first != "None" and first not in parts and "$VALUE" not in first and "$KEY" not in first:
             parts.append(first)
         if key:  # an OmegaConf error naming its key says all that its causes would
             break
@@ -232,7 +232,7 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     of :data:`HYDRA_RECORD` get their ``.hydra/`` record from :func:`record_hydra_files`, not from Hydra,
     so a run refused by these checks leaves an existing run folder as it was.
     """
-    _install_one_line_compose_errors()
+    _install_one_line_compose_errors(fn)
     _install_entry_help()
 
     @functools.wraps(fn)
@@ -330,46 +330,105 @@ def record_hydra_files() -> Path | None:
     return folder
 
 
-def _install_one_line_compose_errors() -> None:
+def _compose_error_types() -> tuple[type[BaseException], ...]:
+    from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
+    from omegaconf.errors import OmegaConfBaseException
+
+    return (ConfigCompositionException, MissingConfigException, OverrideParseException, OmegaConfBaseException)
+
+
+def _compose_error_line(err: BaseException) -> str | None:
+    """The ``error:`` line of an error Hydra raises before the task runs, or ``None`` for any other."""
+    if isinstance(err, _compose_error_types()):
+        return f"error: {one_line(err)}"
+    if isinstance(err, OSError) and not _TASK_STARTED[0]:  # Hydra creates its output folder before the task
+        return f"error: cannot create the output folder {err.filename!r}: {err.strerror}"
+    return None
+
+
+def _hydra_reporter() -> tuple[Any, Callable[..., Any]] | None:
+    """Hydra's private error reporter ``hydra._internal.utils.run_and_report`` and its module, when it is
+    there and still takes the one callable it ran in Hydra 1.1-1.3; ``None`` otherwise."""
+    import inspect
+
+    try:
+        from hydra._internal import utils as hydra_utils
+    except ImportError:
+        return None
+    original = getattr(hydra_utils, "run_and_report", None)
+    if not callable(original):
+        return None
+    try:
+        inspect.signature(original).bind(lambda: None)
+    except (TypeError, ValueError):
+        return None
+    return hydra_utils, original
+
+
+def _install_one_line_compose_errors(entry: Callable[..., Any] | None = None) -> str:
     """Make Hydra's composition errors (a value of the wrong type for a typed key, an unknown key, a bad
-    override) one ``error:`` line with exit status 2, like every other user mistake.
+    override) one ``error:`` line with exit status 2, like every other user mistake; returns how.
 
-    Hydra reports them itself, on several lines with exit status 1, before the task function runs; its
-    reporter (``hydra._internal.utils.run_and_report``) is wrapped once so that these errors are printed
-    here instead. ``HYDRA_FULL_ERROR=1`` or ``R900_TRACEBACK=1`` keep the full traceback."""
-    from hydra._internal import utils as hydra_utils
-
-    original = hydra_utils.run_and_report
+    Hydra reports them itself, on several lines with exit status 1, before the task function runs. Where
+    its reporter (``hydra._internal.utils.run_and_report``, private) is as known, it is wrapped once so
+    that these errors are printed here instead (``"reporter"``). Where a Hydra version has no such
+    function, or one with another signature, the public way is taken (``"excepthook"``, only for the
+    entry point being run as the program, ``entry``'s module ``__main__``): Hydra's documented
+    ``HYDRA_FULL_ERROR=1`` makes it raise the error, and :data:`sys.excepthook` prints its line and ends
+    the process with status 2; other errors then show their full traceback. ``HYDRA_FULL_ERROR=1`` or
+    ``R900_TRACEBACK=1`` set by the user keep the full traceback either way (``"none"``)."""
+    found = _hydra_reporter()
+    if found is None:
+        return _install_compose_excepthook(entry)
+    hydra_utils, original = found
     if getattr(original, "_r900ssl_one_line", False):
-        return
+        return "reporter"
 
     def run_and_report(func: Callable[[], Any]) -> Any:
-        from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
-        from omegaconf.errors import OmegaConfBaseException
-
         def guarded() -> Any:
             try:
                 return func()
-            except (
-                ConfigCompositionException,
-                MissingConfigException,
-                OverrideParseException,
-                OmegaConfBaseException,
-            ) as err:
-                if os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
+            except Exception as err:
+                line = _compose_error_line(err)
+                if line is None or os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
                     raise
-                print(f"error: {one_line(err)}", file=sys.stderr)
-                sys.exit(2)
-            except OSError as err:  # Hydra creates its output folder (often the run folder) before the task
-                if _TASK_STARTED[0] or os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
-                    raise
-                print(f"error: cannot create the output folder {err.filename!r}: {err.strerror}", file=sys.stderr)
+                print(line, file=sys.stderr)
                 sys.exit(2)
 
         return original(guarded)
 
     run_and_report._r900ssl_one_line = True  # type: ignore[attr-defined]
     hydra_utils.run_and_report = run_and_report
+    return "reporter"
+
+
+_EXCEPTHOOK_INSTALLED = [False]
+
+
+def _install_compose_excepthook(entry: Callable[..., Any] | None) -> str:
+    """The public-API way of :func:`_install_one_line_compose_errors`."""
+    if _EXCEPTHOOK_INSTALLED[0]:
+        return "excepthook"
+    if entry is None or getattr(entry, "__module__", None) != "__main__":
+        return "none"  # imported, not run: the program that imported it decides how errors look
+    if os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
+        return "none"
+    os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra raises instead of printing its report and exiting 1
+    previous = sys.excepthook
+
+    def excepthook(kind: type[BaseException], err: BaseException, tb: Any) -> None:
+        line = _compose_error_line(err)
+        if line is None:
+            previous(kind, err, tb)
+            return
+        print(line, file=sys.stderr)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(2)  # an excepthook cannot set the exit status; nothing has run yet that needs cleaning up
+
+    sys.excepthook = excepthook
+    _EXCEPTHOOK_INSTALLED[0] = True
+    return "excepthook"
 
 
 #: Keys a rerun in an existing run folder may change: how long and how visibly it runs, not what it trains.
