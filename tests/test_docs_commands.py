@@ -135,3 +135,51 @@ def test_documented_command_composes(where, command, monkeypatch):
         for overrides in runs:
             cfg = compose(config_name=name, overrides=overrides)
             check_overrides(cfg, name, overrides)
+
+
+RUN_FOLDER_PATH = re.compile(r"runs/(pretrain|policy)/([\w./-]+?)/(encoder|policy)\.pt")
+
+
+def _documented_run_folders() -> list[tuple[str, str, str]]:
+    """``(where, kind, folder)`` of every ``runs/pretrain/<folder>/encoder.pt`` and
+    ``runs/policy/<folder>/policy.pt`` the docs name."""
+    found = []
+    for doc in DOCS:
+        for n, line in enumerate(doc.read_text().splitlines(), 1):
+            found += [(f"{doc.name}:{n}", m[1], m[2]) for m in RUN_FOLDER_PATH.finditer(line)]
+    return found
+
+
+def _policy_run_names() -> set[str]:
+    """Every train_policy run name (``<policy>_<encoder>``) a policy and encoder choice give."""
+    groups = Path(CONFIG_DIR)
+    names = set()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+        for policy in sorted(p.stem for p in (groups / "policy").glob("*.yaml")):
+            for encoder in [None, *sorted(p.stem for p in (groups / "encoder").glob("*.yaml"))]:
+                overrides = [f"policy={policy}", "data.episodes=x", "run_dir=x"]
+                overrides += [f"encoder={encoder}"] if encoder else []
+                cfg = compose(config_name="train_policy", overrides=overrides)
+                names.add(str(cfg.name))
+    return names
+
+
+def test_documented_run_folders_are_the_ones_the_entry_points_make():
+    """A documented ``runs/pretrain/<experiment>-<trainer>/encoder.pt`` (``multirun/<i>_`` under ``-m``)
+    or ``runs/policy/<policy>_<encoder>/policy.pt`` is a folder that a run without ``run_dir=`` writes."""
+    found = _documented_run_folders()
+    assert {kind for _, kind, _ in found} == {"pretrain", "policy"}, found
+    groups = Path(CONFIG_DIR)
+    experiments = {p.stem for p in (groups / "experiment").glob("*.yaml")}
+    trainers = {p.stem for p in (groups / "trainer").glob("*.yaml")}
+    policy_names = _policy_run_names()
+    wrong = []
+    for where, kind, folder in found:
+        if kind == "pretrain":
+            m = re.fullmatch(r"(?:multirun/\d+_)?(\w+)-(\w+)", folder)
+            ok = bool(m) and m[1] in experiments and m[2] in trainers
+        else:
+            ok = folder in policy_names
+        if not ok:
+            wrong.append(f"{where}: runs/{kind}/{folder}")
+    assert wrong == []
