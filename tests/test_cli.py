@@ -40,6 +40,8 @@ SMOKE = ("+experiment=moco_vits", "trainer=cpu_smoke")
         ("frames.shard=somewhere", ("frames.shard",)),
         ("seed=abc", ("seed", "'abc'")),
         ("knn.k=many", ("knn.k", "'many'", "integer")),
+        # a brace pattern the shell passed on without quotes around it: Hydra cannot parse it
+        ("frames.shards=/data/shards/frames-{000000..000127}.tar", ("mismatched input '{'",)),
     ],
 )
 def test_a_bad_pretrain_override_is_one_line_and_the_run_folder_is_untouched(tmp_path, override, words):
@@ -130,6 +132,18 @@ def test_named_entry_tables_take_new_entries_but_other_added_keys_must_exist():
         # a head's constructor keyword arguments are free-form (the quickstart's collection sets one)
         kw = ["+stage=s1", "+policy.kwargs.eval_sampling=mode"]
         check_overrides(compose(config_name="collect", overrides=kw), "collect", kw)
+
+
+def test_generate_refuses_a_folder_made_with_other_settings_in_one_line(tmp_path):
+    out = tmp_path / "demos"
+    first = _run(tmp_path, "generate", f"out={out}", "episodes=0", "image_size=48", "progress=false")
+    assert first.returncode == 0, first.stderr[-3000:]
+    before = _folder_bytes(out)
+    line = _one_error_line(_run(tmp_path, "generate", f"out={out}", "episodes=0", "image_size=64"))
+    assert "other settings (image_size: 48 -> 64)" in line, line
+    assert _folder_bytes(out) == before
+    # each run's .hydra/ record is under its own hydra.run.dir, outside `out`; the refused one has none
+    assert len(list((tmp_path / "outputs" / "hydra" / "generate").glob("*/.hydra/config.yaml"))) == 1
 
 
 TINY_PRETRAIN = (*SMOKE, "frames.synthetic_frames=32", "trainer.max_steps=1", "logger.wandb.mode=disabled",
