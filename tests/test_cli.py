@@ -40,6 +40,8 @@ SMOKE = ("+experiment=moco_vits", "trainer=cpu_smoke")
         ("frames.shard=somewhere", ("frames.shard",)),
         ("seed=abc", ("seed", "'abc'")),
         ("knn.k=many", ("knn.k", "'many'", "integer")),
+        # a brace pattern the shell passed on without quotes around it: Hydra cannot parse it
+        ("frames.shards=/data/shards/frames-{000000..000127}.tar", ("mismatched input '{'",)),
     ],
 )
 def test_a_bad_pretrain_override_is_one_line_and_the_run_folder_is_untouched(tmp_path, override, words):
@@ -48,8 +50,7 @@ def test_a_bad_pretrain_override_is_one_line_and_the_run_folder_is_untouched(tmp
     (run_dir / "config.yaml").write_text("finished: true\n")
     line = _one_error_line(_run(tmp_path, "pretrain", *SMOKE, override, f"run_dir={run_dir}"))
     assert all(w in line for w in words), line
-    # only Hydra's own .hydra/ (written before any task runs) may appear
-    assert sorted(p.name for p in run_dir.iterdir() if p.name != ".hydra") == ["config.yaml"]
+    assert sorted(p.name for p in run_dir.iterdir()) == ["config.yaml"]  # not even Hydra's .hydra/
     assert (run_dir / "config.yaml").read_text() == "finished: true\n"
 
 
@@ -131,3 +132,118 @@ def test_named_entry_tables_take_new_entries_but_other_added_keys_must_exist():
         # a head's constructor keyword arguments are free-form (the quickstart's collection sets one)
         kw = ["+stage=s1", "+policy.kwargs.eval_sampling=mode"]
         check_overrides(compose(config_name="collect", overrides=kw), "collect", kw)
+
+
+def test_generate_refuses_a_folder_made_with_other_settings_in_one_line(tmp_path):
+    out = tmp_path / "demos"
+    first = _run(tmp_path, "generate", f"out={out}", "episodes=0", "image_size=48", "progress=false")
+    assert first.returncode == 0, first.stderr[-3000:]
+    before = _folder_bytes(out)
+    line = _one_error_line(_run(tmp_path, "generate", f"out={out}", "episodes=0", "image_size=64"))
+    assert "other settings (image_size: 48 -> 64)" in line, line
+    assert _folder_bytes(out) == before
+    # each run's .hydra/ record is under its own hydra.run.dir, outside `out`; the refused one has none
+    assert len(list((tmp_path / "outputs" / "hydra" / "generate").glob("*/.hydra/config.yaml"))) == 1
+
+
+TINY_PRETRAIN = (*SMOKE, "frames.synthetic_frames=32", "trainer.max_steps=1", "logger.wandb.mode=disabled",
+                 "trainer.progress=false")  # fmt: skip
+
+
+def _folder_bytes(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_refused_rerun_changes_no_file_of_the_finished_run(tmp_path):
+    run_dir = tmp_path / "run"
+    first = _run(tmp_path, "pretrain", *TINY_PRETRAIN, "seed=3", f"hydra.run.dir={run_dir}")
+    assert first.returncode == 0, first.stderr[-3000:]
+    before = _folder_bytes(run_dir)
+    assert {".hydra/config.yaml", ".hydra/overrides.yaml", ".hydra/hydra.yaml", "config.yaml"} <= set(before)
+    line = _one_error_line(_run(tmp_path, "pretrain", *TINY_PRETRAIN, "seed=4", f"hydra.run.dir={run_dir}"))
+    assert "holds a run with another config" in line and "seed: 3 -> 4" in line, line
+    line = _one_error_line(_run(tmp_path, "pretrain", *TINY_PRETRAIN, "trainer.lr=abc", f"hydra.run.dir={run_dir}"))
+    assert "trainer.lr" in line
+    assert _folder_bytes(run_dir) == before  # .hydra/* included, and no file added
+
+
+def test_the_hydra_record_is_what_hydra_writes(tmp_path):
+    from omegaconf import OmegaConf
+
+    ours, hydras = tmp_path / "ours", tmp_path / "hydras"
+    for folder, extra in ((ours, ()), (hydras, ("hydra.output_subdir=.hydra",))):
+        proc = _run(tmp_path, "pretrain", *TINY_PRETRAIN, f"hydra.run.dir={folder}", *extra)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ("config.yaml", "overrides.yaml"):
+        assert (ours / ".hydra" / name).read_bytes() == (hydras / ".hydra" / name).read_bytes(), name
+    a = OmegaConf.to_container(OmegaConf.load(ours / ".hydra" / "hydra.yaml"))["hydra"]
+    b = OmegaConf.to_container(OmegaConf.load(hydras / ".hydra" / "hydra.yaml"))["hydra"]
+    assert (a.pop("output_subdir"), b.pop("output_subdir")) == (None, ".hydra")
+    for node in (a, b):  # where each run went, and how it was told to
+        node.pop("run"), node.pop("runtime")
+        node["overrides"]["hydra"] = [o for o in node["overrides"]["hydra"]
+                                      if not o.startswith(("hydra.run.dir", "hydra.output_subdir"))]  # fmt: skip
+    assert a == b
+
+
+# Runs an entry point with Hydra's private reporter hidden from r900ssl (as if a Hydra upgrade had
+# renamed it, "missing", or changed what it takes, "signature"); Hydra's own code keeps its module.
+HIDDEN_REPORTER = """
+import runpy, sys, types
+import hydra._internal
+from hydra._internal import utils as real
+proxy = types.ModuleType(real.__name__)
+proxy.__dict__.update({k: v for k, v in vars(real).items() if k != "run_and_report"})
+if sys.argv[1] == "signature":
+    proxy.run_and_report = lambda func, where: real.run_and_report(func)
+hydra._internal.utils = sys.modules[real.__name__] = proxy
+module = sys.argv[2]
+sys.argv = [module, *sys.argv[3:]]
+runpy.run_module(module, run_name="__main__", alter_sys=True)
+"""
+
+
+def _run_with_hidden_reporter(tmp_path, mode, name, *overrides):
+    env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="disabled")
+    env.pop("R900_TRACEBACK", None)
+    env.pop("HYDRA_FULL_ERROR", None)
+    return subprocess.run(
+        [sys.executable, "-c", HIDDEN_REPORTER, mode, f"r900ssl.{name}", *overrides],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300, check=False,
+    )
+
+
+def test_without_hydras_private_reporter_the_public_way_is_taken(monkeypatch):
+    import hydra._internal.utils as hydra_utils
+
+    from r900ssl import cli
+
+    assert cli._hydra_reporter() is not None  # this Hydra has it
+    monkeypatch.delattr(hydra_utils, "run_and_report")
+    assert cli._hydra_reporter() is None
+    monkeypatch.setattr(hydra_utils, "run_and_report", lambda func, where: func(), raising=False)
+    assert cli._hydra_reporter() is None
+    assert cli._install_one_line_compose_errors(lambda cfg: None) == "none"  # not the program being run
+
+
+@pytest.mark.parametrize("mode", ["missing", "signature"])
+@pytest.mark.parametrize(
+    ("override", "words"),
+    [
+        ("trainer.lr=abc", ("trainer.lr", "'abc'", "Float")),  # a typed key: Hydra's composition fails
+        ("frames.shard=somewhere", ("frames.shard",)),  # a key the config does not have
+        ("frames.shards={0..3}", ("no viable alternative at input '{0..3}'",)),  # Hydra cannot parse it
+        ("+frames.shard=somewhere", ("unknown key 'frames.shard'",)),  # our own check, in the task
+    ],
+)
+def test_a_bad_override_is_one_line_without_hydras_private_reporter(tmp_path, mode, override, words):
+    line = _one_error_line(_run_with_hidden_reporter(tmp_path, mode, "pretrain", *SMOKE, override,
+                                                     f"run_dir={tmp_path / 'run'}"))  # fmt: skip
+    assert all(w in line for w in words) and "None" not in line, line
+    assert not (tmp_path / "run").exists() or not list((tmp_path / "run").iterdir())
+
+
+def test_hydra_still_composes_without_its_private_reporter(tmp_path):
+    proc = _run_with_hidden_reporter(tmp_path, "missing", "shard", "input=in", "output=out", "--cfg", "job")
+    assert proc.returncode == 0, proc.stderr
+    assert "frames_per_shard: 10000" in proc.stdout
