@@ -7,6 +7,8 @@
   normalised units (each dimension's training range mapped to [-1, 1]) when given the normaliser.
 - Success rates with the 95 % Wilson score interval (Wilson 1927): with 20 trials a rate of 0.8 has
   the interval [0.58, 0.92], which is why rates are never reported bare.
+- Two success rates compared with the two-sided Fisher exact test (:func:`fisher_exact_p`): with 20
+  trials each, 8/20 against 2/20 gives p = 0.065, not a significant difference at alpha 0.05.
 
 >>> lo, hi = wilson_interval(16, 20)
 >>> round(lo, 3), round(hi, 3)
@@ -42,6 +44,33 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     centre = (p + z * z / (2 * n)) / denom
     half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def fisher_exact_p(successes_a: int, trials_a: int, successes_b: int, trials_b: int) -> float:
+    """Two-sided Fisher exact test p-value: are the success rates ``successes_a / trials_a`` and
+    ``successes_b / trials_b`` different?
+
+    The 2x2 table is ``[[successes_a, trials_a - successes_a], [successes_b, trials_b - successes_b]]``.
+    With its margins fixed, the count in the top-left cell is hypergeometric,
+    ``P(x) = C(trials_a, x) C(trials_b, k - x) / C(n, k)`` (``k`` all successes, ``n`` all trials), and the
+    two-sided p-value is the sum of ``P(x)`` over every ``x`` no more probable than the observed one (as
+    ``scipy.stats.fisher_exact``). The numerators are compared as exact integers, so tables of equal
+    probability are never split by rounding.
+    """
+    for k, n in ((successes_a, trials_a), (successes_b, trials_b)):
+        if n <= 0 or not 0 <= k <= n:
+            raise R900Error(
+                f"success count {k} of {n} trials is not a valid proportion; expected 0 <= k <= n, n > 0"
+            )
+    total, successes = trials_a + trials_b, successes_a + successes_b
+
+    def weight(x: int) -> int:  # C(n, k) x P(x): an integer
+        return math.comb(trials_a, x) * math.comb(trials_b, successes - x)
+
+    observed = weight(successes_a)
+    low, high = max(0, successes - trials_b), min(trials_a, successes)
+    tail = sum(w for w in (weight(x) for x in range(low, high + 1)) if w <= observed)
+    return min(1.0, tail / math.comb(total, successes))
 
 
 def success_rate(successes: int, trials: int) -> dict[str, float | int]:

@@ -1,4 +1,5 @@
-"""Wilson interval against its formula and known values; PE in env units."""
+"""Wilson interval against its formula and known values; Fisher exact test against hand-computed tables and
+scipy; PE in env units."""
 
 import math
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from r900ssl.errors import R900Error
-from r900ssl.eval.metrics import prediction_error, success_rate, wilson_interval
+from r900ssl.eval.metrics import fisher_exact_p, prediction_error, success_rate, wilson_interval
 
 
 def _wilson_by_hand(k, n, z=1.959963984540054):
@@ -33,6 +34,35 @@ def test_wilson_known_values_and_bad_input():
     with pytest.raises(R900Error, match="success count 3 of 2 trials"):
         wilson_interval(3, 2)
     assert success_rate(5, 20)["rate"] == 0.25
+
+
+def test_fisher_exact_matches_tables_computed_by_hand():
+    # 3/4 vs 1/4: the table [[3, 1], [1, 3]]; with its margins (4, 4 | 4, 4) the top-left count x has
+    # weight C(4, x) C(4, 4 - x) = 1, 16, 36, 16, 1 for x = 0..4, out of C(8, 4) = 70. Observed x = 3
+    # (weight 16): the tables no more probable are x = 0, 1, 3, 4, so p = (1 + 16 + 16 + 1) / 70.
+    assert fisher_exact_p(3, 4, 1, 4) == pytest.approx(34 / 70, abs=1e-15)
+    # Fisher's tea tasting, all four cups right: [[4, 0], [0, 4]] -> x = 0 or 4, p = 2 / 70.
+    assert fisher_exact_p(4, 4, 0, 4) == pytest.approx(2 / 70, abs=1e-15)
+    # 12/50 vs 0/50: [[12, 38], [0, 50]]; the tables no more probable are x = 12 and x = 0 (equal weight).
+    by_hand = 2 * math.comb(50, 12) / math.comb(100, 12)
+    assert fisher_exact_p(12, 50, 0, 50) == pytest.approx(by_hand, rel=1e-12)
+    assert round(fisher_exact_p(12, 50, 0, 50), 4) == 0.0002
+    # Equal rates and equal counts are as probable as can be; the test is symmetric in the two rates.
+    assert fisher_exact_p(0, 20, 0, 20) == 1.0 and fisher_exact_p(5, 20, 5, 20) == 1.0
+    assert fisher_exact_p(8, 20, 2, 20) == fisher_exact_p(2, 20, 8, 20)
+    with pytest.raises(R900Error, match="success count 21 of 20 trials"):
+        fisher_exact_p(21, 20, 0, 20)
+    with pytest.raises(R900Error, match="success count 0 of 0 trials"):
+        fisher_exact_p(1, 5, 0, 0)
+
+
+def test_fisher_exact_matches_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    tables = [(8, 20, 2, 20), (12, 50, 0, 50), (5, 20, 3, 20), (0, 20, 0, 20), (20, 20, 0, 20), (3, 7, 9, 11),
+              (1, 1, 0, 30), (17, 40, 30, 45), (0, 5, 5, 5)]  # fmt: skip
+    for ka, na, kb, nb in tables:
+        ref = stats.fisher_exact([[ka, na - ka], [kb, nb - kb]], alternative="two-sided").pvalue
+        assert fisher_exact_p(ka, na, kb, nb) == pytest.approx(ref, rel=1e-9, abs=1e-15), (ka, na, kb, nb)
 
 
 def test_prediction_error_is_mean_absolute_difference_per_dimension():
