@@ -6,6 +6,7 @@ The steps, in order (each one's fingerprint covers only the config it reads, so 
     frames                    simulate planar-pushing video into frame shards, or shard / adopt user data
     pretrain_<encoder>        pre-train each encoder the study names on the frames   (data: random)
     import_<encoder>          load a local ImageNet checkpoint as an encoder          (data: imagenet)
+                              (data: untrained needs no step: random init, frozen, seeded by ``seed``)
     demos                     scripted-expert demonstrations (training + held-out)
     policy_<policy>           train each policy head (on a frozen encoder, or end to end)
     eval_<policy>             PE on held-out demonstrations + success over N simulator rollouts
@@ -27,7 +28,8 @@ from r900ssl.io import to_plain
 from r900ssl.study import steps
 from r900ssl.study.graph import Step, StepGraph
 
-DATA = ("random", "imagenet")
+DATA = ("random", "imagenet", "untrained")  # untrained: the architecture at random init, frozen
+UNTRAINED = "untrained"
 TASKS = ("stack_extended", "stack_two_layer")
 END_TO_END = "end_to_end"
 
@@ -142,15 +144,27 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
     objectives = objective_names() if encoders else []
     for name, e in encoders.items():
         e = dict(e or {})
-        for key in ("objective", "arch"):
-            if not e.get(key):
-                raise ConfigError(f"encoder {name!r} needs '{key}' (e.g. objective: moco_v3, arch: vit_small)")
-        if e["objective"] not in objectives:
-            raise unknown_choice(f"objective of encoder {name!r}:", e["objective"], objectives)
         e.setdefault("data", "random")
-        e.setdefault("stands_for", e["arch"])
         if e["data"] not in DATA:
             raise unknown_choice(f"data of encoder {name!r}:", e["data"], DATA)
+        if not e.get("arch"):
+            raise ConfigError(f"encoder {name!r} needs 'arch' (e.g. objective: moco_v3, arch: vit_small)")
+        e.setdefault("stands_for", e["arch"])
+        if e["data"] == UNTRAINED:
+            # The architecture at random initialisation, frozen: no objective, no frames, no step of its
+            # own; the policy step builds it from the study's seed (the baseline every objective must beat).
+            if e.get("objective"):
+                raise ConfigError(
+                    f"encoder {name!r} is untrained (random init) and takes no objective; found objective: "
+                    f"{e['objective']} (drop it, or set data: random to pre-train with it)"
+                )
+            e["objective"] = None
+            usable_encoders[name] = e
+            continue
+        if not e.get("objective"):
+            raise ConfigError(f"encoder {name!r} needs 'objective' (e.g. objective: moco_v3, arch: vit_small)")
+        if e["objective"] not in objectives:
+            raise unknown_choice(f"objective of encoder {name!r}:", e["objective"], objectives)
         if e["data"] == "imagenet":
             weights = e.get("weights") or (c.get("imagenet_weights") or {}).get(e["objective"])
             if not weights:
@@ -186,7 +200,8 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
                    "stands_for": p.get("stands_for", p.get("arch", "resnet18"))}  # fmt: skip
         elif enc_name in usable_encoders:
             enc = usable_encoders[enc_name]
-            deps.append(f"{'import' if enc['data'] == 'imagenet' else 'pretrain'}_{enc_name}")
+            if enc["data"] != UNTRAINED:
+                deps.append(f"{'import' if enc['data'] == 'imagenet' else 'pretrain'}_{enc_name}")
         elif enc_name in encoders:  # an ImageNet encoder without weights: the policy cannot run either
             plan.not_run.append(f"{name}: needs encoder {enc_name!r}, which is not run")
             continue
@@ -199,6 +214,8 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
                 "steps": p.get("steps"),
                 "overrides": p.get("overrides", []), "global_overrides": c["policy_train"]["overrides"],
                 "device": device}  # fmt: skip
+        if enc["data"] == UNTRAINED:  # only then: the other policies' fingerprints stay what they were
+            pcfg["untrained"] = {"kwargs": enc.get("kwargs") or {}}
         add(
             f"policy_{name}",
             steps.train_policy,

@@ -16,6 +16,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from r900ssl.errors import DataError
 from r900ssl.io import atomic_write_json
 from r900ssl.study.entry import run_module
@@ -240,6 +242,11 @@ def train_policy(ctx: StepContext, rt) -> dict:
         overrides += [
             f"++encoder.{k}={_override_value(v)}" for k, v in (meta.get("encoder_kwargs") or {}).items()
         ]
+    elif c.get("untrained") is not None:
+        # Random init, frozen, whatever the policy config says (bc_gmm_e2e trains its encoder): the
+        # weights come from ``seed`` (train_policy seeds every generator before it builds the encoder).
+        overrides += [f"encoder={c['arch']}", "++policy.encoder.checkpoint=null", "encoder.freeze=true"]
+        overrides += [f"++encoder.{k}={_override_value(v)}" for k, v in c["untrained"]["kwargs"].items()]
     elif c["policy"] == "bc_gmm" and c.get("arch"):
         overrides.append(f"encoder={c['arch']}")
     if c.get("steps"):
@@ -247,10 +254,28 @@ def train_policy(ctx: StepContext, rt) -> dict:
     overrides += [*c.get("global_overrides", []), *c.get("overrides", [])]
     _run(ctx, rt, "r900ssl.train_policy", overrides)
     summary = json.loads((ctx.out / "train" / "train_summary.json").read_text())
-    out = {"policy": "train/policy.pt", "steps": summary.get("steps"), "train_s": summary.get("train_s")}
+    out = {"policy": "train/policy.pt", "steps": summary.get("steps"), "train_s": summary.get("train_s"),
+           **policy_readout(ctx.out / "train")}  # fmt: skip
     if (ctx.out / "train" / "metrics.csv").exists():
         out["metrics_csv"] = "train/metrics.csv"
     return out
+
+
+def policy_readout(train_dir: Path) -> dict[str, Any]:
+    """How a trained policy reads its encoder, from its run folder: ``readout`` (the policy config's
+    ``readout`` key; ``pooled`` for a config without one, whose head reads the pooled vector) and
+    ``input_size`` (the encoder's input side in px, None when the run does not record it)."""
+    readout, input_size = "pooled", None
+    config = train_dir / "config.yaml"
+    if config.exists():
+        policy = (yaml.safe_load(config.read_text()) or {}).get("policy") or {}
+        readout = str(policy.get("readout") or "pooled")
+    summary = train_dir / "train_summary.json"
+    if summary.exists():
+        encoder = json.loads(summary.read_text()).get("encoder") or {}
+        size = (encoder.get("kwargs") or {}).get("image_size") if isinstance(encoder, dict) else None
+        input_size = None if size is None else int(size)
+    return {"readout": readout, "input_size": input_size}
 
 
 def _policy_file(ctx: StepContext) -> Path:
@@ -377,6 +402,7 @@ def _machine() -> str:
 def report(ctx: StepContext, rt) -> dict:
     """Gather every result and write report.md / report.html with the paper's numbers beside ours."""
     from r900ssl.study.report.figures import success_map, training_curves
+    from r900ssl.study.report.ranking import rank_results
     from r900ssl.study.report.render import Figure, Report, write_report
     from r900ssl.study.report.tables import PolicyResult, format_rate, study_tables
 
@@ -391,6 +417,9 @@ def report(ctx: StepContext, rt) -> dict:
         ev = ctx.result(p["eval_step"])
         enc_rec = ctx.result(p["encoder_step"]) if p["encoder_step"] else {}
         num_params = enc_rec.get("num_params")
+        pol_rec = ctx.result(p["policy_step"])
+        if "readout" not in pol_rec:  # a policy step finished before it recorded this: its run folder says
+            pol_rec = {**pol_rec, **policy_readout(ctx.input(p["policy_step"]) / "train")}
         results.append(
             PolicyResult(
                 name=name, policy=p["policy"], encoder=p["encoder"], stands_for=p["stands_for"],
@@ -399,13 +428,13 @@ def report(ctx: StepContext, rt) -> dict:
                 params_m=None if num_params is None else num_params / 1e6,
                 pretrain=_compute(ctx, p["encoder_step"], prices) if p["encoder_step"] else None,
                 policy_compute=_compute(ctx, p["policy_step"], prices),
+                readout=pol_rec["readout"], input_size=pol_rec["input_size"],
             )
         )  # fmt: skip
         if p["encoder_step"] and enc_rec.get("metrics_csv"):
             curves_pre[p["encoder_step"].split("_", 1)[1]] = (
                 ctx.input(p["encoder_step"]) / enc_rec["metrics_csv"]
             )
-        pol_rec = ctx.result(p["policy_step"])
         if pol_rec.get("metrics_csv"):
             curves_pol[name] = ctx.input(p["policy_step"]) / pol_rec["metrics_csv"]
         rollouts = ev.get("rollouts") or []
@@ -489,7 +518,7 @@ def report(ctx: StepContext, rt) -> dict:
             )
         sections.append(("Pre-training check", "\n".join(body)))
     rep = Report(c["title"], summary, study_tables(results, collection), compute=compute, figures=figures,
-                 sections=sections)  # fmt: skip
+                 sections=sections, rankings=rank_results(results))  # fmt: skip
     write_report(rep, ctx.out)
     headline = []
     for r in results:

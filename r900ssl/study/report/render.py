@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from r900ssl.io import atomic_write_text
+from r900ssl.study.report.ranking import INTRO as RANKING_INTRO
+from r900ssl.study.report.ranking import Ranking
 from r900ssl.study.report.tables import Compute, Table, usd
 
 
@@ -31,6 +33,7 @@ class Report:
     compute: list[Compute] = field(default_factory=list)
     figures: list[Figure] = field(default_factory=list)
     sections: list[tuple[str, str]] = field(default_factory=list)  # (heading, markdown body)
+    rankings: list[Ranking] = field(default_factory=list)  # one per success metric measured
 
 
 def _md_escape(text: str) -> str:
@@ -52,6 +55,48 @@ def table_markdown(table: Table) -> str:
         lines.append("")
         lines.extend(f"- {n}" for n in table.notes)
     return "\n".join(lines) + "\n"
+
+
+RANKING_COLUMNS = ("Rank", "Policy", "Successes / trials", "Rate", "95 % Wilson interval", "Readout, encoder input")
+
+
+def _ranking_cells(ranking: Ranking) -> list[list[str]]:
+    cells = []
+    for row in ranking.rows:
+        lo, hi = row.interval
+        cells.append([str(row.rank), f"{row.name}: {row.label}", f"{row.successes}/{row.trials}",
+                      f"{row.rate:.2f}", f"[{lo:.2f}, {hi:.2f}]", row.reads])  # fmt: skip
+    return cells
+
+
+def _comparison_lists(ranking: Ranking) -> list[tuple[str, list[str]]]:
+    """(heading, lines) of the comparisons; a single row gets one line saying there is nothing to compare."""
+    if len(ranking.rows) < 2:
+        return [("Comparisons", ["one policy measured this: nothing to compare"])]
+    lists = [("Each row against the next", [c.text() for c in ranking.adjacent])]
+    if ranking.against_random:
+        lists.append(("Each row against random init (frozen)", [c.text() for c in ranking.against_random]))
+    return lists
+
+
+def ranking_markdown(ranking: Ranking) -> str:
+    lines = [f"### {ranking.title}", "", "| " + " | ".join(RANKING_COLUMNS) + " |",
+             "|" + "---|" * len(RANKING_COLUMNS)]  # fmt: skip
+    lines += ["| " + " | ".join(_md_escape(c) for c in row) + " |" for row in _ranking_cells(ranking)]
+    for heading, items in _comparison_lists(ranking):
+        lines += ["", f"{heading}:", ""] + [f"- {_md_escape(item)}" for item in items]
+    return "\n".join(lines) + "\n"
+
+
+def ranking_html(ranking: Ranking) -> str:
+    h = [f"<h3>{html.escape(ranking.title)}</h3>", "<table>"]
+    h.append("<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in RANKING_COLUMNS) + "</tr>")
+    for row in _ranking_cells(ranking):
+        h.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>")
+    h.append("</table>")
+    for heading, items in _comparison_lists(ranking):
+        h.append(f"<p>{html.escape(heading)}:</p><ul>" + "".join(f"<li>{html.escape(i)}</li>" for i in items) + "</ul>")
+    return "\n".join(h)
 
 
 def compute_markdown(compute: list[Compute]) -> str:
@@ -81,6 +126,9 @@ def render_markdown(report: Report, figure_links: dict[str, str]) -> str:
     out.append("")
     for table in report.tables:
         out.append(table_markdown(table))
+    if report.rankings:
+        out.append(f"## Ranking\n\n{RANKING_INTRO}\n")
+        out.extend(ranking_markdown(r) for r in report.rankings)
     out.append("## Measured compute\n")
     out.append(
         "Cost = each step's wall-clock x devices at the study's $/device-hour (as the paper prices A100-hours). "
@@ -138,6 +186,9 @@ def render_html(report: Report) -> str:
         "</ul><p>Success rates: measured rate, 95 % Wilson interval, (successes/trials). Grey rows: the paper.</p>"
     )
     h.extend(table_html(t) for t in report.tables)
+    if report.rankings:
+        h.append(f"<h2>Ranking</h2><p>{html.escape(RANKING_INTRO)}</p>")
+        h.extend(ranking_html(r) for r in report.rankings)
     h.append(
         "<h2>Measured compute</h2><table><tr><th>Step</th><th>Wall-clock x devices</th><th>Cost</th>"
         "<th>CPU time</th></tr>"

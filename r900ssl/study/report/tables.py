@@ -35,6 +35,7 @@ ARCH_LABELS = {
     "resnet_tiny": "ResNet-tiny",
 }
 OBJECTIVE_LABELS = {"mae": "MAE", "moco_v3": "MoCo", "dino": "DINO"}  # registry name -> the paper's label
+UNTRAINED_LABEL = "random init (frozen)"  # an encoder with data: untrained, in place of an objective label
 
 
 def objective_label(name: str) -> str:
@@ -65,8 +66,8 @@ class PolicyResult:
     policy: str  # bc_gmm | diffusion
     encoder: str  # architecture actually trained here, e.g. vit_tiny
     stands_for: str  # the paper architecture whose cell this fills, e.g. vit_small
-    objective: str | None = None  # r900ssl.objectives registry name (mae, moco_v3, dino); None: end to end
-    data: str = "random"  # random | imagenet | scratch
+    objective: str | None = None  # r900ssl.objectives registry name (mae, moco_v3, dino); None: end to end or untrained
+    data: str = "random"  # random | imagenet | untrained (random init, frozen) | scratch (end to end)
     end_to_end: bool = False
     task: str = "stack_extended"
     pe: float | None = None
@@ -74,6 +75,13 @@ class PolicyResult:
     params_m: float | None = None
     pretrain: Compute | None = None
     policy_compute: Compute | None = None
+    readout: str = "pooled"  # how the head reads the encoder (the policy config's ``readout``)
+    input_size: int | None = None  # the encoder's input side (px), when known
+
+    @property
+    def untrained(self) -> bool:
+        """A frozen encoder at random initialisation: the baseline a pre-trained encoder must beat."""
+        return self.data == "untrained" and not self.end_to_end
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PolicyResult:
@@ -327,22 +335,34 @@ def _in_paper_tables(result: PolicyResult) -> bool:
 
 
 def result_label(result: PolicyResult) -> str:
-    """``MoCo ViT-tiny + bc_gmm``: objective label (or "end to end"), architecture, head."""
-    source = "end to end" if result.end_to_end or result.objective is None else objective_label(result.objective)
+    """``MoCo ViT-tiny + bc_gmm``: objective label ("random init (frozen)" for an untrained encoder,
+    "end to end" for one trained with the head), architecture, head."""
+    if result.untrained:
+        source = UNTRAINED_LABEL
+    elif result.end_to_end or result.objective is None:
+        source = "end to end"
+    else:
+        source = objective_label(result.objective)
     return f"{source} {ARCH_LABELS.get(result.encoder, result.encoder)} + {result.policy}"
 
 
 def table_other(results: list[PolicyResult]) -> Table | None:
-    """Results that no paper table shows (an objective or head added to the registries): one row each,
-    with the same measured columns as Table VII and no paper number. ``None`` when there are none."""
+    """Results that no paper table shows (an objective or head added to the registries, a random-init
+    encoder): one row each, with the same measured columns as Table VII and no paper number. ``None``
+    when there are none."""
     others = [r for r in results if not _in_paper_tables(r)]
     if not others:
         return None
     cols = ("pe", *SUCCESS_ROWS, "params_m", "pretrain_usd", "policy_usd")
     rows = [(f"{r.name}: {result_label(r)}", [Cell(_measured(r, c), "") for c in cols]) for r in others]
     notes = _stand_in_notes(others) + _task_notes(others)
-    notes.append("Objectives or heads outside the paper's: measured here, the paper has no number for them.")
-    return Table("extra", "Other measured policies (objectives or heads outside the paper)", [ROW_LABELS[c] for c in cols], rows, notes)
+    if any(r.untrained for r in others):
+        notes.append(
+            f"{UNTRAINED_LABEL}: the same architecture with the weights it is built with from the study's "
+            "seed, never trained, frozen under the head: what the encoder contributes before pre-training."
+        )
+    notes.append("Measured here; the paper has no number for these rows.")
+    return Table("extra", "Other measured policies (outside the paper's tables)", [ROW_LABELS[c] for c in cols], rows, notes)
 
 
 def study_tables(results: list[PolicyResult], collection: dict[str, Any] | None = None) -> list[Table]:

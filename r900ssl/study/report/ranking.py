@@ -1,0 +1,142 @@
+"""Every evaluated policy ranked by each success metric, with which differences the trials can tell apart.
+
+:func:`rank_results` orders the policies that measured a metric by their success rate (ties by name)
+and compares each row with the next one and every row with the random-init (frozen) encoder's row, when
+the study has one: a two-sided Fisher exact test at :data:`ALPHA`, and whether the two 95 % Wilson
+intervals are disjoint (the higher one's interval above the lower one's: the stricter criterion, the one
+the project's claims use).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from fractions import Fraction
+from itertools import pairwise
+
+from r900ssl.eval.metrics import fisher_exact_p, wilson_interval
+from r900ssl.study.report.tables import SUCCESS_ROWS, UNTRAINED_LABEL, PolicyResult, result_label
+
+ALPHA = 0.05  # significance level of the Fisher exact test
+METRIC_NAMES = {"s_grasping": "S_grasping", "s_one": "S_one", "s_two": "S_two"}  # the tables' row names
+
+
+@dataclass(frozen=True)
+class RankedRow:
+    """One policy's count on one metric, and how its head read the encoder."""
+
+    name: str
+    label: str  # e.g. "MoCo ViT-tiny + bc_gmm"
+    successes: int
+    trials: int
+    readout: str = "pooled"
+    input_size: int | None = None  # px
+    untrained: bool = False  # the random-init (frozen) encoder's row
+    rank: int = 0  # 1 = best; equal rates share a rank
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.trials
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(self.successes, self.trials)
+
+    @property
+    def reads(self) -> str:
+        """``pooled, 64 px``: the readout and, when known, the encoder's input size."""
+        return self.readout if self.input_size is None else f"{self.readout}, {self.input_size} px"
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Two rows of one ranking: ``higher`` has the rate at least as high as ``lower``'s."""
+
+    higher: RankedRow
+    lower: RankedRow
+    p: float  # two-sided Fisher exact test
+    disjoint: bool  # the higher row's Wilson interval lies above the lower row's
+
+    @property
+    def significant(self) -> bool:
+        return self.p < ALPHA
+
+    def text(self) -> str:
+        """``a (12/50) > b (0/50): significant (Fisher p = 0.0002; intervals disjoint)``."""
+        h, lo = self.higher, self.lower
+        relation = "=" if _rate(h) == _rate(lo) else ">"
+        verdict = "significant" if self.significant else "not significant"
+        intervals = "intervals disjoint" if self.disjoint else "intervals overlap"
+        return (
+            f"{h.name} ({h.successes}/{h.trials}) {relation} {lo.name} ({lo.successes}/{lo.trials}): "
+            f"{verdict} (Fisher p {format_p(self.p)}; {intervals})"
+        )
+
+
+@dataclass
+class Ranking:
+    metric: str  # s_grasping | s_one | s_two
+    rows: list[RankedRow]
+    adjacent: list[Comparison] = field(default_factory=list)  # row i against row i + 1
+    against_random: list[Comparison] = field(default_factory=list)  # every row against a random-init row
+
+    @property
+    def title(self) -> str:
+        return f"Ranking by {METRIC_NAMES.get(self.metric, self.metric)}"
+
+
+def format_p(p: float) -> str:
+    """``= 0.31``, ``= 0.0002``, ``< 0.0001``: two decimals down to 0.1, then four."""
+    if p < 1e-4:
+        return "< 0.0001"
+    return f"= {p:.2f}" if p >= 0.1 else f"= {p:.4f}"
+
+
+def _rate(row: RankedRow) -> Fraction:
+    return Fraction(row.successes, row.trials)  # exact: 1/3 and 2/6 tie
+
+
+def compare(a: RankedRow, b: RankedRow) -> Comparison:
+    """Fisher exact test and Wilson-interval overlap of two rows, the higher rate first (``a`` on a tie)."""
+    higher, lower = (a, b) if _rate(a) >= _rate(b) else (b, a)
+    p = fisher_exact_p(higher.successes, higher.trials, lower.successes, lower.trials)
+    return Comparison(higher, lower, p, higher.interval[0] > lower.interval[1])
+
+
+def rank_metric(results: list[PolicyResult], metric: str) -> Ranking | None:
+    """The policies that measured ``metric``, best first, with the comparisons; None when none did."""
+    rows = [
+        RankedRow(r.name, result_label(r), *r.success[metric], readout=r.readout, input_size=r.input_size,
+                  untrained=r.untrained)
+        for r in results
+        if metric in r.success and r.success[metric][1] > 0
+    ]
+    if not rows:
+        return None
+    rows.sort(key=lambda row: (-_rate(row), row.name))
+    ranked = []
+    for i, row in enumerate(rows):  # competition ranking: 1, 2, 2, 4
+        rank = ranked[-1].rank if i and _rate(row) == _rate(ranked[-1]) else i + 1
+        ranked.append(replace(row, rank=rank))
+    adjacent = [compare(a, b) for a, b in pairwise(ranked)]
+    against, seen = [], set()
+    for baseline in (row for row in ranked if row.untrained):
+        for row in ranked:
+            pair = frozenset((row.name, baseline.name))
+            if row.name != baseline.name and pair not in seen:
+                seen.add(pair)
+                against.append(compare(row, baseline))
+    return Ranking(metric, ranked, adjacent, against)
+
+
+def rank_results(results: list[PolicyResult]) -> list[Ranking]:
+    """One :class:`Ranking` per success metric any result measured, in the tables' order."""
+    rankings = (rank_metric(results, metric) for metric in SUCCESS_ROWS)
+    return [r for r in rankings if r is not None]
+
+
+INTRO = (
+    "Every evaluated policy by its success rate on each metric (ties by name; equal rates share a rank), "
+    f"then each row against the next and every row against the {UNTRAINED_LABEL} encoder's row when the "
+    f"study has one. Significant: two-sided Fisher exact test, p < {ALPHA}. Intervals disjoint: the higher "
+    "row's 95 % Wilson interval lies above the lower row's, the stricter criterion."
+)

@@ -1,0 +1,127 @@
+"""The report's ranking: policies ordered by each success metric, adjacent rows and every row against the
+random-init (frozen) encoder compared with a Fisher exact test and the Wilson intervals; markdown and html."""
+
+import math
+
+import pytest
+
+from r900ssl.eval.metrics import wilson_interval
+from r900ssl.study.report.ranking import format_p, rank_metric, rank_results
+from r900ssl.study.report.render import Report, ranking_markdown, render_html, render_markdown
+from r900ssl.study.report.tables import PolicyResult, study_tables, table_iv, table_other
+
+
+def _result(name, s_grasping, s_two=None, **kw):
+    success = {"s_grasping": (s_grasping, 50)}
+    if s_two is not None:
+        success["s_two"] = (s_two, 50)
+    base = {"name": name, "policy": "bc_gmm", "encoder": "vit_tiny", "stands_for": "vit_tiny",
+            "objective": "moco_v3", "task": "stack_two_layer", "success": success, "input_size": 64}  # fmt: skip
+    return PolicyResult(**{**base, **kw})
+
+
+def _study():
+    return [
+        _result("untrained_vit_tiny_bc_gmm", 0, 0, objective=None, data="untrained"),
+        _result("moco_vit_tiny_bc_gmm", 12, 3),
+        _result("bc_end_to_end", 7, 1, objective=None, data="scratch", end_to_end=True, encoder="resnet_tiny"),
+        _result("dino_vit_tiny_bc_gmm", 12, 2, objective="dino", readout="spatial_softmax"),
+    ]
+
+
+def test_rows_are_sorted_by_rate_ties_by_name_and_equal_rates_share_a_rank():
+    ranking = rank_metric(_study(), "s_grasping")
+    assert [(r.rank, r.name, r.successes, r.trials) for r in ranking.rows] == [
+        (1, "dino_vit_tiny_bc_gmm", 12, 50),
+        (1, "moco_vit_tiny_bc_gmm", 12, 50),
+        (3, "bc_end_to_end", 7, 50),
+        (4, "untrained_vit_tiny_bc_gmm", 0, 50),
+    ]
+    rows = {r.name: r for r in ranking.rows}
+    assert rows["dino_vit_tiny_bc_gmm"].reads == "spatial_softmax, 64 px"
+    assert rows["moco_vit_tiny_bc_gmm"].reads == "pooled, 64 px"
+    assert rows["untrained_vit_tiny_bc_gmm"].label == "random init (frozen) ViT-tiny + bc_gmm"
+    assert rows["untrained_vit_tiny_bc_gmm"].untrained and not rows["bc_end_to_end"].untrained
+    assert rows["bc_end_to_end"].interval == wilson_interval(7, 50)
+    assert ranking.title == "Ranking by S_grasping"
+
+
+def test_adjacent_rows_and_every_row_against_random_init_are_compared_in_plain_words():
+    ranking = rank_metric(_study(), "s_grasping")
+    assert [c.text() for c in ranking.adjacent] == [
+        "dino_vit_tiny_bc_gmm (12/50) = moco_vit_tiny_bc_gmm (12/50): not significant (Fisher p = 1.00; intervals overlap)",
+        "moco_vit_tiny_bc_gmm (12/50) > bc_end_to_end (7/50): not significant (Fisher p = 0.31; intervals overlap)",
+        # Fisher says significant, but 7/50's interval [0.070, 0.26] still reaches into 0/50's [0, 0.071].
+        "bc_end_to_end (7/50) > untrained_vit_tiny_bc_gmm (0/50): significant (Fisher p = 0.0125; intervals overlap)",
+    ]
+    assert [c.text() for c in ranking.against_random] == [
+        "dino_vit_tiny_bc_gmm (12/50) > untrained_vit_tiny_bc_gmm (0/50): significant (Fisher p = 0.0002; intervals disjoint)",
+        "moco_vit_tiny_bc_gmm (12/50) > untrained_vit_tiny_bc_gmm (0/50): significant (Fisher p = 0.0002; intervals disjoint)",
+        "bc_end_to_end (7/50) > untrained_vit_tiny_bc_gmm (0/50): significant (Fisher p = 0.0125; intervals overlap)",
+    ]
+    moco_vs_random = ranking.against_random[1]
+    # 12/50 vs 0/50 by hand: the two tables no more probable than the observed one are x = 12 and x = 0.
+    assert moco_vs_random.p == pytest.approx(2 * math.comb(50, 12) / math.comb(100, 12), rel=1e-12)
+    assert moco_vs_random.significant and moco_vs_random.disjoint
+    assert wilson_interval(12, 50)[0] > wilson_interval(0, 50)[1]  # disjoint = the higher interval above
+    assert not ranking.adjacent[1].significant and not ranking.adjacent[1].disjoint
+
+
+def test_a_random_init_row_that_wins_is_written_first_and_no_baseline_means_no_such_list():
+    results = [_result("untrained_vit_tiny_bc_gmm", 9, objective=None, data="untrained"), _result("moco", 2)]
+    (comparison,) = rank_metric(results, "s_grasping").against_random
+    assert comparison.text() == (
+        "untrained_vit_tiny_bc_gmm (9/50) > moco (2/50): not significant (Fisher p = 0.0511; intervals overlap)"
+    )
+    assert rank_metric([_result("a", 3), _result("b", 1)], "s_grasping").against_random == []
+
+
+def test_one_ranking_per_measured_metric_in_the_tables_order():
+    rankings = rank_results(_study())
+    assert [r.metric for r in rankings] == ["s_grasping", "s_two"]  # two-layer stacking has no S_one
+    assert [r.name for r in rankings[1].rows] == [
+        "moco_vit_tiny_bc_gmm", "dino_vit_tiny_bc_gmm", "bc_end_to_end", "untrained_vit_tiny_bc_gmm"
+    ]  # fmt: skip
+    # A policy that measured no rollouts of a metric is left out of that metric's ranking.
+    only_one = rank_results([_result("a", 3, 1), _result("b", 2)])
+    assert [r.name for r in only_one[1].rows] == ["a"] and only_one[1].adjacent == []
+    assert rank_results([_result("a", 3, success={})]) == []
+
+
+def test_p_values_are_printed_plainly():
+    assert [format_p(p) for p in (1.0, 0.3079, 0.0648, 0.000231, 0.00004)] == [
+        "= 1.00", "= 0.31", "= 0.0648", "= 0.0002", "< 0.0001"
+    ]  # fmt: skip
+
+
+def test_random_init_row_goes_to_other_measured_policies_not_the_papers_cells():
+    results = _study()
+    untrained = results[0]
+    assert table_iv([untrained]).measured_count() == 0
+    other = table_other(results)
+    rows = dict(other.rows)
+    assert set(rows) == {"untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm"}  # others: paper cells
+    cells = dict(zip(other.columns, rows["untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm"], strict=True))
+    assert cells["Pre-training ($)"].measured == "$0 (none)"  # nothing was pre-trained
+    assert any(n.startswith("random init (frozen): the same architecture") for n in other.notes)
+
+
+def test_report_prints_the_ranking_in_markdown_and_html():
+    results = _study()
+    report = Report("R900 study: test", [], study_tables(results), rankings=rank_results(results))
+    md = render_markdown(report, {})
+    section = md.split("\n## Ranking\n")[1].split("\n## Measured compute")[0]
+    assert "### Ranking by S_grasping" in section and "### Ranking by S_two" in section
+    assert "| 1 | dino_vit_tiny_bc_gmm: DINO ViT-tiny + bc_gmm | 12/50 | 0.24 | [0.14, 0.37] | spatial_softmax, 64 px |" in section
+    assert "| 4 | untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm | 0/50 | 0.00 | [0.00, 0.07] | pooled, 64 px |" in section
+    assert ("- moco_vit_tiny_bc_gmm (12/50) > untrained_vit_tiny_bc_gmm (0/50): significant "
+            "(Fisher p = 0.0002; intervals disjoint)") in section  # fmt: skip
+    assert "Each row against random init (frozen):" in section
+    page = render_html(report)
+    assert "<h3>Ranking by S_two</h3>" in page
+    assert ("<li>moco_vit_tiny_bc_gmm (12/50) &gt; untrained_vit_tiny_bc_gmm (0/50): significant "
+            "(Fisher p = 0.0002; intervals disjoint)</li>") in page  # fmt: skip
+    assert "<td>spatial_softmax, 64 px</td>" in page
+    single = ranking_markdown(rank_metric([_result("a", 3)], "s_grasping"))
+    assert "one policy measured this: nothing to compare" in single
+    assert "\n## Ranking\n" not in render_markdown(Report("t", [], study_tables([])), {})
