@@ -30,7 +30,7 @@ frames:  # Paradigm II random-exploration frames (paper Sec. III-B)
   camera: top  # camera taken from episode files
   frames_per_shard: 10000  # frames per shard
 
-encoders: {}  # name -> {objective, arch, stands_for, experiment, recipe, steps, overrides}; see configs/study/*.yaml
+encoders: {}  # name -> {arch, data: random | imagenet | untrained (random init, frozen), objective, stands_for, experiment, recipe, steps, overrides}; docs/study.md
 imagenet_weights:  # local ImageNet checkpoints for Tab. IV's ImageNet columns (nothing is downloaded)
   mae: null  # path to an MAE ViT-S/16 checkpoint (MAE release or timm format)
   moco_v3: null  # path to a MoCo v3 ViT-S checkpoint (MoCo v3 release or timm format)

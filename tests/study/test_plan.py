@@ -113,3 +113,54 @@ def test_objectives_and_heads_come_from_the_registries(tmp_path):
         POLICIES._entries.pop("toy_head")
     assert {"pretrain_moco_vit_tiny", "policy_toy", "eval_toy"} <= set(plan.graph.steps)
     assert plan.graph.steps["policy_toy"].config["policy"] == "toy_head"
+
+
+UNTRAINED = (
+    "+encoders.untrained_vit_tiny={arch: vit_tiny, data: untrained}",
+    # bc_gmm_e2e trains its encoder by default: the untrained encoder is frozen all the same.
+    "+policies.untrained_vit_tiny_bc_gmm={policy: bc_gmm, config: bc_gmm_e2e, encoder: untrained_vit_tiny, steps: 5}",
+)
+
+
+def test_untrained_encoder_has_no_step_of_its_own_and_its_policy_follows_the_demos(tmp_path):
+    only_untrained = ("~encoders.moco_vit_tiny", "~policies.moco_vit_tiny_bc_gmm", *UNTRAINED)
+    plan = build_plan(_cfg("micro", f"run_dir={tmp_path}", *only_untrained), echo=False)
+    graph = plan.graph
+    # Nothing to pre-train, so no frames either.
+    assert graph.order() == ["demos", "policy_untrained_vit_tiny_bc_gmm", "eval_untrained_vit_tiny_bc_gmm",
+                             "saliency_untrained_vit_tiny_bc_gmm", "report"]  # fmt: skip
+    step = graph.steps["policy_untrained_vit_tiny_bc_gmm"]
+    assert step.deps == ("demos",)
+    assert step.config["untrained"] == {"kwargs": {}}
+    assert (step.config["arch"], step.config["config"], step.config["seed"]) == ("vit_tiny", "bc_gmm_e2e", 0)
+    row = graph.steps["report"].config["policies"]["untrained_vit_tiny_bc_gmm"]
+    assert (row["data"], row["objective"], row["encoder_step"], row["end_to_end"]) == ("untrained", None, None, False)
+    # The weights come from the study's seed: another seed is another encoder, so the policy is redone.
+    other = build_plan(_cfg("micro", f"run_dir={tmp_path}", "seed=1", *only_untrained), echo=False).graph
+    assert other.fingerprints()[step.name] != graph.fingerprints()[step.name]
+
+
+def test_adding_a_random_init_row_leaves_every_other_step_as_it_was(tmp_path):
+    before = build_plan(_cfg("micro", f"run_dir={tmp_path}"), echo=False).graph.fingerprints()
+    after = build_plan(_cfg("micro", f"run_dir={tmp_path}", *UNTRAINED), echo=False).graph.fingerprints()
+    assert {k for k in after if before.get(k) != after[k]} == {
+        "policy_untrained_vit_tiny_bc_gmm", "eval_untrained_vit_tiny_bc_gmm", "saliency_untrained_vit_tiny_bc_gmm",
+        "report",
+    }  # fmt: skip
+
+
+def test_bad_untrained_encoders_fail_with_one_line(tmp_path):
+    with pytest.raises(ConfigError, match=r"^unknown data of encoder 'u': 'untrainde'; choices: imagenet, random, untrained$"):
+        build_plan(_cfg("micro", f"run_dir={tmp_path}", "+encoders.u={arch: vit_tiny, data: untrainde}"), echo=False)
+    with pytest.raises(ConfigError, match=r"^encoder 'u' is untrained \(random init\) and takes no objective; found objective: moco_v3"):
+        build_plan(_cfg("micro", f"run_dir={tmp_path}", "+encoders.u={arch: vit_tiny, data: untrained, objective: moco_v3}"),
+                   echo=False)  # fmt: skip
+    with pytest.raises(ConfigError, match=r"^encoder 'u' needs 'arch'"):
+        build_plan(_cfg("micro", f"run_dir={tmp_path}", "+encoders.u={data: untrained}"), echo=False)
+
+
+def test_dry_run_lists_the_random_init_policy(tmp_path, capsys):
+    run_study(_cfg("micro", f"run_dir={tmp_path}", "dry_run=true", *UNTRAINED))
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.split()[:2] == ["policy_untrained_vit_tiny_bc_gmm", "todo"] for line in lines)
+    assert not any(line.startswith(("pretrain_untrained", "import_untrained")) for line in lines)
