@@ -1,6 +1,7 @@
 """The report's ranking: policies ordered by each success metric, adjacent rows and every row against the
 random-init (frozen) encoder compared with a Fisher exact test and the Wilson intervals; markdown and html."""
 
+import json
 import math
 
 import pytest
@@ -125,3 +126,18 @@ def test_report_prints_the_ranking_in_markdown_and_html():
     single = ranking_markdown(rank_metric([_result("a", 3)], "s_grasping"))
     assert "one policy measured this: nothing to compare" in single
     assert "\n## Ranking\n" not in render_markdown(Report("t", [], study_tables([])), {})
+
+
+def test_readout_and_input_size_come_from_the_policy_run_folder(tmp_path):
+    from r900ssl.study.steps import policy_readout
+
+    keypoints, diffusion, empty = tmp_path / "kp", tmp_path / "dp", tmp_path / "none"
+    for folder in (keypoints, diffusion, empty):
+        folder.mkdir()
+    (keypoints / "config.yaml").write_text("policy:\n  name: bc_gmm\n  readout: keypoints\nseed: 0\n")
+    summary = {"encoder": {"name": "vit_small", "kwargs": {"image_size": 128}}}
+    (keypoints / "train_summary.json").write_text(json.dumps(summary))
+    (diffusion / "config.yaml").write_text("policy:\n  name: diffusion\n  pool: spatial_softmax\n")
+    assert policy_readout(keypoints) == {"readout": "keypoints", "input_size": 128}
+    assert policy_readout(diffusion) == {"readout": "pooled", "input_size": None}  # no readout key: pooled
+    assert policy_readout(empty) == {"readout": "pooled", "input_size": None}
