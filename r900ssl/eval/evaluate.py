@@ -76,7 +76,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
             video_dir=run_dir / "videos" if cfg.video.save else None, n_videos=int(cfg.video.n),
             env_factory=cfg.env_factory, work_dir=run_dir, start_method=cfg.start_method,
             env_options={k: v for k, v in cfg.task.items() if k != "name"},
-            log_path=run_dir / "rollouts.jsonl",
+            log_path=run_dir / "rollouts.jsonl", camera=str(meta.get("camera") or "top"),
             log_settings={"policy": str(Path(cfg.policy_checkpoint).resolve()), "n_rollouts": int(cfg.n_rollouts),
                           "seed": int(cfg.seed)},
         )

@@ -58,9 +58,12 @@ def start_options(start: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_rollout(
-    policy, env, task: str, start: dict[str, Any], video_path: str | Path | None = None
+    policy, env, task: str, start: dict[str, Any], video_path: str | Path | None = None, camera: str = "top"
 ) -> dict[str, Any]:
     """Roll ``policy`` out once from ``start`` (``{"seed": int, "green_start"?: (x, y), "red_start"?: (x, y)}``).
+
+    ``camera`` is the camera the policy was trained on (its checkpoint's ``camera``); its frames fill the
+    policy's image input (``top_rgb``, the name every head reads its one camera under).
 
     Returns the start positions the simulator used, the latched flags, ``success``, each task metric
     (bool), the number of steps, and the video path if one was written.
@@ -71,11 +74,14 @@ def run_rollout(
     policy.reset(seed=seed)
     n_obs = int(policy.n_obs_steps)
     history: collections.deque = collections.deque([obs] * n_obs, maxlen=n_obs)
-    frames = [obs["top_rgb"]] if video_path else None
+    key = f"{camera}_rgb"
+    if key not in obs:
+        raise ConfigError(f"the environment renders no {camera!r} camera; found {sorted(obs)}")
+    frames = [obs[key]] if video_path else None
     steps, done = 0, False
     while not done:
         stacked = {
-            "top_rgb": np.stack([o["top_rgb"] for o in history]),
+            "top_rgb": np.stack([o[key] for o in history]),
             "proprio": np.stack([np.asarray(o["proprio"], np.float32) for o in history]),
         }
         chunk = np.asarray(policy.predict_action(stacked), dtype=np.float32).reshape(-1, 5)
@@ -84,7 +90,7 @@ def run_rollout(
             history.append(obs)
             steps += 1
             if frames is not None:
-                frames.append(obs["top_rgb"])
+                frames.append(obs[key])
             if terminated or truncated:
                 done = True
                 break

@@ -78,7 +78,8 @@ def _worker(slot: int, spec: dict[str, Any], conn) -> None:
         while (item := conn.recv()) is not None:
             index, start, video_path = item
             try:
-                message = ("done", index, run_rollout(policy, env, spec["task"], start, video_path))
+                message = ("done", index, run_rollout(policy, env, spec["task"], start, video_path,
+                                                      camera=spec["camera"]))
             except Exception as err:  # noqa: BLE001 - one bad rollout must not stop the others
                 last = traceback.extract_tb(err.__traceback__)[-1]
                 where = f"{Path(last.filename).name}:{last.lineno}"
@@ -160,6 +161,7 @@ class SimRunner:
         log_path / log_settings: a :class:`RolloutLog` (``rollouts.jsonl``) that records each finished rollout
             and lets a rerun skip those already done; ``log_settings`` (e.g. the policy's path) join the
             task and environment settings a rerun must match.
+        camera: the camera the policy was trained on (its checkpoint's ``camera``); the only one rendered.
         start_method: multiprocessing start method; ``forkserver`` (default) imports torch once in a
             clean server process and forks workers from it, ``spawn`` starts each from scratch.
     """
@@ -182,8 +184,10 @@ class SimRunner:
         env_options: dict[str, Any] | None = None,
         log_path: str | os.PathLike | None = None,
         log_settings: dict[str, Any] | None = None,
+        camera: str = "top",
     ):
         self.metrics = task_metrics(task)
+        self.camera = str(camera)  # the environment names the choices if it renders no such camera
         if start_method not in mp.get_all_start_methods():
             raise ConfigError(
                 f"unknown start_method {start_method!r}; choices: {', '.join(mp.get_all_start_methods())}"
@@ -198,7 +202,7 @@ class SimRunner:
         self.env_kwargs = {
             **dict(env_options or {}),
             "image_size": int(image_size),
-            "cameras": ("top",),
+            "cameras": (camera,),
             "max_steps": max_steps,
         }
         self.video_dir = Path(video_dir) if video_dir else None
@@ -251,7 +255,8 @@ class SimRunner:
             for i in tqdm(todo, desc=f"rollouts {self.task}", unit="ep", disable=None):
                 start = self.starts[i]
                 try:
-                    record = {"index": i, **run_rollout(policy, env, self.task, start, self._video_path(i))}
+                    record = {"index": i, **run_rollout(policy, env, self.task, start, self._video_path(i),
+                                                        camera=self.camera)}
                 except Exception as err:  # noqa: BLE001
                     crashes.append({"index": i, "seed": start["seed"], "error": f"{type(err).__name__}: {err}"})
                     continue
@@ -278,6 +283,7 @@ class SimRunner:
                 "policy_path": policy_path,
                 "task": self.task,
                 "env_kwargs": self.env_kwargs,
+                "camera": self.camera,
                 "env_factory": self.env_factory,
                 "preload": preload,
             }

@@ -111,3 +111,38 @@ def test_each_rollout_is_logged_as_it_ends_and_a_rerun_runs_only_the_missing_one
     assert sorted(records) == [0, 1, 2, 3]  # the cut line stays alone; the new records are whole
     with pytest.raises(ConfigError, match=r"another evaluation \(policy: 'p.pt' -> 'q.pt'\)"):
         SimRunner("stack_two_layer", **kw, log_path=log, log_settings={"policy": "q.pt"}).run(policy)
+
+
+def test_a_policy_trained_on_the_bottom_camera_is_rolled_out_on_bottom_frames():
+    """The rollout renders the policy's own camera (its checkpoint's ``camera``) into the image input."""
+    import numpy as np
+
+    from r900ssl.eval.rollout import run_rollout
+    from r900ssl.sim.envs import StackTwoLayerEnv
+
+    seen = []
+
+    class Recorder:
+        n_obs_steps, n_action_steps = 1, 1
+
+        def reset(self, seed=None):
+            pass
+
+        def predict_action(self, obs):
+            seen.append(obs["top_rgb"][-1].copy())
+            return np.array([[0.0, 0.068, 0.045, 0.0, 1.0]], np.float32)
+
+    env = StackTwoLayerEnv(cameras=("bottom",), image_size=32, max_steps=2)
+    try:
+        run_rollout(Recorder(), env, "stack_two_layer", {"seed": 3}, camera="bottom")
+        assert len(seen) == 2
+        assert np.array_equal(seen[-1], env.render_camera("bottom"))
+        assert not np.array_equal(seen[-1], env.render_camera("top"))
+        import pytest
+
+        from r900ssl.errors import ConfigError
+
+        with pytest.raises(ConfigError, match="renders no 'top' camera"):
+            run_rollout(Recorder(), env, "stack_two_layer", {"seed": 3}, camera="top")
+    finally:
+        env.close()
