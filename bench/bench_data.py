@@ -6,6 +6,8 @@ the same run (alternating; the row is skipped with a note when ffmpeg is not on 
 
     .venv/bin/python bench/bench_data.py            # default: about 1-2 minutes on one core
     .venv/bin/python bench/bench_data.py --frames 300 1200 --samples 1500 --baseline-samples 200
+    # the loader of another checkout beside this one's, alternating in fresh processes:
+    git archive main | tar -x -C /tmp/before && .venv/bin/python bench/bench_data.py --before /tmp/before
 
 All rates are *per core*: work divided by the CPU time (user + sys) of the process doing it, which
 is fairer than wall time on a shared machine; wall-time rates are printed beside them. Every
@@ -310,6 +312,67 @@ def bench_ours(
     return cpu_part, batch_part, batches
 
 
+LOADER_CHILD = """
+import json, os, sys, time
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+import cv2, torch
+cv2.setNumThreads(1)
+torch.set_num_threads(1)
+import r900ssl
+from r900ssl.data.loader import make_frame_loader
+from r900ssl.data.views import build_views
+shards, samples, batch_size, runs = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+def run():  # the measurement of bench_ours(batch_part=False)
+    cpu, _ = build_views("moco_v3", image_size=224, seed=0)
+    loader = make_frame_loader(shards, cpu, batch_size=batch_size, shuffle=1000, resampled=True, num_workers=0)
+    n, c0 = 0, time.process_time()
+    for batch in loader:
+        n += len(batch["key"])
+        if n >= samples:
+            break
+    return n / (time.process_time() - c0)
+first = run()
+print(json.dumps({"first": first, "steady": [run() for _ in range(runs)], "code": r900ssl.__file__}))
+"""
+
+
+def loader_child(tree: Path, shards: str, samples: int, batch_size: int, runs: int) -> dict:
+    """The two-view loader's rates in a fresh process that imports ``r900ssl`` from ``tree``: one first
+    run (it faults the buffers in), then ``runs`` steady runs, samples/s per core each."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
+    proc = subprocess.run(
+        [sys.executable, "-P", "-c", LOADER_CHILD, shards, str(samples), str(batch_size), str(runs)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tree,
+        check=True,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_loader_before_after(before: Path, shards: str, samples: int, batch_size: int, repeats: int) -> dict:
+    """The loader of the checkout ``before`` against this one's, alternating ``repeats`` times, each in a
+    fresh process of 1 + 2 runs; per-pair ratio = median steady rate after / before."""
+    after = Path(__file__).resolve().parents[1]
+    runs: dict[str, list[dict]] = {"before": [], "after": []}
+    for _ in range(repeats):
+        for side, tree in (("before", before), ("after", after)):
+            runs[side].append(loader_child(tree, shards, samples, batch_size, runs=2))
+    out: dict = {"ratios": []}
+    for side, children in runs.items():
+        steady = [r for child in children for r in child["steady"]]
+        out[side] = {
+            "code": children[0]["code"],
+            "steady": steady,
+            "median": statistics.median(steady),
+            "first": statistics.median(child["first"] for child in children),
+        }
+    for b, a in zip(runs["before"], runs["after"]):
+        out["ratios"].append(statistics.median(a["steady"]) / statistics.median(b["steady"]))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, nargs="+", default=[300, 900], help="720p video lengths to shard")
@@ -321,7 +384,17 @@ def main() -> None:
     )
     ap.add_argument("--repeats", type=int, default=3, help="alternating runs of each target measurement")
     ap.add_argument("--keep", help="keep the generated data in this directory")
+    ap.add_argument(
+        "--before",
+        type=Path,
+        help="a checkout of other code (e.g. `git archive main | tar -x -C DIR`): its two-view loader is "
+        "measured beside this one's, alternating in fresh processes",
+    )
     args = ap.parse_args()
+    if args.before is not None and not (args.before / "r900ssl" / "data" / "loader.py").is_file():
+        ap.error(
+            f"--before {str(args.before)!r} holds no r900ssl/data/loader.py, expected a checkout of r900ssl"
+        )
     tmp_ctx = tempfile.TemporaryDirectory(prefix="r900ssl-bench-")
     tmp = Path(args.keep) if args.keep else Path(tmp_ctx.name)
     tmp.mkdir(parents=True, exist_ok=True)
@@ -347,6 +420,13 @@ def main() -> None:
         bench_ours(f"{shards_dir}", args.samples, args.batch_size, batch_part=False)[0]["per_core"]
         for _ in range(args.repeats)
     ]
+    before_after = (
+        None
+        if args.before is None
+        else bench_loader_before_after(
+            args.before, f"{shards_dir}", args.samples, args.batch_size, args.repeats
+        )
+    )
     versus = bench_h264_vs_ffmpeg(tmp, args.h264_frames, args.repeats)
     all_cpu, all_norm, _ = bench_ours(f"{shards_dir}", args.samples // 2, args.batch_size, photometric="cpu")
     base = bench_baseline(tmp / "imagefolder", args.baseline_samples, args.batch_size)
@@ -432,6 +512,26 @@ def main() -> None:
             + f" frames/s per core (wall: {versus['ours_wall']:.0f} vs {versus['ffmpeg_wall']:.0f}; "
             f"ffmpeg wrote {versus['ffmpeg_frames']} frames; sharder CPU counted after its imports, "
             "ffmpeg's whole process)"
+        )
+    if before_after is not None:
+        print(
+            f"\n## Two-view loader, before / after (fresh processes, alternating {args.repeats} times; each "
+            "1 first run + 2 steady runs; samples/s per core)"
+        )
+        print("| code | r900ssl imported from | steady runs | median | first runs (median) |")
+        print("|---|---|---|---:|---:|")
+        for side in ("before", "after"):
+            r = before_after[side]
+            print(
+                f"| {side} | `{r['code']}` | {', '.join(f'{x:.0f}' for x in r['steady'])} | {r['median']:.0f} "
+                f"| {r['first']:.0f} |"
+            )
+        ratios = before_after["ratios"]
+        print(
+            f"\nafter / before per pair: {', '.join(f'{x:.2f}' for x in ratios)} (median "
+            f"{statistics.median(ratios):.2f}); target >= 1200 samples/s per core: before "
+            f"{'met' if before_after['before']['median'] >= 1200 else 'not met'}, after "
+            f"{'met' if before_after['after']['median'] >= 1200 else 'not met'}"
         )
 
 

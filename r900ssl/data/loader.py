@@ -25,8 +25,11 @@ import hashlib
 import io
 import json
 import logging
+import mmap
 import os
 import random
+import weakref
+import zlib
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -71,8 +74,9 @@ def expand_shards(shards: str | os.PathLike | Sequence[str | os.PathLike]) -> li
 _IMREAD_RGB = getattr(cv2, "IMREAD_COLOR_RGB", None)
 
 
-def decode_jpeg_rgb(data: bytes) -> np.ndarray | None:
-    """JPEG bytes -> (H, W, 3) uint8 RGB with OpenCV (``None`` when the bytes do not decode)."""
+def decode_jpeg_rgb(data: bytes | memoryview) -> np.ndarray | None:
+    """JPEG bytes (any bytes-like object) -> (H, W, 3) uint8 RGB with OpenCV (``None`` when the
+    bytes do not decode)."""
     buf = np.frombuffer(data, np.uint8)
     if _IMREAD_RGB is not None:
         return cv2.imdecode(buf, _IMREAD_RGB)
@@ -97,15 +101,64 @@ def _octal(field: bytes) -> int:
     return int(text, 8) if text else 0
 
 
-def _iter_tar_members(f: io.BufferedReader) -> Iterator[tuple[str, bytes]]:
-    """``(name, data)`` of the regular files of a tar stream (USTAR, GNU long names, pax paths).
+def _header_sum(header: bytes) -> int:
+    """The sum of a 512-byte header's bytes (unsigned). Adler-32's low half is 1 + the byte sum modulo
+    65521, which is the exact sum for 256 bytes (at most 65,280): two C calls instead of a Python
+    loop over 512 bytes, which cost two thirds of reading a sample's two members."""
+    return (zlib.adler32(header[:256]) & 0xFFFF) + (zlib.adler32(header[256:]) & 0xFFFF) - 2
+
+
+class _MappedShard:
+    """A shard read through a read-only memory map, with the file-like ``read``/``tell`` that
+    :func:`_iter_tar_members` uses: ``read`` returns memoryviews of the mapped file (the page cache)
+    instead of copies, so a member's bytes are never copied into the shuffle buffer, only decoded
+    from where they lie. Each view keeps the map (and its file descriptor) alive."""
+
+    def __init__(self, mapped: mmap.mmap):
+        self.view = memoryview(mapped)
+        self.size = len(mapped)
+        self.pos = 0
+
+    def read(self, n: int) -> memoryview:
+        start = self.pos
+        self.pos = min(start + n, self.size)
+        return self.view[start : self.pos]
+
+    def tell(self) -> int:
+        return self.pos
+
+
+# The live maps of this process: past MAX_MAPPED_SHARDS (a shuffle buffer over many tiny shards keeps
+# each one mapped, with a file descriptor, until its last sample leaves) shards are read by copy.
+MAX_MAPPED_SHARDS = 64
+_MAPPED: weakref.WeakSet = weakref.WeakSet()
+
+
+def _map_shard(f: io.BufferedReader) -> _MappedShard | None:
+    """``f`` (an open shard) memory-mapped for reading, or ``None`` where it cannot be (an empty file,
+    a file system without mmap) or this process already holds MAX_MAPPED_SHARDS maps."""
+    if len(_MAPPED) >= MAX_MAPPED_SHARDS:
+        return None
+    try:
+        mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    except (OSError, ValueError):
+        return None
+    if hasattr(mapped, "madvise") and hasattr(mmap, "MADV_SEQUENTIAL"):
+        mapped.madvise(mmap.MADV_SEQUENTIAL)  # read ahead as read() would, for shards not yet cached
+    _MAPPED.add(mapped)
+    return _MappedShard(mapped)
+
+
+def _iter_tar_members(f: io.BufferedReader | _MappedShard) -> Iterator[tuple[str, bytes | memoryview]]:
+    """``(name, data)`` of the regular files of a tar stream (USTAR, GNU long names, pax paths);
+    ``data`` is bytes from a file, a memoryview from a :class:`_MappedShard`.
 
     A direct reader instead of ``tarfile``: it is several times faster per member, checks every
     header's checksum, and requires the end-of-archive marker, so a file cut anywhere is an error
     rather than a silently shorter shard."""
     long_name: str | None = None
     while True:
-        header = f.read(_BLOCK)
+        header = bytes(f.read(_BLOCK))  # no copy from a file (bytes of bytes is the same object)
         if len(header) < _BLOCK:
             raise TarFormatError("unexpected end of file (no end-of-archive marker)")
         if header == _ZERO_BLOCK:
@@ -114,7 +167,7 @@ def _iter_tar_members(f: io.BufferedReader) -> Iterator[tuple[str, bytes]]:
             stored = _octal(header[148:156])
         except ValueError:
             stored = -1  # not even an octal number where the checksum belongs
-        if stored != sum(header[:148]) + 256 + sum(header[156:]):  # the checksum field counts as spaces
+        if stored != _header_sum(header) - sum(header[148:156]) + 256:  # the checksum field counts as spaces
             raise TarFormatError(f"bad tar header checksum at byte {f.tell() - _BLOCK}")
         size = _octal(header[124:136])
         kind = header[156:157]
@@ -125,10 +178,10 @@ def _iter_tar_members(f: io.BufferedReader) -> Iterator[tuple[str, bytes]]:
         if pad and len(f.read(pad)) < pad:
             raise TarFormatError("unexpected end of file inside a member")
         if kind == b"L":  # GNU long name for the next member
-            long_name = data.rstrip(b"\0").decode("utf-8", "replace")
+            long_name = bytes(data).rstrip(b"\0").decode("utf-8", "replace")
             continue
         if kind == b"x":  # pax extended header: only the path matters here
-            for record in data.split(b"\n"):
+            for record in bytes(data).split(b"\n"):
                 _, _, kv = record.partition(b" ")
                 if kv.startswith(b"path="):
                     long_name = kv[5:].decode("utf-8", "replace")
@@ -166,21 +219,30 @@ def _short_reason(path: str, err: Exception) -> str:
     return text
 
 
+# Members handed on as they were read (memoryviews of a mapped shard); the others become bytes.
+_VIEW_MEMBERS = frozenset({"jpg"})
+
+
 def iter_tar_samples(path: str) -> Iterator[dict[str, Any] | Exception]:
     """Stream the samples of one shard as ``{"__key__", "jpg", "json", "__shard__"}`` dicts.
 
-    Members are grouped by key (the file name before the first dot, as webdataset does). A read
-    error is yielded as a :class:`ShardReadError` (and ends the shard) so that the caller can count it."""
+    Members are grouped by key (the file name before the first dot, as webdataset does). The shard
+    is memory-mapped where it can be (see :func:`_map_shard`): then ``jpg`` is a read-only
+    memoryview of the file, not a copy (the other members are bytes). A shard must not be cut
+    short while a sample of it is still held: reading a truncated map faults (SIGBUS); the
+    writers here only ever rename complete shards into place. A read error is yielded as a
+    :class:`ShardReadError` (and ends the shard) so that the caller can count it."""
     current: dict[str, Any] | None = None
     try:
         with open(path, "rb", buffering=1 << 20) as f:
-            for name, data in _iter_tar_members(f):
+            for name, data in _iter_tar_members(_map_shard(f) or f):
                 key, _, ext = name.rpartition("/")[2].partition(".")
+                ext = ext.lower()
                 if current is None or current["__key__"] != key:
                     if current is not None:
                         yield current
                     current = {"__key__": key, "__shard__": path}
-                current[ext.lower()] = data
+                current[ext] = data if ext in _VIEW_MEMBERS else bytes(data)
     except (TarFormatError, OSError, ValueError) as err:
         if current is not None:
             yield current
@@ -215,9 +277,10 @@ def _stream_seed(*parts: Any) -> int:
 
 def _looks_like_jpeg(data: Any) -> bool:
     """Start and end markers of a JPEG: the check that needs no decoding (used when skipping ahead)."""
-    if not isinstance(data, bytes) or data[:2] != b"\xff\xd8":
+    if not isinstance(data, (bytes, memoryview)) or data[:2] != b"\xff\xd8":
         return False
-    return data[-2:] == b"\xff\xd9" or data.rstrip(b"\0")[-2:] == b"\xff\xd9"  # some writers pad with zeros
+    # some writers pad with zeros
+    return data[-2:] == b"\xff\xd9" or bytes(data).rstrip(b"\0")[-2:] == b"\xff\xd9"
 
 
 class _NoSamples(Exception):

@@ -64,17 +64,25 @@ def random_resized_crop_params(
 ) -> tuple[int, int, int, int]:
     """``(top, left, h, w)`` of a random crop, transcribed from torchvision's
     ``RandomResizedCrop.get_params``: 10 tries of area fraction ~ U(scale) and log-uniform aspect
-    ratio, then a central crop as fallback."""
+    ratio, then a central crop as fallback.
+
+    The draws are those of ``rng.uniform(lo, hi)`` and ``rng.integers(0, n)``, written as
+    ``lo + (hi - lo) * rng.random()`` (numpy's uniform computes exactly this) and ``rng.integers(n)``:
+    the same numbers at under half the cost of the calls (about 18 -> 8 us per crop)."""
     area = height * width
-    log_ratio = (math.log(ratio[0]), math.log(ratio[1]))
+    log_lo = math.log(ratio[0])
+    log_span = math.log(ratio[1]) - log_lo
+    scale_lo = scale[0]
+    scale_span = scale[1] - scale_lo
+    uniform01 = rng.random
     for _ in range(10):
-        target_area = area * rng.uniform(scale[0], scale[1])
-        aspect = math.exp(rng.uniform(log_ratio[0], log_ratio[1]))
+        target_area = area * (scale_lo + scale_span * uniform01())
+        aspect = math.exp(log_lo + log_span * uniform01())
         w = round(math.sqrt(target_area * aspect))
         h = round(math.sqrt(target_area / aspect))
         if 0 < w <= width and 0 < h <= height:
-            top = int(rng.integers(0, height - h + 1))
-            left = int(rng.integers(0, width - w + 1))
+            top = int(rng.integers(height - h + 1))
+            left = int(rng.integers(width - w + 1))
             return top, left, h, w
     in_ratio = width / height
     if in_ratio < min(ratio):

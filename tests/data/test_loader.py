@@ -284,3 +284,87 @@ def test_batches_written_in_place_equal_the_stacked_ones(tmp_path, name):
         for u, v in zip(x["views"], y["views"]):
             assert u.dtype == torch.uint8 and u.is_contiguous() and u.shape == v.shape
             assert torch.equal(u, v)
+
+
+def _plain(sample):
+    """A sample (or read error) with its members as bytes, comparable whatever read it."""
+    if isinstance(sample, Exception):
+        return ("error", str(sample))
+    return {k: bytes(v) if isinstance(v, memoryview) else v for k, v in sample.items()}
+
+
+def test_mapped_shards_hand_out_views_and_read_alike_when_copied(shard_dir, monkeypatch):
+    from r900ssl.data import loader as loader_mod
+
+    cut = shard_dir / "frames-000003.tar"
+    cut.write_bytes(cut.read_bytes()[:3000])
+    garbled = shard_dir / "frames-000005.tar"
+    data = bytearray(garbled.read_bytes())
+    start = data.find(b"000005-000002.jpg")
+    data[start : start + 8] = b"garbage!"
+    garbled.write_bytes(bytes(data))
+    (shard_dir / "frames-000008.tar").write_bytes(b"")
+    shards = sorted(str(p) for p in shard_dir.glob("frames-*.tar"))
+
+    mapped = [s for shard in shards for s in loader_mod.iter_tar_samples(shard)]
+    good = [s for s in mapped if not isinstance(s, Exception)]
+    assert all(isinstance(s["jpg"], memoryview) and s["jpg"].readonly for s in good)
+    assert all(isinstance(s["json"], bytes) for s in good)
+    monkeypatch.setattr(loader_mod, "MAX_MAPPED_SHARDS", 0)
+    copied = [s for shard in shards for s in loader_mod.iter_tar_samples(shard)]
+    assert all(isinstance(s["jpg"], bytes) for s in copied if not isinstance(s, Exception))
+    assert [_plain(s) for s in mapped] == [_plain(s) for s in copied]
+    reasons = [s.reason for s in mapped if isinstance(s, Exception)]
+    assert reasons == [
+        "unexpected end of file (no end-of-archive marker)",
+        "bad tar header checksum at byte 5120",
+        "empty",
+    ]
+    assert len(good) == 40 - 4 - 3  # shard 3 keeps its first sample, shard 5 its first two
+
+
+def test_a_mapped_shard_stays_readable_while_its_samples_live_and_is_released_after(shard_dir, monkeypatch):
+    import gc
+
+    from r900ssl.data import loader as loader_mod
+
+    monkeypatch.setattr(loader_mod, "MAX_MAPPED_SHARDS", 2)
+    gc.collect()
+    assert len(loader_mod._MAPPED) == 0
+    held = [list(loader_mod.iter_tar_samples(str(shard_dir / f"frames-00000{i}.tar"))) for i in range(3)]
+    kinds = [type(samples[0]["jpg"]) for samples in held]
+    assert kinds == [memoryview, memoryview, bytes]  # past the cap, shards are read by copy
+    img = loader_mod.decode_jpeg_rgb(held[1][4]["jpg"])  # decoded from the map after its file was closed
+    assert img.shape == (40, 48, 3) and abs(int(img.mean()) - 5 * 9) <= 1
+    del held
+    gc.collect()
+    assert len(loader_mod._MAPPED) == 0
+
+
+def test_the_loader_gives_the_same_batches_from_mapped_and_copied_shards(shard_dir, monkeypatch):
+    from r900ssl.data import loader as loader_mod
+
+    def fingerprints():
+        loader = make_frame_loader(shard_dir, small_moco(seed=4), batch_size=6, shuffle=9, seed=1)
+        return [_fingerprint(b) for b in loader]
+
+    mapped = fingerprints()
+    monkeypatch.setattr(loader_mod, "MAX_MAPPED_SHARDS", 0)
+    assert fingerprints() == mapped
+
+
+def test_header_sum_is_the_byte_sum():
+    from r900ssl.data.loader import _header_sum
+
+    rng = np.random.default_rng(0)
+    headers = [bytes(512), b"\xff" * 512] + [rng.bytes(512) for _ in range(200)]
+    assert [_header_sum(h) for h in headers] == [sum(h) for h in headers]
+
+
+def test_jpeg_markers_are_checked_on_views_too():
+    from r900ssl.data.loader import _looks_like_jpeg
+
+    for data in (b"\xff\xd8abc\xff\xd9", b"\xff\xd8abc\xff\xd9\0\0"):
+        assert _looks_like_jpeg(data) and _looks_like_jpeg(memoryview(data))
+    for data in (b"\xff\xd8abc", b"abc\xff\xd9"):
+        assert not _looks_like_jpeg(data) and not _looks_like_jpeg(memoryview(data))

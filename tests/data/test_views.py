@@ -322,3 +322,33 @@ def test_crop_view_matches_the_resize_and_flip_reference():
             assert np.abs(got - want).max() <= 1
             diffs.append(np.abs(got - want).mean())
     assert np.mean(diffs) < 0.3 and max(diffs) > 0  # rounding differences only, in some views
+
+
+def test_crop_params_draw_what_uniform_and_integers_draw():
+    """The crop draws, written with ``rng.random()`` and ``rng.integers(n)``, are the numbers of
+    ``rng.uniform(lo, hi)`` and ``rng.integers(0, n)`` (the transcription of torchvision's get_params),
+    so a seed gives the crops it gave before."""
+    import math
+
+    def with_uniform(rng, height, width, scale, ratio):
+        area = height * width
+        log_ratio = (math.log(ratio[0]), math.log(ratio[1]))
+        for _ in range(10):
+            target_area = area * rng.uniform(scale[0], scale[1])
+            aspect = math.exp(rng.uniform(log_ratio[0], log_ratio[1]))
+            w = round(math.sqrt(target_area * aspect))
+            h = round(math.sqrt(target_area / aspect))
+            if 0 < w <= width and 0 < h <= height:
+                return int(rng.integers(0, height - h + 1)), int(rng.integers(0, width - w + 1)), h, w
+        return None  # the fallback draws nothing more
+
+    a, b = np.random.default_rng(11), np.random.default_rng(11)
+    shapes = [(256, 455), (64, 85), (200, 150), (256, 256), (30, 400)]
+    scales = [(0.08, 1.0), (0.05, 0.4), (0.4, 1.0), (0.2, 1.0)]
+    for i in range(20000):
+        hw, scale = shapes[i % len(shapes)], scales[i % len(scales)]
+        want = with_uniform(a, *hw, scale, (3 / 4, 4 / 3))
+        got = random_resized_crop_params(b, *hw, scale, (3 / 4, 4 / 3))
+        if want is not None:
+            assert got == want
+    assert a.random() == b.random()  # the streams stayed in step
