@@ -112,16 +112,21 @@ class _MappedShard:
     """A shard read through a read-only memory map, with the file-like ``read``/``tell`` that
     :func:`_iter_tar_members` uses: ``read`` returns memoryviews of the mapped file (the page cache)
     instead of copies, so a member's bytes are never copied into the shuffle buffer, only decoded
-    from where they lie. Each view keeps the map (and its file descriptor) alive."""
+    from where they lie. Each view keeps the map (and its file descriptor) alive. Every
+    RELEASE_BYTES read, :func:`_release_maps`."""
 
     def __init__(self, mapped: mmap.mmap):
         self.view = memoryview(mapped)
         self.size = len(mapped)
         self.pos = 0
+        self.released = 0  # where reading was at the last release
 
     def read(self, n: int) -> memoryview:
         start = self.pos
         self.pos = min(start + n, self.size)
+        if start - self.released >= RELEASE_BYTES:
+            self.released = start
+            _release_maps()
         return self.view[start : self.pos]
 
     def tell(self) -> int:
@@ -132,6 +137,22 @@ class _MappedShard:
 # each one mapped, with a file descriptor, until its last sample leaves) shards are read by copy.
 MAX_MAPPED_SHARDS = 64
 _MAPPED: weakref.WeakSet = weakref.WeakSet()
+RELEASE_BYTES = 8 << 20
+_DONTNEED = getattr(mmap, "MADV_DONTNEED", None)
+
+
+def _release_maps() -> None:
+    """Take the pages of every live map out of this process's page tables (``MADV_DONTNEED``).
+
+    A map stays valid: a page read again is mapped in again from the page cache (a minor fault), as
+    when a held sample is decoded. Without this, every page of a shard that was read (its headers)
+    or decoded would stay in the resident set as long as any of its samples is held; with it, the
+    maps add the pages read and decoded since the last release: about RELEASE_BYTES of tar plus
+    the decoded samples of that stretch (tens of MB), as the copied JPEGs of a shuffle buffer did."""
+    if _DONTNEED is None:
+        return
+    for mapped in list(_MAPPED):
+        mapped.madvise(_DONTNEED)
 
 
 def _map_shard(f: io.BufferedReader) -> _MappedShard | None:

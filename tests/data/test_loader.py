@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -349,6 +351,8 @@ def test_the_loader_gives_the_same_batches_from_mapped_and_copied_shards(shard_d
         return [_fingerprint(b) for b in loader]
 
     mapped = fingerprints()
+    monkeypatch.setattr(loader_mod, "RELEASE_BYTES", 4096)  # maps released at every other member
+    assert fingerprints() == mapped
     monkeypatch.setattr(loader_mod, "MAX_MAPPED_SHARDS", 0)
     assert fingerprints() == mapped
 
@@ -368,3 +372,34 @@ def test_jpeg_markers_are_checked_on_views_too():
         assert _looks_like_jpeg(data) and _looks_like_jpeg(memoryview(data))
     for data in (b"\xff\xd8abc", b"abc\xff\xd9"):
         assert not _looks_like_jpeg(data) and not _looks_like_jpeg(memoryview(data))
+
+
+def _mapped_rss_kb(path):
+    """Resident kB of this process's maps of ``path`` (from /proc/self/smaps)."""
+    total, inside = 0, False
+    with open("/proc/self/smaps") as f:
+        for line in f:
+            head = line.split()
+            if head and "-" in head[0] and len(head) >= 5 and ":" not in head[0]:  # a map's first line
+                inside = line.rstrip("\n").endswith(str(path))
+            elif inside and head[0] == "Rss:":
+                total += int(head[1])
+    return total
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/smaps"), reason="needs Linux /proc/self/smaps")
+def test_released_maps_leave_the_resident_set_and_stay_readable(shard_dir, monkeypatch):
+    from r900ssl.data import loader as loader_mod
+
+    path = shard_dir / "frames-000002.tar"
+    held = list(loader_mod.iter_tar_samples(str(path)))
+    before = [loader_mod.decode_jpeg_rgb(s["jpg"]) for s in held]
+    assert _mapped_rss_kb(path) > 0
+    loader_mod._release_maps()
+    assert _mapped_rss_kb(path) == 0
+    after = [loader_mod.decode_jpeg_rgb(s["jpg"]) for s in held]  # mapped in again from the page cache
+    assert all(np.array_equal(a, b) for a, b in zip(before, after)) and _mapped_rss_kb(path) > 0
+    # reading a shard releases every live map each RELEASE_BYTES
+    monkeypatch.setattr(loader_mod, "RELEASE_BYTES", 4096)
+    list(loader_mod.iter_tar_samples(str(shard_dir / "frames-000003.tar")))
+    assert _mapped_rss_kb(path) == 0
