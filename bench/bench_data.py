@@ -7,7 +7,8 @@ the same run (alternating; the row is skipped with a note when ffmpeg is not on 
     .venv/bin/python bench/bench_data.py            # default: about 1-2 minutes on one core
     .venv/bin/python bench/bench_data.py --frames 300 1200 --samples 1500 --baseline-samples 200
     # the loader of another checkout beside this one's, alternating in fresh processes:
-    git archive main | tar -x -C /tmp/before && .venv/bin/python bench/bench_data.py --before /tmp/before
+    mkdir -p /tmp/before && git archive main | tar -x -C /tmp/before
+    .venv/bin/python bench/bench_data.py --before /tmp/before
 
 All rates are *per core*: work divided by the CPU time (user + sys) of the process doing it, which
 is fairer than wall time on a shared machine; wall-time rates are printed beside them. Every
@@ -324,7 +325,9 @@ from r900ssl.data.views import build_views
 shards, samples, batch_size, runs = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 def run():  # the measurement of bench_ours(batch_part=False)
     cpu, _ = build_views("moco_v3", image_size=224, seed=0)
-    loader = make_frame_loader(shards, cpu, batch_size=batch_size, shuffle=1000, resampled=True, num_workers=0)
+    loader = make_frame_loader(
+        shards, cpu, batch_size=batch_size, shuffle=1000, resampled=True, num_workers=0
+    )
     n, c0 = 0, time.process_time()
     for batch in loader:
         n += len(batch["key"])
