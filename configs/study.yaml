@@ -17,6 +17,7 @@ workers: 2  # parallel worker processes for simulation (frames, demonstrations, 
 seed: 0  # base seed; every step derives its own seeds from it
 target_task: stack_extended  # task the policies learn: stack_extended (paper Tab. IV/V/VII) or stack_two_layer (not `task`: that name is the simulator's config group)
 image_size: 128  # px, both cameras, for demonstrations, policies and rollouts
+policy_camera: top  # the camera the policies see: top (R900) | bottom (looks up through the plate: the cube stays in view between the fingers; beyond the paper)
 python: null  # interpreter for the entry points the steps call; null = the one running the study
 cpu_core_usd_per_h: 0.05  # price of one CPU core-hour, for steps that ran on CPU (≈ a cloud vCPU)
 

@@ -41,3 +41,5 @@ SETTLE_STEPS = 2  # control steps a stage condition must hold before its flag la
 ACTION_LOW = (-WORKSPACE_HALF, -WORKSPACE_HALF, 0.0, -1.5707963267948966, 0.0)
 ACTION_HIGH = (WORKSPACE_HALF, WORKSPACE_HALF, 0.06, 1.5707963267948966, 1.0)
 GRASP_Z = CUBE_REST_Z + 0.0005  # m: the random actions' "z = 0": fingertips 0.5 mm above the plate
+
+CAMERAS = ("top", "bottom")  # the cell's cameras: top (the policy's in R900) and bottom (under the glass plate)

@@ -26,7 +26,7 @@ from r900ssl import spec
 from r900ssl.errors import ConfigError
 from r900ssl.sim.cell import PUSH_COLOURS, CellConfig, PushObject, cell_xml
 
-CAMERAS = ("top", "bottom")
+CAMERAS = spec.CAMERAS
 SUBSTEPS = round(1.0 / spec.CONTROL_HZ / 0.002)  # physics steps per control step
 HOME = np.array(
     [0.0, 0.068, 0.045, 0.0, 1.0]

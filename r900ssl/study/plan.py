@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from r900ssl import spec
 from r900ssl.cli import load_plugins
 from r900ssl.errors import ConfigError, DataError, unknown_choice
 from r900ssl.io import to_plain
@@ -115,6 +116,11 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
     rt = Runtime(python=c.get("python"), echo=echo, device_kind=kind, devices=int(c["devices"]),
                  plugins=plugins, searchpath=hydra_searchpath())  # fmt: skip
     common = {"task": c["target_task"], "image_size": int(c["image_size"]), "seed": int(c["seed"])}
+    camera = c.get("policy_camera") or "top"
+    if camera not in spec.CAMERAS:
+        raise unknown_choice("policy_camera", camera, spec.CAMERAS)
+    if camera != "top":  # the paper's camera adds no key, so existing studies keep their step fingerprints
+        common["camera"] = camera
     graph = StepGraph(c["run_dir"], stream=stream)
     plan = StudyPlan(graph)
 

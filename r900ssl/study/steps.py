@@ -86,7 +86,7 @@ def frames(ctx: StepContext, rt) -> dict:
     if source is None:
         _run(ctx, rt, "r900ssl.generate", [
             "task=push", "actor=pusher", f"episodes={f['episodes']}", f"task.steps_per_episode={f['max_steps']}",
-            f"image_size={f['image_size']}", "cameras=[top]", f"out={_q(shard_dir)}",
+            f"image_size={f['image_size']}", f"cameras=[{f.get('camera') or 'top'}]", f"out={_q(shard_dir)}",
             f"workers={ctx.config['workers']}", f"seed={ctx.config['seed']}",
             f"task.frames_per_shard={f['frames_per_shard']}", f"progress={_tty()}",
         ])  # fmt: skip
@@ -201,7 +201,8 @@ def demos(ctx: StepContext, rt) -> dict:
     ):
         overrides = [
             f"task={c['task']}", "actor=expert", f"episodes={n}", f"image_size={c['image_size']}",
-            "cameras=[top]", f"out={_q(ctx.out / split)}", f"workers={c['workers']}", f"seed={seed}",
+            f"cameras=[{c.get('camera', 'top')}]", f"out={_q(ctx.out / split)}", f"workers={c['workers']}",
+            f"seed={seed}",
             f"progress={_tty()}",
         ]  # fmt: skip
         if d.get("max_steps"):
@@ -249,6 +250,8 @@ def train_policy(ctx: StepContext, rt) -> dict:
         overrides += [f"++encoder.{k}={_override_value(v)}" for k, v in c["untrained"]["kwargs"].items()]
     elif c["policy"] == "bc_gmm" and c.get("arch"):
         overrides.append(f"encoder={c['arch']}")
+    if c.get("camera"):
+        overrides.append(f"data.camera={c['camera']}")
     if c.get("steps"):
         overrides.append(f"trainer.max_steps={c['steps']}")
     overrides += [*c.get("global_overrides", []), *c.get("overrides", [])]

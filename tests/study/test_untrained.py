@@ -59,3 +59,17 @@ def test_random_init_encoder_is_frozen_built_from_the_seed_and_the_same_on_a_rer
     other = tmp_path / "seed1"
     _graph(other, "seed=1").run(targets=[POLICY])
     assert not _same(_encoder_weights(other)[1], weights)
+
+
+def test_policy_camera_reaches_the_demos_and_the_policy_and_top_adds_no_key(tmp_path):
+    """``policy_camera=bottom`` renders the demonstrations from that camera and trains on it; the default
+    (the paper's top camera) leaves every step's config as it was."""
+    from r900ssl.errors import ConfigError
+
+    top = _graph(tmp_path)
+    assert "camera" not in top.steps["demos"].config
+    bottom = _graph(tmp_path, "policy_camera=bottom")
+    assert bottom.steps["demos"].config["camera"] == "bottom"
+    assert bottom.steps[POLICY].config["camera"] == "bottom"
+    with pytest.raises(ConfigError, match="unknown policy_camera .side.; choices: bottom, top"):
+        _graph(tmp_path, "policy_camera=side")
