@@ -1,13 +1,18 @@
 # @package _global_
-# The whole study in minutes on 2 CPU cores: tiny encoders, a few hundred steps, a few dozen demos.
-# Tuned so that a trained policy still succeeds sometimes (docs/study.md lists what it measured).
+# The whole study in minutes on 2 CPU cores: tiny encoders, a few hundred pre-training steps, scripted demos.
+# Tuned so that a trained policy succeeds from the full (varied) start distribution (docs/study.md lists what
+# it measured). Beyond the paper, and said so in the report: the policies see the bottom camera (the cube stays
+# in view between the fingers; from the top camera nothing grasped at this size) and predict the move from
+# the current pose (policy.action_frame=relative).
 name: quickstart
-target_task: stack_two_layer  # the two-layer task (paper Paradigm I), short enough to learn from ~40 demos
+target_task: stack_two_layer  # the two-layer task (paper Paradigm I), short enough for a CPU
 image_size: 64  # px, both cameras: vit_tiny / resnet_tiny work at 64 px
+policy_camera: bottom  # the policies' camera (the paper: top)
 frames:
   episodes: 16  # planar-pushing episodes (x max_steps frames)
   max_steps: 100  # frames per pushing episode
   image_size: 64  # px of the pushing video
+  camera: bottom  # pre-train on the policies' own camera
 encoders:
   moco_vit_tiny:
     objective: moco_v3  # MoCo v3, the paper's best objective on random frames
@@ -17,27 +22,33 @@ encoders:
     experiment: moco_vits  # r900ssl.pretrain experiment whose objective settings we start from
     steps: 300  # pre-training steps
     overrides: []  # extra r900ssl.pretrain overrides for this encoder
+  untrained_vit_tiny:
+    arch: vit_tiny  # the same ViT ...
+    stands_for: vit_small
+    data: untrained  # ... at random init, frozen: the row pre-training has to beat
 demos:
-  episodes: 40  # scripted-expert demonstrations for BC
+  episodes: 400  # scripted-expert demonstrations for BC (BC from varied starts needs them: docs/resolving_power.md)
   heldout: 5  # held-out demonstrations for PE
+policy_train:
+  overrides:  # every BC-GMM row below
+    - policy.action_frame=relative  # the move from the current pose (beyond the paper; measured in docs/resolving_power.md)
+    - policy.mean_activation=none  # unbounded mixture means (measured better than tanh here)
+    - policy.eval_sampling=mode  # deterministic mixture mode
+    - policy.feature_norm=true  # standardised frozen features
+    - trainer.progress=false  # no bar inside the study's output
 policies:
   moco_vit_tiny_bc_gmm:
     policy: bc_gmm  # the paper's BC with a 5-mode Gaussian mixture
     config: bc_gmm_tiny  # configs/policy/bc_gmm_tiny.yaml: 256-256 MLP, lr 1e-3 (a CPU-sized BC-GMM)
-    encoder: moco_vit_tiny  # frozen, features cached once
-    steps: 3000  # BC iterations (paper: 50,000)
+    encoder: moco_vit_tiny  # frozen, features cached once; the paper's pooled readout
+    steps: 20000  # BC iterations (paper: 50,000)
     overrides: []  # extra r900ssl.train_policy overrides
-  bc_end_to_end:
-    policy: bc_gmm  # Tab. VII's "BC": the same head ...
-    encoder: end_to_end  # ... with its image encoder trained from scratch together with it
-    arch: resnet_tiny  # CPU stand-in for the paper's ResNet18
-    stands_for: resnet18  # fills the BC row of Tab. VII (noted in the report)
-    config: bc_gmm_e2e  # configs/policy/bc_gmm_e2e.yaml
-    steps: 1500  # iterations (each one runs the CNN, so fewer than on cached features)
-    overrides:  # a CPU-sized head and recipe
-      - "policy.hidden_dims=[256,256]"  # small MLP
-      - policy.train.lr=1e-3  # learning rate
-      - policy.train.batch_size=64  # windows per step
+  untrained_vit_tiny_keypoints_bc_gmm:
+    policy: bc_gmm  # the same head ...
+    config: bc_gmm_tiny
+    encoder: untrained_vit_tiny  # ... on the random-init ViT
+    steps: 20000
+    overrides: [policy.readout=keypoints]  # read spatially: a fixed spatial softmax of every token channel (beyond the paper)
 eval:
   rollouts: 20  # the paper's number of trials
 saliency:

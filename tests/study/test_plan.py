@@ -53,7 +53,7 @@ def test_changing_rollouts_reruns_only_evaluation_and_report(tmp_path):
         _cfg("quickstart", f"run_dir={tmp_path}", "eval.rollouts=7"), echo=False
     ).graph.fingerprints()
     changed = {k for k in a if a[k] != b[k]}
-    assert changed == {"eval_moco_vit_tiny_bc_gmm", "eval_bc_end_to_end", "report"}
+    assert changed == {"eval_moco_vit_tiny_bc_gmm", "eval_untrained_vit_tiny_keypoints_bc_gmm", "report"}
     c = build_plan(_cfg("quickstart", f"run_dir={tmp_path}", "encoders.moco_vit_tiny.steps=301"), echo=False)
     changed = {k for k, v in c.graph.fingerprints().items() if a[k] != v}
     assert changed == {"pretrain_moco_vit_tiny", "policy_moco_vit_tiny_bc_gmm", "eval_moco_vit_tiny_bc_gmm",
@@ -75,7 +75,7 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
     ):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", "target_task=stack"), echo=False)
     with (
-        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: micro, paper_table4"),
+        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_table4, micro, paper_table4"),
         initialize_config_dir(config_dir=CONFIG_DIR, version_base=None),
     ):
         run_study(compose(config_name="study"))
