@@ -86,7 +86,8 @@ def frames(ctx: StepContext, rt) -> dict:
     if source is None:
         _run(ctx, rt, "r900ssl.generate", [
             "task=push", "actor=pusher", f"episodes={f['episodes']}", f"task.steps_per_episode={f['max_steps']}",
-            f"image_size={f['image_size']}", f"cameras=[{f.get('camera') or 'top'}]", f"out={_q(shard_dir)}",
+            f"image_size={f['image_size']}", f"cameras=[{f.get('camera') or 'top'}]",
+            f"task.shard_cameras=[{f.get('camera') or 'top'}]", f"out={_q(shard_dir)}",
             f"workers={ctx.config['workers']}", f"seed={ctx.config['seed']}",
             f"task.frames_per_shard={f['frames_per_shard']}", f"progress={_tty()}",
         ])  # fmt: skip
@@ -201,7 +202,8 @@ def demos(ctx: StepContext, rt) -> dict:
     ):
         overrides = [
             f"task={c['task']}", "actor=expert", f"episodes={n}", f"image_size={c['image_size']}",
-            f"cameras=[{c.get('camera', 'top')}]", f"out={_q(ctx.out / split)}", f"workers={c['workers']}",
+            f"cameras=[{','.join(dict.fromkeys(['top', c.get('camera', 'top')]))}]", f"out={_q(ctx.out / split)}",
+            f"workers={c['workers']}",
             f"seed={seed}",
             f"progress={_tty()}",
         ]  # fmt: skip
