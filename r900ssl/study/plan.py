@@ -262,6 +262,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
         "not_run": plan.not_run,
         "prices": {"gpu_usd_per_h": c["cost"]["gpu_usd_per_h"], "cpu_core_usd_per_h": c["cpu_core_usd_per_h"]},
         "scale": {"frames": c["frames"], "demos": c["demos"], "rollouts": c["eval"]["rollouts"],
+                  **({"camera": camera} if camera != "top" else {}),
                   "image_size": c["image_size"], "task": c["target_task"]},
     }  # fmt: skip
     add("report", steps.report, deps=[n for n in graph.steps], config=report_cfg,

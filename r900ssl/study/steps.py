@@ -502,6 +502,10 @@ def report(ctx: StepContext, rt) -> dict:
             f"{scale['demos']['episodes']} demonstrations ({scale['demos']['heldout']} held out for PE), "
             f"{scale['rollouts']} rollouts per policy."
         ),
+        *(
+            [f"Policies see the `{scale['camera']}` camera (the paper's policies see the top one)."]
+            if scale.get("camera", "top") != "top" else []
+        ),
         f"Machine: {_machine()}. Steps' measured wall-clock: {wall / 60:.1f} min.",
     ]
     summary += [f"Not run: {reason}" for reason in c["not_run"]]
