@@ -347,6 +347,7 @@ def saliency(ctx: StepContext, rt) -> dict:
     _run(ctx, rt, "r900ssl.saliency", [
         f"policy_path={_q(_policy_file(ctx))}", f"demos={_q(ctx.input('demos') / 'heldout')}",
         f"frames={c['saliency']['frames']}", f"output={_q(ctx.out / 'saliency.png')}",
+        *([f"camera={c['camera']}"] if c.get("camera") else []),  # explain the frames the policy saw
         *c["saliency"].get("overrides", []),
     ])  # fmt: skip
     out = {"grid": "saliency.png"}

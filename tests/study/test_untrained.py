@@ -71,5 +71,6 @@ def test_policy_camera_reaches_the_demos_and_the_policy_and_top_adds_no_key(tmp_
     bottom = _graph(tmp_path, "policy_camera=bottom")
     assert bottom.steps["demos"].config["camera"] == "bottom"
     assert bottom.steps[POLICY].config["camera"] == "bottom"
+    assert all(s.config.get("camera") == "bottom" for name, s in bottom.steps.items() if name.startswith("saliency_"))
     with pytest.raises(ConfigError, match="unknown policy_camera .side.; choices: bottom, top"):
         _graph(tmp_path, "policy_camera=side")
