@@ -11,19 +11,8 @@ from pathlib import Path
 import pytest
 import torch
 
-ROOT = Path(__file__).resolve().parents[2]
-SMOKE = (
-    "trainer=cpu_smoke",
-    "frames.synthetic_frames=32",
-    "trainer.progress=false",
-    "logger.wandb.mode=disabled",
-)
-
-
-def _env(**extra):
-    env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="disabled", **extra)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    return env
+from tests._helpers.pretrain_cli import ROOT, SMOKE
+from tests._helpers.pretrain_cli import child_env as _env
 
 
 def _rows(run_dir):

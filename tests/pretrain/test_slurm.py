@@ -17,13 +17,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-SMOKE = (
-    "trainer=cpu_smoke",
-    "frames.synthetic_frames=32",
-    "trainer.progress=false",
-    "logger.wandb.mode=disabled",
-)
+from tests._helpers.pretrain_cli import ROOT, SMOKE, child_env
+
 # CPU-sized launcher settings for the 2-core test machine: one core per job
 LAUNCHER = ("hydra/launcher=slurm_cpu", "hydra.launcher.cpus_per_task=1", "hydra.launcher.mem_gb=1")
 RESUMED = re.compile(r"resumed from step (\d+)")
@@ -46,9 +41,8 @@ def slurm():
     )
     assert start.returncode == 0, start.stderr[-2000:]
     started = "already running" not in start.stderr
-    env = dict(os.environ, SLURM_CONF=str(folder / "slurm.conf"), OMP_NUM_THREADS="1", WANDB_MODE="disabled")
+    env = child_env(SLURM_CONF=str(folder / "slurm.conf"))
     env["PATH"] = env.get("PATH", "") + ":/usr/sbin"
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     yield env
     if started:
         subprocess.run(
