@@ -18,6 +18,8 @@ progress: true  # tqdm progress bar
 expert:
   noise: 0.0008  # m, std of each waypoint's error (demonstrations vary like a person's)
   max_retries: 2  # re-grasp attempts after a failed grasp
+  grasp_yaw: align  # align: turn the hand to the cube's yaw before a grasp (the paper's demonstrations) | keep: never turn; the closing fingers square the cube up (with hold_gap >= 0.026)
+  hold_gap: 0.018  # m, how far the hand opens to grasp and to release (cube + 8 mm; 0.026 fits the cube at any yaw)
 
 random_grasp:
   sample_half: 0.05  # m, pick-ups uniform in |x|,|y| <= this (the cube start square; see docs/sim.md)

@@ -44,6 +44,7 @@ demos:  # scripted-expert demonstrations standing in for the paper's 200 human o
   episodes: 200  # training demonstrations
   heldout: 10  # held-out demonstrations for PE
   max_steps: null  # episode length cap; null = the environment's default
+  overrides: []  # extra r900ssl.generate overrides for both demonstration sets (e.g. expert.grasp_yaw=keep)
 
 policies: {}  # name -> {policy: bc_gmm | diffusion, encoder: <encoders key> | end_to_end, steps, overrides}
 policy_train:

@@ -25,6 +25,9 @@ encoders:
 demos:
   episodes: 400  # scripted-expert demonstrations (the paper: 200 human ones)
   heldout: 10  # held-out demonstrations for PE
+  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (docs/resolving_power.md)
+    - expert.grasp_yaw=keep
+    - expert.hold_gap=0.026
 policy_train:
   overrides:  # the one BC-GMM recipe of every frozen row (docs/resolving_power.md)
     - policy.action_frame=relative  # the move from the current pose, not the absolute target

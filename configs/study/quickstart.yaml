@@ -29,6 +29,9 @@ encoders:
 demos:
   episodes: 400  # scripted-expert demonstrations for BC (BC from varied starts needs them: docs/resolving_power.md)
   heldout: 5  # held-out demonstrations for PE
+  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (fits the cube at any yaw)
+    - expert.grasp_yaw=keep
+    - expert.hold_gap=0.026
 policy_train:
   overrides:  # every BC-GMM row below
     - policy.action_frame=relative  # the move from the current pose (beyond the paper; measured in docs/resolving_power.md)
@@ -43,12 +46,12 @@ policies:
     encoder: moco_vit_tiny  # frozen, features cached once; the paper's pooled readout
     steps: 20000  # BC iterations (paper: 50,000)
     overrides: []  # extra r900ssl.train_policy overrides
-  untrained_vit_tiny_keypoints_bc_gmm:
+  untrained_vit_tiny_spatial_bc_gmm:
     policy: bc_gmm  # the same head ...
     config: bc_gmm_tiny
     encoder: untrained_vit_tiny  # ... on the random-init ViT
     steps: 20000
-    overrides: [policy.readout=keypoints]  # read spatially: a fixed spatial softmax of every token channel (beyond the paper)
+    overrides: [policy.readout=spatial_softmax]  # read spatially: robomimic's spatial softmax (32 keypoints) trained with the head on the frozen tokens (beyond the paper)
 eval:
   rollouts: 20  # the paper's number of trials
 saliency:

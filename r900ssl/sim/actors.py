@@ -119,7 +119,15 @@ class ScriptedExpert(_WaypointActor):
     planned after lifting, from the held cube's actual offset in the hand. ``noise`` (m) is the standard
     deviation of the waypoint error; speeds and pauses also vary per episode. ``max_retries`` re-tries a
     failed grasp as a person would.
+
+    ``grasp_yaw="keep"`` (beyond the paper's demonstrations) never turns the hand to grasp: it keeps its
+    current yaw, and the closing fingers square the cube up; with ``hold_gap`` wide enough for the cube's
+    diagonal (14 mm) plus the fingers' error (0.026 m) it grasps at any cube yaw. A policy that learns from
+    such demonstrations need not read the cube's yaw from a few pixels (docs/resolving_power.md measures it).
+    ``hold_gap`` (m) is how far the hand opens before a grasp and to release.
     """
+
+    GRASP_YAWS = ("align", "keep")
 
     TASKS = ("stack_two_layer", "stack_extended")
 
@@ -130,16 +138,23 @@ class ScriptedExpert(_WaypointActor):
         rng: np.random.Generator | None = None,
         max_retries: int = 2,
         stop_after_grasp: bool = False,
+        grasp_yaw: str = "align",
+        hold_gap: float = HOLD_GAP,
     ):
         if task not in self.TASKS:
             raise ConfigError(f"unknown task {task!r}; choices: {', '.join(self.TASKS)}")
         if not (0.0 <= noise <= 0.003):
             raise ConfigError(f"expert noise {noise!r} out of range; expected 0..0.003 m")
+        if grasp_yaw not in self.GRASP_YAWS:
+            raise ConfigError(f"unknown expert grasp_yaw {grasp_yaw!r}; choices: {', '.join(self.GRASP_YAWS)}")
+        if not (spec.CUBE_SIZE + 0.002 <= float(hold_gap) <= 0.12):
+            raise ConfigError(f"expert hold_gap {hold_gap!r} out of range; expected {spec.CUBE_SIZE + 0.002:g}..0.12 m")
         super().__init__(rng)
         self.task = task
         self.noise = float(noise)
         self.max_retries = int(max_retries)
         self.stop_after_grasp = stop_after_grasp
+        self.grasp_yaw, self.hold_gap = grasp_yaw, float(hold_gap)
 
     def reset(self, env) -> None:
         # Each demonstration has its own pace, like a person's.
@@ -154,6 +169,8 @@ class ScriptedExpert(_WaypointActor):
         yield from self._wait(int(self.rng.integers(lo, hi + 1)))
 
     def _grasp_yaw(self, cube: str, neighbour: str | None) -> float:
+        if self.grasp_yaw == "keep":
+            return float(self._cmd[3])
         st = self.env.state()["objects"]
         base = st[cube]["yaw"]
         candidates = [_wrap_half(base), _wrap_half(base + Q)]
@@ -173,7 +190,7 @@ class ScriptedExpert(_WaypointActor):
     def _pick(self, cube: str, neighbour: str | None) -> Iterator[np.ndarray]:
         """Pick ``cube`` up to the travel height; returns whether it is held."""
         n = self.noise
-        g_open = self._open_fraction(HOLD_GAP + self._jitter(0.002))
+        g_open = self._open_fraction(self.hold_gap + self._jitter(0.002))
         for _ in range(self.max_retries + 1):
             pos = self.env.state()["objects"][cube]["pos"]
             yaw = self._grasp_yaw(cube, neighbour)
@@ -216,7 +233,7 @@ class ScriptedExpert(_WaypointActor):
         yield from self._move(z=target_z - dz + 0.006)
         yield from self._move(z=target_z - dz + 0.0008, scale=0.5)
         yield from self._pause(1, 2)
-        yield from self._move(g=self._open_fraction(HOLD_GAP))
+        yield from self._move(g=self._open_fraction(self.hold_gap))
         yield from self._pause(1, 2)
         yield from self._move(z=spec.TRAVEL_Z + abs(self._jitter(0.003)))
 

@@ -279,6 +279,8 @@ def _run_job(job: Job) -> dict:
 #: Settings that do not change what a chunk holds: a rerun may change them (more episodes extend the set).
 FREE_SETTINGS = ("out", "workers", "progress", "episodes")
 SETTINGS_FILE = "settings.json"
+# Expert settings added after folders were made: a folder whose settings lack them was made with these.
+EXPERT_SETTINGS_BEFORE = {"grasp_yaw": "align", "hold_gap": 0.018}
 
 
 def check_settings(out: Path, cfg: dict) -> None:
@@ -295,6 +297,8 @@ def check_settings(out: Path, cfg: dict) -> None:
         except (OSError, json.JSONDecodeError):
             old = None
         if isinstance(old, dict):
+            if isinstance(old.get("expert"), dict):
+                old["expert"] = {**EXPERT_SETTINGS_BEFORE, **old["expert"]}
             changed = config_changes(old, settings, may_change=())
             if changed:
                 raise ConfigError(

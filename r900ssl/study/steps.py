@@ -209,6 +209,7 @@ def demos(ctx: StepContext, rt) -> dict:
         ]  # fmt: skip
         if d.get("max_steps"):
             overrides.append(f"max_steps={d['max_steps']}")
+        overrides += [str(o) for o in d.get("overrides") or []]
         _run(ctx, rt, "r900ssl.generate", overrides)
     return {
         "train": "train",

@@ -49,6 +49,30 @@ def test_expert_demonstrations_vary_and_are_reproducible():
     assert abs(((grasp[3] - 0.1) + math.pi / 4) % (math.pi / 2) - math.pi / 4) < 1e-6
 
 
+def test_keep_yaw_expert_grasps_at_its_own_yaw_and_opens_to_hold_gap():
+    env = StackTwoLayerEnv(cameras=())
+    start = {"green_start": (0.03, 0.02), "red_start": (-0.03, -0.02), "green_yaw": 0.6, "red_yaw": -0.2}
+    info, actions = play(env, ScriptedExpert(rng=np.random.default_rng(0), grasp_yaw="keep", hold_gap=0.026),
+                         seed=5, options=start)
+    assert info["success"]
+    grasp = np.flatnonzero((actions[:, 2] < 0.01) & (actions[:, 4] < 0.05))[0]
+    assert np.allclose(actions[: grasp + 1, 3], actions[0, 3]), "the hand turned before the grasp"
+    # it opened to 26 mm (+- the 2 mm per-episode jitter) before descending
+    opened = actions[:grasp, 4].min()
+    assert abs(opened * env.cell.gripper_max_gap - 0.026) < 0.006
+    aligned = play(env, ScriptedExpert(rng=np.random.default_rng(0)), seed=5, options=start)[1]
+    assert not np.allclose(aligned[:, 3], aligned[0, 3]), "the default expert aligns to the cube"
+
+
+def test_keep_yaw_expert_succeeds_from_varied_starts():
+    env = StackTwoLayerEnv(cameras=())
+    wins = sum(
+        play(env, ScriptedExpert(rng=np.random.default_rng(s), grasp_yaw="keep", hold_gap=0.026), seed=200 + s)[0]["success"]
+        for s in range(10)
+    )
+    assert wins >= 9, f"keep-yaw expert succeeded on {wins}/10"
+
+
 # Measured (docs/sim.md): random grasp 3.9 % (117/3000), random stack 1.8 % (22/1200). An actor must never share the env's seed:
 # the same stream would draw the pick-up exactly at the cube's start (the generator uses [seed, 1] too). 300 episodes: expected ~10; the bounds are the
 # binomial 99.9 % range around the measured rate, far from both the 0.1 % of a 5 x 5 mm capture region
@@ -130,3 +154,7 @@ def test_actor_errors_name_the_bad_value():
         RandomStackActor(region="table")
     with pytest.raises(ConfigError, match="before reset"):
         ScriptedExpert().act()
+    with pytest.raises(ConfigError, match="unknown expert grasp_yaw 'spin'; choices: align, keep"):
+        ScriptedExpert(grasp_yaw="spin")
+    with pytest.raises(ConfigError, match="expert hold_gap 0.005 out of range"):
+        ScriptedExpert(hold_gap=0.005)

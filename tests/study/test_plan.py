@@ -53,7 +53,7 @@ def test_changing_rollouts_reruns_only_evaluation_and_report(tmp_path):
         _cfg("quickstart", f"run_dir={tmp_path}", "eval.rollouts=7"), echo=False
     ).graph.fingerprints()
     changed = {k for k in a if a[k] != b[k]}
-    assert changed == {"eval_moco_vit_tiny_bc_gmm", "eval_untrained_vit_tiny_keypoints_bc_gmm", "report"}
+    assert changed == {"eval_moco_vit_tiny_bc_gmm", "eval_untrained_vit_tiny_spatial_bc_gmm", "report"}
     c = build_plan(_cfg("quickstart", f"run_dir={tmp_path}", "encoders.moco_vit_tiny.steps=301"), echo=False)
     changed = {k for k, v in c.graph.fingerprints().items() if a[k] != v}
     assert changed == {"pretrain_moco_vit_tiny", "policy_moco_vit_tiny_bc_gmm", "eval_moco_vit_tiny_bc_gmm",

@@ -74,3 +74,16 @@ def test_policy_camera_reaches_the_demos_and_the_policy_and_top_adds_no_key(tmp_
     assert all(s.config.get("camera") == "bottom" for name, s in bottom.steps.items() if name.startswith("saliency_"))
     with pytest.raises(ConfigError, match="unknown policy_camera .side.; choices: bottom, top"):
         _graph(tmp_path, "policy_camera=side")
+
+
+def test_demos_overrides_reach_the_generator(tmp_path):
+    """``demos.overrides`` are r900ssl.generate overrides for both demonstration sets (the demonstrator's
+    settings), and they are part of the step's config, so changing them remakes the demonstrations."""
+    plain = _graph(tmp_path)
+    graph = _graph(tmp_path, "demos.overrides=['expert.grasp_yaw=keep','expert.hold_gap=0.026']")
+    assert graph.steps["demos"].config["demos"]["overrides"] == ["expert.grasp_yaw=keep", "expert.hold_gap=0.026"]
+    assert graph.fingerprints()["demos"] != plain.fingerprints()["demos"]
+    graph.run(targets=["demos"])
+    for split in ("train", "heldout"):
+        settings = json.loads((tmp_path / "steps" / "demos" / split / "settings.json").read_text())
+        assert (settings["expert"]["grasp_yaw"], settings["expert"]["hold_gap"]) == ("keep", 0.026)
