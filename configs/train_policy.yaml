@@ -21,6 +21,7 @@ data:
   only_success: true  # train on successful episodes only
   max_episodes: null  # use the first N episodes (R900 Paradigm II: 200 demonstrations); null = all
   skip_idle_steps: null  # drop steps after which nothing moved (pauses); null = auto: on for one-step policies (BC-GMM)
+  until_success: false  # true: train only on steps up to the one that completed the task (episodes' success_step, written by r900ssl.generate); the release and retreat after it are left out, as a rollout ends at success
   val_fraction: 0.1  # share of episodes held out for PE (split by episode); robomimic mask/train + mask/valid replace it
   split_seed: 0  # seed of the train/validation split
   camera: top  # the policy's camera (R900: top)

@@ -25,15 +25,17 @@ encoders:
 demos:
   episodes: 400  # scripted-expert demonstrations (the paper: 200 human ones)
   heldout: 10  # held-out demonstrations for PE
-  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (docs/resolving_power.md)
+  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm, one pace (docs/resolving_power.md)
     - expert.grasp_yaw=keep
     - expert.hold_gap=0.026
+    - expert.pace=[1.0,1.0]  # every demonstration at the same speed (a one-step policy cannot see a demonstration's pace)
 policy_train:
   overrides:  # the one BC-GMM recipe of every frozen row (docs/resolving_power.md)
     - policy.action_frame=relative  # the move from the current pose, not the absolute target
     - policy.mean_activation=none  # unbounded means (measured better than tanh here)
     - policy.eval_sampling=mode  # deterministic mixture mode
     - policy.feature_norm=true  # standardised frozen features
+    - data.until_success=true  # train up to the step that completed the task (a rollout ends there)
     - trainer.progress=false  # no bar inside the study's output
 policies:
   moco_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: moco_vit_tiny, steps: 30000, overrides: []}

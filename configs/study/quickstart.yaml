@@ -29,15 +29,17 @@ encoders:
 demos:
   episodes: 400  # scripted-expert demonstrations for BC (BC from varied starts needs them: docs/resolving_power.md)
   heldout: 5  # held-out demonstrations for PE
-  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (fits the cube at any yaw)
+  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (fits the cube at any yaw), one pace
     - expert.grasp_yaw=keep
     - expert.hold_gap=0.026
+    - expert.pace=[1.0,1.0]  # every demonstration at the same speed (a one-step policy cannot see a demonstration's pace)
 policy_train:
   overrides:  # every BC-GMM row below
     - policy.action_frame=relative  # the move from the current pose (beyond the paper; measured in docs/resolving_power.md)
     - policy.mean_activation=none  # unbounded mixture means (measured better than tanh here)
     - policy.eval_sampling=mode  # deterministic mixture mode
-    - policy.feature_norm=true  # standardised frozen features
+    - policy.feature_norm=true  # standardised frozen features (the token grid per channel under spatial_softmax)
+    - data.until_success=true  # train up to the step that completed the task (a rollout ends there)
     - trainer.progress=false  # no bar inside the study's output
 policies:
   moco_vit_tiny_bc_gmm:

@@ -167,6 +167,11 @@ class BCGMMPolicy(Policy):
                         if readout == "spatial_softmax" else nn.Identity())
         head_in = self.readout.out_dim if readout == "spatial_softmax" else self.feature_dim
         self.normalizer.add_field("feature", head_in, "gaussian")
+        if readout == "spatial_softmax" and self.feature_norm:
+            # Each token channel standardised over frames and positions (statistics from the cached grid):
+            # a random encoder's tokens differ little between positions next to their channel offsets,
+            # and the keypoint projection sees the differences only once the offsets are gone.
+            self.normalizer.add_field("token", self_encoder.channels, "gaussian")
         in_dim = head_in + (self.proprio_dim if use_proprio else 0)
         self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"], action_dim=self.action_dim)
         self.action_frame = action_frame
@@ -180,9 +185,13 @@ class BCGMMPolicy(Policy):
     def set_normalizer(self, normalizer) -> None:
         """As :meth:`Policy.set_normalizer`; with ``readout=spatial_softmax`` the cached features are the
         token grid, not what the head reads (trained keypoints, already in [-1, 1]), so the ``feature``
-        statistics are not loaded and ``feature_norm`` leaves the keypoints as they are."""
+        statistics are not loaded as such: with ``feature_norm`` they give each token channel's mean and std
+        over frames and positions, which standardise the grid before the readout; the keypoints are left as
+        they are."""
         fields = [f for f in self.normalizer.fields if not (f == "feature" and self.readout_name == "spatial_softmax")]
         self.normalizer.load_from(normalizer, fields=[f for f in fields if f in normalizer.fields])
+        if "token" in self.normalizer.fields and "feature" in normalizer.fields:
+            self._fit_token_statistics(normalizer["feature"])
         if self.action_frame == "relative":
             if "action_relative" not in normalizer.fields:
                 raise DataError("action_frame=relative needs the dataset's 'action_relative' statistics "
@@ -194,6 +203,33 @@ class BCGMMPolicy(Policy):
                 values[dims] = getattr(normalizer["action_relative"], name)[dims]
                 getattr(target, name).copy_(values)
             target.fitted.fill_(True)
+
+    def load_weights(self, state_dict: dict[str, torch.Tensor], source: str = "checkpoint") -> None:
+        """As :meth:`Policy.load_weights`; a spatial-softmax checkpoint saved before the per-channel token
+        statistics existed was trained on the raw grid, which the unfitted (identity) statistics reproduce."""
+        token = "normalizer.fields.token."
+        own = self.state_dict()
+        if any(k.startswith(token) for k in own) and not any(k.startswith(token) for k in state_dict):
+            state_dict = {**state_dict, **{k: v for k, v in own.items() if k.startswith(token)}}
+            state_dict[token + "fitted"] = torch.zeros((), dtype=torch.bool)
+            state_dict[token + "offset"] = torch.zeros_like(own[token + "offset"])
+            state_dict[token + "scale"] = torch.ones_like(own[token + "scale"])
+        super().load_weights(state_dict, source)
+
+    def _fit_token_statistics(self, grid_field) -> None:
+        """Per-channel mean and std over frames and positions, from the per-dimension statistics of the
+        flattened ``(positions x channels)`` grid: mean of the means, and E[x^2] - mean^2."""
+        channels = self.encoder.channels
+        if grid_field.dim % channels:
+            raise DataError(f"a grid of {grid_field.dim} numbers is not a multiple of {channels} channels")
+        mean = grid_field.offset.view(-1, channels)
+        std = 1.0 / grid_field.scale.view(-1, channels)
+        channel_mean = mean.mean(0)
+        channel_var = (std**2 + mean**2).mean(0) - channel_mean**2
+        token = self.normalizer["token"]
+        token.offset.copy_(channel_mean)
+        token.scale.copy_(channel_var.clamp_min(1e-12).rsqrt())
+        token.fitted.fill_(True)
 
     def _target_field(self):
         return self.normalizer["target" if self.action_frame == "relative" else "action"]
@@ -237,8 +273,11 @@ class BCGMMPolicy(Policy):
 
     def mixture(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Mixture parameters in normalised action units: means, stds (B, K, 5), logits (B, K)."""
-        x = self.readout(self.features(obs))
-        if self.feature_norm:
+        feat = self.features(obs)
+        if "token" in self.normalizer.fields:
+            feat = self.normalizer["token"].normalize(feat.view(feat.shape[0], -1, self.encoder.channels)).flatten(1)
+        x = self.readout(feat)
+        if self.feature_norm and self.readout_name != "spatial_softmax":
             x = self.normalizer["feature"].normalize(x)
         if self.use_proprio:
             prop = torch.as_tensor(obs["proprio"])[:, -1].to(x.device, torch.float32)

@@ -243,6 +243,7 @@ class DemoDataset(Dataset):
         skip_idle: bool = False,
         fmt: str = "auto",
         keys: dict[str, Any] | None = None,
+        until_success: bool = False,
     ):
         if camera not in CAMERAS:
             raise ConfigError(f"unknown camera {camera!r}; choices: {', '.join(CAMERAS)}")
@@ -260,20 +261,32 @@ class DemoDataset(Dataset):
         self.only_success = only_success
         self.preload_images = preload_images
         self.skip_idle = bool(skip_idle)
+        self.until_success = bool(until_success)
         self.episodes = read_demo_episodes(episodes, only_success=only_success, fmt=fmt, keys=keys)
         self._features: list[torch.Tensor] | None = None
         self._index = self._build_index()
 
     # --- indexing -------------------------------------------------------------------------------
     def _build_index(self) -> np.ndarray:
-        """Rows ``(episode, start)``: window covers steps start .. start + horizon - 1 (clamped)."""
+        """Rows ``(episode, start)``: window covers steps start .. start + horizon - 1 (clamped).
+
+        ``until_success``: no window whose current step comes after the episode's ``success_step`` (the
+        step that completed the task, recorded by the simulator's generator). The generator records on
+        through the release and the retreat so that the camera detector can judge, while a rollout ends
+        at success: those steps teach a one-step policy to go back to the start pose from states that
+        look like the start (measured: docs/resolving_power.md). Episodes without the attribute are
+        kept whole."""
         rows = []
         for e, ep in enumerate(self.episodes):
             n = len(ep)
             last_start = max(n - self.horizon + self.pad_after, -self.pad_before)
             idle = idle_steps(ep.proprio) if self.skip_idle else None
+            last_current = n - 1
+            if self.until_success and ep.attrs.get("success_step") is not None:
+                last_current = int(ep.attrs["success_step"])
             for s in range(-self.pad_before, last_start + 1):
-                if idle is not None and idle[max(0, s + self.n_obs_steps - 1)]:
+                current = max(0, s + self.n_obs_steps - 1)
+                if current > last_current or (idle is not None and idle[current]):
                     continue
                 rows.append((e, s))
         return np.asarray(rows, dtype=np.int64).reshape(-1, 2)

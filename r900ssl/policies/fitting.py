@@ -43,6 +43,7 @@ class DemoOptions:
     image_size: int | None = None  # resize frames on loading; None = as stored (encoders resize)
     only_success: bool = True
     skip_idle: bool | None = None
+    until_success: bool = False
     val_fraction: float = 0.1
     split_seed: int = 0
     max_episodes: int | None = None
@@ -71,11 +72,12 @@ def prepare_training_data(
     skip_idle = skips_idle_steps(policy, options.skip_idle)
     full = DemoDataset(episodes, n_obs_steps=n_obs, horizon=int(policy.horizon), camera=options.camera,
                        image_size=options.image_size, pad_after=n_act - 1, only_success=options.only_success,
-                       skip_idle=skip_idle, fmt=options.fmt, keys=options.keys)
+                       skip_idle=skip_idle, fmt=options.fmt, keys=options.keys,
+                       until_success=options.until_success)
     if options.max_episodes:
         full = full.subset(range(min(int(options.max_episodes), len(full.episodes))))
     info: dict[str, Any] = {"n_episodes": len(full.episodes), "frame_size": None, "cached_features": False,
-                            "skip_idle_steps": skip_idle}
+                            "skip_idle_steps": skip_idle, "until_success": bool(options.until_success)}
     if policy.supports_cached_features and options.cache_features:
         info.update(cached_features=True, **_attach_features(policy, full, options))
     train_set, val_set = full.split(float(options.val_fraction), seed=int(options.split_seed))

@@ -75,7 +75,8 @@ def demo_options(cfg: DictConfig):
     fmt, keys = data_format(cfg)
     return DemoOptions(
         camera=str(data.camera), image_size=data.image_size, only_success=bool(data.only_success),
-        skip_idle=None if skip_idle is None else bool(skip_idle), val_fraction=float(data.val_fraction),
+        skip_idle=None if skip_idle is None else bool(skip_idle), until_success=bool(data.get("until_success", False)),
+        val_fraction=float(data.val_fraction),
         split_seed=int(data.split_seed), max_episodes=data.max_episodes, cache_features=bool(features.cache),
         feature_cache_dir=str(features.cache_dir), feature_batch_size=int(features.batch_size), fmt=fmt, keys=keys)
 

@@ -38,6 +38,7 @@ RETREAT_Y = (
 RETREAT_Z = 0.045  # m: above the walls
 FINAL_WAIT = 4  # control steps at rest at the end, so the camera detector sees the settled scene
 HOLD_GAP = 0.018  # m: the expert opens to cube + 8 mm, like a person who opens only as far as needed
+PACE = (0.75, 1.15)  # range of the per-demonstration speed factor on Speeds
 
 
 @dataclass
@@ -124,7 +125,10 @@ class ScriptedExpert(_WaypointActor):
     current yaw, and the closing fingers square the cube up; with ``hold_gap`` wide enough for the cube's
     diagonal (14 mm) plus the fingers' error (0.026 m) it grasps at any cube yaw. A policy that learns from
     such demonstrations need not read the cube's yaw from a few pixels (docs/resolving_power.md measures it).
-    ``hold_gap`` (m) is how far the hand opens before a grasp and to release.
+    ``hold_gap`` (m) is how far the hand opens before a grasp and to release. ``pace`` is the range of
+    each demonstration's speed factor (uniform); ``(1, 1)`` gives every demonstration the same speed, so
+    that a one-step policy, which cannot see a demonstration's pace, is not taught several step lengths
+    for one image (docs/resolving_power.md measures it).
     """
 
     GRASP_YAWS = ("align", "keep")
@@ -140,6 +144,7 @@ class ScriptedExpert(_WaypointActor):
         stop_after_grasp: bool = False,
         grasp_yaw: str = "align",
         hold_gap: float = HOLD_GAP,
+        pace: tuple[float, float] = PACE,
     ):
         if task not in self.TASKS:
             raise ConfigError(f"unknown task {task!r}; choices: {', '.join(self.TASKS)}")
@@ -155,10 +160,15 @@ class ScriptedExpert(_WaypointActor):
         self.max_retries = int(max_retries)
         self.stop_after_grasp = stop_after_grasp
         self.grasp_yaw, self.hold_gap = grasp_yaw, float(hold_gap)
+        lo, hi = (float(v) for v in pace)
+        if not (0.25 <= lo <= hi <= 2.0):
+            raise ConfigError(f"expert pace {list(pace)!r} out of range; expected [low, high] with 0.25 <= low <= high <= 2")
+        self.pace = (lo, hi)
 
     def reset(self, env) -> None:
-        # Each demonstration has its own pace, like a person's.
-        f = float(self.rng.uniform(0.75, 1.15))
+        # Each demonstration has its own pace, like a person's (drawn even when the range is one value,
+        # so that a fixed pace leaves every other draw of the demonstration as it was).
+        f = float(self.rng.uniform(*self.pace))
         self.speeds = Speeds(xy=0.012 * f, z=0.008 * f, yaw=0.3 * f)
         super().reset(env)
 

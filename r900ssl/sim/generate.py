@@ -119,6 +119,7 @@ def run_episode(env, cfg: dict, seed: int) -> dict[str, Any]:
         detector.update(obs["bottom_rgb"], obs.get("top_rgb"), obs["proprio"])
     frames: dict[str, list] = {f"{c}_rgb": [] for c in env.cameras}
     proprio, actions, flags = [], [], []
+    success_step = None
     sim_flags = ("grasped", "placed", "stacked")
     for _ in range(env.max_steps):
         for key, stored in frames.items():
@@ -127,6 +128,8 @@ def run_episode(env, cfg: dict, seed: int) -> dict[str, Any]:
         action = actor.act(obs, info)
         actions.append(action)
         obs, _, terminated, truncated, info = env.step(action)
+        if success_step is None and info.get("success"):
+            success_step = len(actions) - 1  # the step whose action completed the task
         if detector is not None:
             det = detector.update(obs["bottom_rgb"], obs.get("top_rgb"), obs["proprio"])
             flags.append([det[k] for k in sim_flags])
@@ -140,6 +143,7 @@ def run_episode(env, cfg: dict, seed: int) -> dict[str, Any]:
         "label": detector.label() if detector is not None else None,
         "flags": np.array(flags, dtype=np.uint8) if flags else None,
         "actor_target": None if getattr(actor, "target", None) is None else np.asarray(actor.target).tolist(),
+        "success_step": success_step,
     }
     return out
 
@@ -157,6 +161,10 @@ def _episode_record(ep: dict, cfg: dict, seed: int, index: int):
         "seed": int(seed),
         "success_sim": sim["success"],
     }
+    if ep.get("success_step") is not None:
+        # The episode goes on after the task is done (release, retreat, rest) so that the camera detector
+        # can judge; a policy evaluated until success can train up to this step only (data.until_success).
+        attrs["success_step"] = int(ep["success_step"])
     meta: dict[str, Any] = {
         "actor": cfg["actor"],
         "sim": {**sim, **sim_starts},
@@ -280,7 +288,7 @@ def _run_job(job: Job) -> dict:
 FREE_SETTINGS = ("out", "workers", "progress", "episodes")
 SETTINGS_FILE = "settings.json"
 # Expert settings added after folders were made: a folder whose settings lack them was made with these.
-EXPERT_SETTINGS_BEFORE = {"grasp_yaw": "align", "hold_gap": 0.018}
+EXPERT_SETTINGS_BEFORE = {"grasp_yaw": "align", "hold_gap": 0.018, "pace": [0.75, 1.15]}
 
 
 def check_settings(out: Path, cfg: dict) -> None:

@@ -160,3 +160,14 @@ def test_skip_idle_drops_only_the_windows_whose_current_step_is_idle():
     ds = DemoDataset([ep], n_obs_steps=1, horizon=1, skip_idle=True)
     assert len(ds_all) == 6 and [ds[i]["t"] for i in range(len(ds))] == [0, 5]
     assert [s["t"] for s in (ds.subset([0])[i] for i in range(2))] == [0, 5]  # subsets keep the rule
+
+
+def test_until_success_drops_the_windows_after_the_step_that_completed_the_task():
+    done = _episode("done", 8)
+    done.attrs["success_step"] = 4
+    unlabelled = _episode("other", 3)  # no success_step (real data, older files): kept whole
+    ds = DemoDataset([done, unlabelled], n_obs_steps=1, horizon=1, until_success=True)
+    assert [(s["episode"], s["t"]) for s in (ds[i] for i in range(len(ds)))] == [
+        (0, 0), (0, 1), (0, 2), (0, 3), (0, 4), (1, 0), (1, 1), (1, 2)]
+    assert len(DemoDataset([done, unlabelled], n_obs_steps=1, horizon=1)) == 11  # off by default
+    assert len(ds.subset([0])) == 5  # subsets keep the rule

@@ -60,3 +60,47 @@ def test_readouts_have_distinct_cache_keys_and_encoder_stays_frozen():
 def test_unknown_readout_is_one_line():
     with pytest.raises(ConfigError, match="unknown readout 'sum'; choices: pooled, keypoints, spatial_softmax"):
         build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, readout="sum")
+
+
+def test_feature_norm_standardises_each_token_channel_before_the_spatial_softmax(tmp_path):
+    """With ``feature_norm`` the grid is standardised per channel over frames and positions (the
+    statistics derived from the dataset's per-dimension ones), and a saved policy keeps them."""
+    from r900ssl.policies.normalize import FieldNormalizer
+
+    torch.manual_seed(0)
+    policy = build_policy("bc_gmm", encoder={"name": "vit_tiny", "checkpoint": None, "freeze": True},
+                          hidden_dims=[16], readout="spatial_softmax", num_kp=8, feature_norm=True)
+    n, c = 64, policy.encoder.channels
+    grid = torch.randn(40, n, c) * torch.rand(c) * 3 + torch.randn(c) * 5 + torch.randn(n, 1)
+    norm = Normalizer.fit({"action": torch.rand(9, 5), "proprio": torch.rand(9, 5)})
+    norm.fields["feature"] = FieldNormalizer.fit(grid.flatten(1), mode="gaussian")
+    policy.set_normalizer(norm)
+    token = policy.normalizer["token"]
+    flat = grid.reshape(-1, c)
+    assert torch.allclose(token.offset, flat.mean(0), atol=1e-4)
+    assert torch.allclose(1 / token.scale, flat.std(0, unbiased=False), rtol=1e-4)
+    # the readout sees the standardised grid: the mixture equals one computed from it by hand
+    prop = torch.rand(2, 1, 5)
+    expected_in = policy.readout((grid[:2] - flat.mean(0)) / flat.std(0, unbiased=False))
+    x = torch.cat([expected_in, policy.normalizer["proprio"].normalize(prop[:, -1])], dim=-1)
+    means, _, _ = policy.head(x)
+    m, _, _ = policy.mixture({"feature": grid[:2].flatten(1)[:, None], "proprio": prop})
+    assert torch.allclose(m, torch.tanh(means), atol=1e-4)  # robomimic tanh means (the default)
+    loaded = load_policy(policy.save(tmp_path / "p.pt"))
+    assert torch.allclose(loaded.mixture({"feature": grid[:2].flatten(1)[:, None], "proprio": prop})[0], m, atol=1e-5)
+
+
+def test_a_spatial_softmax_checkpoint_without_token_statistics_loads_as_trained(tmp_path):
+    """Saved before the per-channel statistics existed: trained on the raw grid, loaded with identity ones."""
+    torch.manual_seed(0)
+    policy = build_policy("bc_gmm", encoder={"name": "vit_tiny", "checkpoint": None, "freeze": True},
+                          hidden_dims=[16], readout="spatial_softmax", num_kp=8, feature_norm=True)
+    policy.set_normalizer(Normalizer.fit({"action": torch.rand(9, 5), "proprio": torch.rand(9, 5)}))
+    ckpt = policy.checkpoint()
+    ckpt["state_dict"] = {k: v for k, v in ckpt["state_dict"].items() if ".token." not in k}
+    torch.save(ckpt, tmp_path / "old.pt")
+    loaded = load_policy(tmp_path / "old.pt")
+    grid = torch.randn(2, 1, 64 * 192)
+    prop = torch.rand(2, 1, 5)
+    assert torch.allclose(loaded.mixture({"feature": grid, "proprio": prop})[0],
+                          policy.mixture({"feature": grid, "proprio": prop})[0], atol=1e-6)

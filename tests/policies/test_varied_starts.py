@@ -36,13 +36,13 @@ def test_frozen_encoder_bc_gmm_grasps_from_varied_starts_above_the_random_rate(t
     with initialize_config_dir(CONFIG_DIR, version_base=None):
         gen = compose("generate", overrides=[
             "actor=expert", f"episodes={N_DEMOS}", "image_size=64", "cameras=[top,bottom]", f"out={tmp_path / 'demos'}",
-            "workers=2", "seed=0", "progress=false", "expert.grasp_yaw=keep", "expert.hold_gap=0.026",
+            "workers=2", "seed=0", "progress=false", "expert.grasp_yaw=keep", "expert.hold_gap=0.026", "expert.pace=[1.0,1.0]",
         ])  # fmt: skip
         made = generate(OmegaConf.to_container(gen, resolve=True))
         cfg = compose("train_policy", overrides=[
             "policy=bc_gmm_tiny", "policy.encoder.name=vit_tiny", "policy.encoder.freeze=true",
             "policy.readout=spatial_softmax", "policy.action_frame=relative", "policy.mean_activation=none",
-            "policy.eval_sampling=mode", "data.camera=bottom", f"data.episodes={tmp_path / 'demos'}",
+            "policy.eval_sampling=mode", "policy.feature_norm=true", "data.until_success=true", "data.camera=bottom", f"data.episodes={tmp_path / 'demos'}",
             "data.val_fraction=0", f"run_dir={tmp_path / 'run'}", f"features.cache_dir={tmp_path / 'cache'}",
             f"trainer.max_steps={STEPS}", "trainer.log_every=1000", "trainer.progress=false", "trainer.device=cpu",
         ])  # fmt: skip

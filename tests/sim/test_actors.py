@@ -64,6 +64,24 @@ def test_keep_yaw_expert_grasps_at_its_own_yaw_and_opens_to_hold_gap():
     assert not np.allclose(aligned[:, 3], aligned[0, 3]), "the default expert aligns to the cube"
 
 
+def test_one_pace_gives_every_demonstration_the_same_speeds_and_changes_nothing_else():
+    env = StackTwoLayerEnv(cameras=())
+    speeds = []
+    for s in range(3):
+        expert = ScriptedExpert(rng=np.random.default_rng(s), pace=(1.0, 1.0))
+        expert.reset(env)
+        speeds.append((expert.speeds.xy, expert.speeds.z, expert.speeds.yaw))
+    assert speeds == [(0.012, 0.008, 0.3)] * 3
+    varied = ScriptedExpert(rng=np.random.default_rng(0))
+    varied.reset(env)
+    assert varied.speeds.xy != 0.012
+    # the pace draw is still made, so the waypoint noise after it is the same as with a varied pace
+    a = ScriptedExpert(rng=np.random.default_rng(4), pace=(1.0, 1.0))
+    b = ScriptedExpert(rng=np.random.default_rng(4))
+    a.reset(env), b.reset(env)
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state
+
+
 def test_keep_yaw_expert_succeeds_from_varied_starts():
     env = StackTwoLayerEnv(cameras=())
     wins = sum(
@@ -158,3 +176,5 @@ def test_actor_errors_name_the_bad_value():
         ScriptedExpert(grasp_yaw="spin")
     with pytest.raises(ConfigError, match="expert hold_gap 0.005 out of range"):
         ScriptedExpert(hold_gap=0.005)
+    with pytest.raises(ConfigError, match=r"expert pace \[1.2, 0.8\] out of range"):
+        ScriptedExpert(pace=(1.2, 0.8))

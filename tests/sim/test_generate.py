@@ -138,3 +138,21 @@ def test_a_folder_made_before_the_expert_grasp_settings_resumes_with_their_old_v
     keep = {**cfg, "expert": {**cfg["expert"], "grasp_yaw": "keep"}}
     with pytest.raises(ConfigError, match=r"other settings \(expert.grasp_yaw: 'align' -> 'keep'"):
         generate(keep)
+
+
+def test_episodes_record_the_step_that_completed_the_task(tmp_path):
+    from r900ssl.data.episodes import EpisodeReader
+    from r900ssl.sim import make_env as build
+
+    cfg = config(tmp_path, episodes=1, chunk=1, image_size=32, cameras=["top"])
+    generate(cfg)
+    reader = EpisodeReader(tmp_path)
+    name = reader.names()[0]
+    attrs, ep = reader.attrs(name), reader.load(name)
+    step = attrs["success_step"]
+    assert 0 < step < len(ep.actions) - 1  # the release and retreat follow it
+    # replaying the recorded actions completes the task at exactly that step
+    env = build("stack_two_layer", image_size=32, cameras=("top",), terminate_on_success=False)
+    env.reset(seed=attrs["seed"])
+    flags = [bool(env.step(a)[-1]["success"]) for a in np.asarray(ep.actions)[: step + 1]]
+    assert flags[-1] and not any(flags[:-1])
