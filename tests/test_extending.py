@@ -77,7 +77,7 @@ def test_plugin_objective_and_head_run_through_pretrain_study_and_train_policy(u
          "+encoders.byol_vit_tiny={objective:my_byol,arch:vit_tiny,experiment:my_byol_vitt,steps:3,"
          "overrides:['objective.hidden_dim=64']}",
          "+policies.byol_vit_tiny_mlp={policy:my_mlp,config:my_mlp,encoder:byol_vit_tiny,steps:5}",
-         f"run_dir={run}")  # fmt: skip
+         "demos.overrides=['expert.pace=[1.0,1.0]']", f"run_dir={run}")  # fmt: skip
     steps = run / "steps"
     enc_meta = json.loads((steps / "pretrain_byol_vit_tiny/encoder.pt.json").read_text())
     assert enc_meta["meta"]["objective"] == "my_byol" and enc_meta["encoder"] == "vit_tiny"
@@ -90,6 +90,7 @@ def test_plugin_objective_and_head_run_through_pretrain_study_and_train_policy(u
     assert (steps / "saliency_byol_vit_tiny_mlp/saliency.png").exists()
     report = (run / "report.md").read_text()
     assert "Other measured policies" in report and "byol_vit_tiny_mlp: my_byol ViT-tiny + my_mlp" in report
+    assert "Demonstrations made with `expert.pace=[1.0,1.0]` (beyond the paper's demonstrations)" in report
 
     # 3. train_policy by hand on the study's demonstrations, on the encoder pre-trained in 1.
     _run(user_dir, "r900ssl.train_policy", *PLUGIN, "policy=my_mlp", f"data.episodes={steps / 'demos/train'}",

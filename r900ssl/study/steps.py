@@ -508,6 +508,11 @@ def report(ctx: StepContext, rt) -> dict:
             [f"Policies see the `{scale['camera']}` camera (the paper's policies see the top one)."]
             if scale.get("camera", "top") != "top" else []
         ),
+        *(
+            [f"Demonstrations made with `{' '.join(map(str, scale['demos']['overrides']))}` "
+             "(beyond the paper's demonstrations)."]
+            if scale["demos"].get("overrides") else []
+        ),
         f"Machine: {_machine()}. Steps' measured wall-clock: {wall / 60:.1f} min.",
     ]
     summary += [f"Not run: {reason}" for reason in c["not_run"]]
