@@ -46,13 +46,13 @@ policies:
     policy: bc_gmm  # the paper's BC with a 5-mode Gaussian mixture
     config: bc_gmm_tiny  # configs/policy/bc_gmm_tiny.yaml: 256-256 MLP, lr 1e-3 (a CPU-sized BC-GMM)
     encoder: moco_vit_tiny  # frozen, features cached once; the paper's pooled readout
-    steps: 20000  # BC iterations (paper: 50,000)
+    steps: 15000  # BC iterations (paper: 50,000; 20,000 here ran past the 15-minute budget)
     overrides: []  # extra r900ssl.train_policy overrides
   untrained_vit_tiny_spatial_bc_gmm:
     policy: bc_gmm  # the same head ...
     config: bc_gmm_tiny
     encoder: untrained_vit_tiny  # ... on the random-init ViT
-    steps: 20000
+    steps: 15000
     overrides: [policy.readout=spatial_softmax]  # read spatially: robomimic's spatial softmax (32 keypoints) trained with the head on the frozen tokens (beyond the paper)
 eval:
   rollouts: 20  # the paper's number of trials
