@@ -509,8 +509,8 @@ def report(ctx: StepContext, rt) -> dict:
             if scale.get("camera", "top") != "top" else []
         ),
         *(
-            [f"Demonstrations made with `{' '.join(map(str, scale['demos']['overrides']))}` "
-             "(beyond the paper's demonstrations)."]
+            [(f"Demonstrations made with `{' '.join(map(str, scale['demos']['overrides']))}` "
+              "(beyond the paper's demonstrations).")]
             if scale["demos"].get("overrides") else []
         ),
         f"Machine: {_machine()}. Steps' measured wall-clock: {wall / 60:.1f} min.",
