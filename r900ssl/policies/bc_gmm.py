@@ -209,11 +209,10 @@ class BCGMMPolicy(Policy):
         statistics existed was trained on the raw grid, which the unfitted (identity) statistics reproduce."""
         token = "normalizer.fields.token."
         own = self.state_dict()
-        if any(k.startswith(token) for k in own) and not any(k.startswith(token) for k in state_dict):
-            state_dict = {**state_dict, **{k: v for k, v in own.items() if k.startswith(token)}}
-            state_dict[token + "fitted"] = torch.zeros((), dtype=torch.bool)
-            state_dict[token + "offset"] = torch.zeros_like(own[token + "offset"])
-            state_dict[token + "scale"] = torch.ones_like(own[token + "scale"])
+        if token + "offset" in own and token + "offset" not in state_dict:
+            state_dict = {**state_dict, token + "fitted": torch.zeros((), dtype=torch.bool),
+                          token + "offset": torch.zeros_like(own[token + "offset"]),
+                          token + "scale": torch.ones_like(own[token + "scale"])}
         super().load_weights(state_dict, source)
 
     def _fit_token_statistics(self, grid_field) -> None:

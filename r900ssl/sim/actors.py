@@ -154,16 +154,15 @@ class ScriptedExpert(_WaypointActor):
             raise ConfigError(f"unknown expert grasp_yaw {grasp_yaw!r}; choices: {', '.join(self.GRASP_YAWS)}")
         if not (spec.CUBE_SIZE + 0.002 <= float(hold_gap) <= 0.12):
             raise ConfigError(f"expert hold_gap {hold_gap!r} out of range; expected {spec.CUBE_SIZE + 0.002:g}..0.12 m")
+        lo, hi = (float(v) for v in pace)
+        if not (0.25 <= lo <= hi <= 2.0):
+            raise ConfigError(f"expert pace {list(pace)!r} out of range; expected [low, high] with 0.25 <= low <= high <= 2")
         super().__init__(rng)
         self.task = task
         self.noise = float(noise)
         self.max_retries = int(max_retries)
         self.stop_after_grasp = stop_after_grasp
-        self.grasp_yaw, self.hold_gap = grasp_yaw, float(hold_gap)
-        lo, hi = (float(v) for v in pace)
-        if not (0.25 <= lo <= hi <= 2.0):
-            raise ConfigError(f"expert pace {list(pace)!r} out of range; expected [low, high] with 0.25 <= low <= high <= 2")
-        self.pace = (lo, hi)
+        self.grasp_yaw, self.hold_gap, self.pace = grasp_yaw, float(hold_gap), (lo, hi)
 
     def reset(self, env) -> None:
         # Each demonstration has its own pace, like a person's (drawn even when the range is one value,
