@@ -78,15 +78,36 @@ def test_a_random_init_row_that_wins_is_written_first_and_no_baseline_means_no_s
 
 
 def test_one_ranking_per_measured_metric_in_the_tables_order():
-    rankings = rank_results(_study())
-    assert [r.metric for r in rankings] == ["s_grasping", "s_two"]  # two-layer stacking has no S_one
-    assert [r.name for r in rankings[1].rows] == [
-        "moco_vit_tiny_bc_gmm", "dino_vit_tiny_bc_gmm", "bc_end_to_end", "untrained_vit_tiny_bc_gmm"
-    ]  # fmt: skip
+    pooled = [r for r in _study() if r.readout == "pooled"]
+    rankings = rank_results(pooled)
+    assert [(r.metric, r.readout) for r in rankings] == [("s_grasping", None), ("s_two", None)]  # no S_one in two-layer
+    assert [r.name for r in rankings[1].rows] == ["moco_vit_tiny_bc_gmm", "bc_end_to_end", "untrained_vit_tiny_bc_gmm"]
+    assert rankings[0].title == "Ranking by S_grasping"
     # A policy that measured no rollouts of a metric is left out of that metric's ranking.
     only_one = rank_results([_result("a", 3, 1), _result("b", 2)])
     assert [r.name for r in only_one[1].rows] == ["a"] and only_one[1].adjacent == []
     assert rank_results([_result("a", 3, success={})]) == []
+
+
+def test_two_readouts_are_ranked_apart_each_against_its_own_random_init_row():
+    results = [
+        _result("untrained_pooled", 0, objective=None, data="untrained"),
+        _result("moco_pooled", 6),
+        _result("untrained_spatial", 20, objective=None, data="untrained", readout="spatial_softmax"),
+        _result("moco_spatial", 22, readout="spatial_softmax"),
+    ]
+    rankings = rank_results(results)
+    assert [(r.metric, r.readout) for r in rankings] == [("s_grasping", "pooled"), ("s_grasping", "spatial_softmax")]
+    pooled, spatial = rankings
+    assert pooled.title == "Ranking by S_grasping, pooled readout"
+    assert [r.name for r in pooled.rows] == ["moco_pooled", "untrained_pooled"]
+    assert [r.name for r in spatial.rows] == ["moco_spatial", "untrained_spatial"]
+    # Pre-training is judged against the random-init encoder read the same way, never across readouts.
+    assert [(c.higher.name, c.lower.name) for c in pooled.against_random] == [("moco_pooled", "untrained_pooled")]
+    assert [(c.higher.name, c.lower.name) for c in spatial.against_random] == [("moco_spatial", "untrained_spatial")]
+    assert pooled.against_random[0].significant and not spatial.against_random[0].significant
+    # The whole study, unsplit, is still one ranking when asked for.
+    assert len(rank_metric(results, "s_grasping").rows) == 4
 
 
 def test_p_values_are_printed_plainly():
@@ -95,13 +116,16 @@ def test_p_values_are_printed_plainly():
     ]  # fmt: skip
 
 
-def test_random_init_row_goes_to_other_measured_policies_not_the_papers_cells():
+def test_random_init_and_spatial_rows_go_to_other_measured_policies_not_the_papers_cells():
     results = _study()
-    untrained = results[0]
+    untrained, dino_spatial = results[0], results[3]
     assert table_iv([untrained]).measured_count() == 0
+    assert table_iv([dino_spatial]).measured_count() == 0  # the paper's cells are read the paper's way: pooled
+    assert table_iv([_result("dino", 12, 2, objective="dino", stands_for="vit_small")]).measured_count() == 3
     other = table_other(results)
     rows = dict(other.rows)
-    assert set(rows) == {"untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm"}  # others: paper cells
+    assert set(rows) == {"untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm",
+                         "dino_vit_tiny_bc_gmm: DINO ViT-tiny + bc_gmm"}  # fmt: skip
     cells = dict(zip(other.columns, rows["untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm"], strict=True))
     assert cells["Pre-training ($)"].measured == "$0 (none)"  # nothing was pre-trained
     assert any(n.startswith("random init (frozen): the same architecture") for n in other.notes)
@@ -112,14 +136,14 @@ def test_report_prints_the_ranking_in_markdown_and_html():
     report = Report("R900 study: test", [], study_tables(results), rankings=rank_results(results))
     md = render_markdown(report, {})
     section = md.split("\n## Ranking\n")[1].split("\n## Measured compute")[0]
-    assert "### Ranking by S_grasping" in section and "### Ranking by S_two" in section
+    assert "### Ranking by S_grasping, pooled readout" in section and "### Ranking by S_two, spatial_softmax readout" in section
     assert "| 1 | dino_vit_tiny_bc_gmm: DINO ViT-tiny + bc_gmm | 12/50 | 0.24 | [0.14, 0.37] | spatial_softmax, 64 px |" in section
-    assert "| 4 | untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm | 0/50 | 0.00 | [0.00, 0.07] | pooled, 64 px |" in section
+    assert "| 3 | untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm | 0/50 | 0.00 | [0.00, 0.07] | pooled, 64 px |" in section
     assert ("- moco_vit_tiny_bc_gmm (12/50) > untrained_vit_tiny_bc_gmm (0/50): significant "
             "(Fisher p = 0.0002; intervals disjoint)") in section  # fmt: skip
     assert "Each row against random init (frozen):" in section
     page = render_html(report)
-    assert "<h3>Ranking by S_two</h3>" in page
+    assert "<h3>Ranking by S_two, pooled readout</h3>" in page
     assert ("<li>moco_vit_tiny_bc_gmm (12/50) &gt; untrained_vit_tiny_bc_gmm (0/50): significant "
             "(Fisher p = 0.0002; intervals disjoint)</li>") in page  # fmt: skip
     assert "<td>spatial_softmax, 64 px</td>" in page

@@ -2,7 +2,10 @@
 
 :func:`rank_results` orders the policies that measured a metric by their success rate (ties by name)
 and compares each row with the next one and every row with the random-init (frozen) encoder's row, when
-the study has one: a two-sided Fisher exact test at :data:`ALPHA`, and whether the two 95 % Wilson
+the study has one. A study whose heads read their encoders in more than one way (the paper's pooled
+vector, a spatial softmax over the tokens) gets one ranking per readout: pre-training is judged against
+the random-init encoder read the same way, so that the readout's own effect is not counted as the
+encoder's. Each comparison is a two-sided Fisher exact test at :data:`ALPHA`, and whether the two 95 % Wilson
 intervals are disjoint (the higher one's interval above the lower one's: the stricter criterion, the one
 the project's claims use).
 """
@@ -78,10 +81,12 @@ class Ranking:
     rows: list[RankedRow]
     adjacent: list[Comparison] = field(default_factory=list)  # row i against row i + 1
     against_random: list[Comparison] = field(default_factory=list)  # every row against a random-init row
+    readout: str | None = None  # the one readout of these rows, when the study ranks per readout
 
     @property
     def title(self) -> str:
-        return f"Ranking by {METRIC_NAMES.get(self.metric, self.metric)}"
+        title = f"Ranking by {METRIC_NAMES.get(self.metric, self.metric)}"
+        return title if self.readout is None else f"{title}, {self.readout} readout"
 
 
 def format_p(p: float) -> str:
@@ -102,13 +107,14 @@ def compare(a: RankedRow, b: RankedRow) -> Comparison:
     return Comparison(higher, lower, p, higher.interval[0] > lower.interval[1])
 
 
-def rank_metric(results: list[PolicyResult], metric: str) -> Ranking | None:
-    """The policies that measured ``metric``, best first, with the comparisons; None when none did."""
+def rank_metric(results: list[PolicyResult], metric: str, readout: str | None = None) -> Ranking | None:
+    """The policies that measured ``metric`` (those whose head reads ``readout``, when given), best first,
+    with the comparisons; None when none did."""
     rows = [
         RankedRow(r.name, result_label(r), *r.success[metric], readout=r.readout, input_size=r.input_size,
                   untrained=r.untrained)
         for r in results
-        if metric in r.success and r.success[metric][1] > 0
+        if metric in r.success and r.success[metric][1] > 0 and readout in (None, r.readout)
     ]
     if not rows:
         return None
@@ -125,12 +131,15 @@ def rank_metric(results: list[PolicyResult], metric: str) -> Ranking | None:
             if row.name != baseline.name and pair not in seen:
                 seen.add(pair)
                 against.append(compare(row, baseline))
-    return Ranking(metric, ranked, adjacent, against)
+    return Ranking(metric, ranked, adjacent, against, readout)
 
 
 def rank_results(results: list[PolicyResult]) -> list[Ranking]:
-    """One :class:`Ranking` per success metric any result measured, in the tables' order."""
-    rankings = (rank_metric(results, metric) for metric in SUCCESS_ROWS)
+    """One :class:`Ranking` per success metric any result measured, in the tables' order; per readout
+    (``pooled`` first) when the results use more than one."""
+    readouts = sorted({r.readout for r in results}, key=lambda name: (name != "pooled", name))
+    groups = [None] if len(readouts) < 2 else readouts
+    rankings = (rank_metric(results, metric, readout) for metric in SUCCESS_ROWS for readout in groups)
     return [r for r in rankings if r is not None]
 
 

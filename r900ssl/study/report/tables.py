@@ -151,7 +151,12 @@ def _cell(table: str, row: str, column: str, result: PolicyResult | None, metric
     return Cell(_measured(result, metric or row), paper.text if paper else "", note)
 
 
+PAPER_READOUT = "pooled"  # the paper's heads read the encoder's pooled vector
+
+
 def _pick(results: list[PolicyResult], **want: Any) -> PolicyResult | None:
+    """The first result with every wanted attribute; read the paper's way unless ``readout`` is wanted."""
+    want.setdefault("readout", PAPER_READOUT)
     for r in results:
         if all(getattr(r, k) == v for k, v in want.items()):
             return r
@@ -331,7 +336,8 @@ def _in_paper_tables(result: PolicyResult) -> bool:
     """Whether ``result`` is of a kind the paper's policy tables (IV, V, VII) have cells for: the paper's
     heads on the paper's objectives, or end to end."""
     heads = ("bc_gmm", "diffusion")
-    return result.policy in heads and (result.end_to_end or result.objective in OBJECTIVE_LABELS)
+    return (result.policy in heads and result.readout == PAPER_READOUT
+            and (result.end_to_end or result.objective in OBJECTIVE_LABELS))
 
 
 def result_label(result: PolicyResult) -> str:
@@ -348,7 +354,7 @@ def result_label(result: PolicyResult) -> str:
 
 def table_other(results: list[PolicyResult]) -> Table | None:
     """Results that no paper table shows (an objective or head added to the registries, a random-init
-    encoder): one row each, with the same measured columns as Table VII and no paper number. ``None``
+    encoder, a readout other than the paper's pooled vector): one row each, with the same measured columns as Table VII and no paper number. ``None``
     when there are none."""
     others = [r for r in results if not _in_paper_tables(r)]
     if not others:
