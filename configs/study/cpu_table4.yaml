@@ -37,11 +37,17 @@ policy_train:
     - policy.feature_norm=true  # standardised frozen features
     - data.until_success=true  # train up to the step that completed the task (a rollout ends there)
     - trainer.progress=false  # no bar inside the study's output
-policies:
-  moco_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: moco_vit_tiny, steps: 30000, overrides: []}
-  dino_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: dino_vit_tiny, steps: 30000, overrides: []}
-  mae_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: mae_vit_tiny, steps: 30000, overrides: []}
-  untrained_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: untrained_vit_tiny, steps: 30000, overrides: []}
+policies:  # every frozen encoder read two ways: the paper's pooled vector, and a spatial softmax over its tokens
+  moco_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: moco_vit_tiny, steps: 20000, overrides: []}
+  dino_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: dino_vit_tiny, steps: 20000, overrides: []}
+  mae_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: mae_vit_tiny, steps: 20000, overrides: []}
+  untrained_vit_tiny_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: untrained_vit_tiny, steps: 20000, overrides: []}
+  # The same heads reading the token grid with robomimic's spatial softmax (32 keypoints), trained with the
+  # head while the encoder stays frozen (beyond the paper; ranked apart from the pooled rows).
+  moco_vit_tiny_spatial_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: moco_vit_tiny, steps: 15000, overrides: [policy.readout=spatial_softmax]}
+  dino_vit_tiny_spatial_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: dino_vit_tiny, steps: 15000, overrides: [policy.readout=spatial_softmax]}
+  mae_vit_tiny_spatial_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: mae_vit_tiny, steps: 15000, overrides: [policy.readout=spatial_softmax]}
+  untrained_vit_tiny_spatial_bc_gmm: {policy: bc_gmm, config: bc_gmm_tiny, encoder: untrained_vit_tiny, steps: 15000, overrides: [policy.readout=spatial_softmax]}
   bc_end_to_end:  # Tab. VII's "BC": the same head with its encoder trained from scratch
     policy: bc_gmm
     encoder: end_to_end
