@@ -21,6 +21,7 @@ expert:
   grasp_yaw: align  # align: turn the hand to the cube's yaw before a grasp (the paper's demonstrations) | keep: never turn; the closing fingers square the cube up (with hold_gap >= 0.026)
   hold_gap: 0.018  # m, how far the hand opens to grasp and to release (cube + 8 mm; 0.026 fits the cube at any yaw)
   pace: [0.75, 1.15]  # range of each demonstration's speed factor (like people's); [1,1]: every demonstration at the same speed
+  stop_after_grasp: false  # true: grasp-only demonstrations (task=stack_two_layer): the expert stops once it holds the green cube, and episodes are judged on the grasp subtask
 
 random_grasp:
   sample_half: 0.05  # m, pick-ups uniform in |x|,|y| <= this (the cube start square; see docs/sim.md)

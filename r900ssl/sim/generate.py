@@ -33,6 +33,14 @@ ACTORS = {
     "push": ("pusher",),
 }
 SUBTASK_OF_ACTOR = {"expert": "full", "random_grasp": "grasp", "random_stack": "stack", "pusher": "full"}
+
+
+def subtask_of(cfg: dict) -> str:
+    """The two-layer subtask an episode is judged on: the actor's, or ``grasp`` for an expert that stops
+    once it holds the green cube (``expert.stop_after_grasp``: grasp-only demonstrations)."""
+    if cfg["actor"] == "expert" and (cfg.get("expert") or {}).get("stop_after_grasp"):
+        return "grasp"
+    return SUBTASK_OF_ACTOR[cfg["actor"]]
 DONE_DIR = ".done"  # push: one marker per finished chunk, holding its shard infos
 
 
@@ -67,6 +75,11 @@ def check_config(cfg: dict) -> None:
             )
     if not cfg.get("out"):
         raise ConfigError("out is empty; pass out=<directory>")
+    if cfg["actor"] == "expert" and (cfg.get("expert") or {}).get("stop_after_grasp") and task != "stack_two_layer":
+        raise ConfigError(
+            f"expert.stop_after_grasp=true judges episodes on stack_two_layer's grasp subtask; task {task!r} "
+            "has none (choices: task=stack_two_layer, or expert.stop_after_grasp=false)"
+        )
 
 
 def make_actor(cfg: dict, rng: np.random.Generator):
@@ -96,7 +109,7 @@ def make_env(cfg: dict):
         "gripper_max_gap": cfg["task"].get("gripper_max_gap"),
     }
     if task == "stack_two_layer":
-        kw["subtask"] = SUBTASK_OF_ACTOR[cfg["actor"]]
+        kw["subtask"] = subtask_of(cfg)
     if task == "push":
         kw["objects"] = [tuple(o) for o in cfg["task"]["objects"]]
         kw["max_steps"] = int(cfg["task"]["steps_per_episode"])
@@ -156,7 +169,7 @@ def _episode_record(ep: dict, cfg: dict, seed: int, index: int):
     sim_starts = {k: np.asarray(info[k], dtype=float).tolist() for k in ("green_start", "red_start")}
     attrs: dict[str, Any] = {
         "task": cfg["task"]["name"],
-        "subtask": SUBTASK_OF_ACTOR[cfg["actor"]],
+        "subtask": subtask_of(cfg),
         "stage": str(cfg["stage_label"]),
         "seed": int(seed),
         "success_sim": sim["success"],
@@ -288,7 +301,7 @@ def _run_job(job: Job) -> dict:
 FREE_SETTINGS = ("out", "workers", "progress", "episodes")
 SETTINGS_FILE = "settings.json"
 # Expert settings added after folders were made: a folder whose settings lack them was made with these.
-EXPERT_SETTINGS_BEFORE = {"grasp_yaw": "align", "hold_gap": 0.018, "pace": [0.75, 1.15]}
+EXPERT_SETTINGS_BEFORE = {"grasp_yaw": "align", "hold_gap": 0.018, "pace": [0.75, 1.15], "stop_after_grasp": False}
 
 
 def check_settings(out: Path, cfg: dict) -> None:

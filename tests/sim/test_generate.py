@@ -156,3 +156,26 @@ def test_episodes_record_the_step_that_completed_the_task(tmp_path):
     env.reset(seed=attrs["seed"])
     flags = [bool(env.step(a)[-1]["success"]) for a in np.asarray(ep.actions)[: step + 1]]
     assert flags[-1] and not any(flags[:-1])
+
+
+def test_grasp_only_demonstrations_stop_once_the_expert_holds_the_cube(tmp_path):
+    from r900ssl.sim import make_env as build
+
+    full = config(tmp_path / "full", episodes=2, chunk=1, image_size=32, cameras=["top", "bottom"])
+    grasp = config(tmp_path / "grasp", episodes=2, chunk=1, image_size=32, cameras=["top", "bottom"],
+                   **{"expert.stop_after_grasp": True})  # fmt: skip
+    generate(full), generate(grasp)
+    whole, short = EpisodeReader(tmp_path / "full"), EpisodeReader(tmp_path / "grasp")
+    for name in short.names():
+        attrs, ep = short.attrs(name), short.load(name)
+        assert attrs["subtask"] == "grasp" and attrs["success_sim"] is True and attrs["success"] is True
+        # the same demonstration up to the grasp (same seed, same draws), then no transport and no stack
+        grasped = attrs["success_step"] + 1
+        assert len(ep.actions) < whole.attrs(name)["success_step"]  # it ends before the stack would be made
+        np.testing.assert_array_equal(ep.actions[:grasped], whole.load(name).actions[:grasped])
+        env = build("stack_two_layer", image_size=32, cameras=("bottom",), terminate_on_success=False)
+        env.reset(seed=attrs["seed"])
+        flags = [bool(env.step(a)[-1]["grasped"]) for a in np.asarray(ep.actions)[: attrs["success_step"] + 1]]
+        assert flags[-1] and not any(flags[:-1])  # success_step is the grasp
+    with pytest.raises(ConfigError, match="expert.stop_after_grasp=true judges episodes on stack_two_layer's grasp subtask"):
+        generate(config(tmp_path / "ext", task="stack_extended", **{"expert.stop_after_grasp": True}))
