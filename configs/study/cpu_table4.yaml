@@ -1,12 +1,13 @@
 # @package _global_
-# Table IV at CPU scale (about an hour on 2 cores from an empty run folder): which pre-training makes a
+# Table IV at CPU scale (56 min on 2 cores from an empty run folder, measured: docs/study.md): which pre-training makes a
 # frozen encoder useful? MoCo v3, DINO and MAE on one tiny ViT and the same simulated random-exploration
 # frames, a random-init frozen encoder of the same architecture, and the end-to-end BC row; every row
 # gets the same BC-GMM recipe, the same demonstrations and 50 rollouts from the full (varied) start
 # distribution. The report ranks the rows and says which differences are significant.
 # Settings beyond the paper, each declared in the report and measured in docs/resolving_power.md:
 # the two-layer task (the extended one does not fit the hour), the bottom camera (the cube stays in view
-# between the fingers), the relative action frame and 400 demonstrations.
+# between the fingers), the relative action frame, 400 demonstrations, and a second readout of every
+# frozen encoder (a spatial softmax over its tokens), ranked apart from the paper's pooled rows.
 name: cpu_table4
 target_task: stack_two_layer  # two-layer stacking: S_grasping and S_two (the report says so)
 image_size: 64  # px, demonstrations, policies and rollouts (vit_tiny's input)
