@@ -1,7 +1,7 @@
 # @package _global_
 # The whole study in minutes on 2 CPU cores: tiny encoders, a few hundred pre-training steps, scripted demos.
 # Set up to show a Paradigm-II policy learning from the full (varied) start distribution; as measured the
-# random-init spatial-softmax row grasps 8/20 and MoCo pooled 0/20 (docs/study.md, docs/resolving_power.md). Beyond the paper, and said so
+# random-init spatial-softmax row grasped 8/20 in one run and 2/20 in another, MoCo pooled 0/20 (docs/study.md). Beyond the paper, and said so
 # in the report: the policies see the bottom camera (the cube stays in view between the fingers; from the top
 # camera nothing grasped at this size) and predict the move from the current pose (policy.action_frame=relative).
 name: quickstart
