@@ -29,7 +29,7 @@ import torch
 from torch.utils.data import Dataset
 
 from r900ssl.errors import ConfigError, DataError
-from r900ssl.policies.normalize import FieldNormalizer, Normalizer, column_moments
+from r900ssl.policies.normalize import FieldNormalizer, Normalizer
 from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 CAMERAS = ("top", "bottom")
@@ -396,10 +396,9 @@ class DemoDataset(Dataset):
         )
         if self._features is not None:
             feats = torch.cat(self._features)
-            moments = column_moments(feats)
             # Floor at a tenth of the median std: near-constant dimensions stay near-constant.
-            floor = 0.1 * float(moments[1].median())
-            norm.fields["feature"] = FieldNormalizer.fit(feats, mode="gaussian", min_std=floor, moments=moments)
+            floor = 0.1 * float(feats.std(0, unbiased=False).median())
+            norm.fields["feature"] = FieldNormalizer.fit(feats, mode="gaussian", min_std=floor)
         return norm
 
     def subset(self, episode_indices: Sequence[int]) -> DemoDataset:

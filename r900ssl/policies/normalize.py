@@ -21,24 +21,6 @@ MODES = ("minmax", "gaussian", "identity")
 # A dimension whose range (or std) is below this is constant in the data: it is only centred, never
 # divided by ~0 (e.g. yaw is always 0 in a scripted demonstration set).
 _DEGENERATE = 1e-6
-_MOMENT_ROWS = 4096  # rows per chunk of column_moments: a few MB of float64 at a time
-
-
-def column_moments(data: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-column mean and (population) std of ``(N, D)`` samples, as float32.
-
-    One pass of float64 sums over row chunks: on a cached token grid (tens of thousands of frames x
-    12,288 numbers) this is several times faster than ``Tensor.std(0)``'s strided reduction, and as exact.
-    """
-    total = torch.zeros(data.shape[-1], dtype=torch.float64)
-    squares = torch.zeros_like(total)
-    for chunk in data.split(_MOMENT_ROWS):
-        chunk = chunk.to(torch.float64)
-        total += chunk.sum(0)
-        squares += chunk.square().sum(0)
-    mean = total / data.shape[0]
-    var = (squares / data.shape[0] - mean.square()).clamp_min(0.0)
-    return mean.float(), var.sqrt().float()
 
 
 class FieldNormalizer(nn.Module):
@@ -59,11 +41,9 @@ class FieldNormalizer(nn.Module):
         self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
 
     @classmethod
-    def fit(cls, data: torch.Tensor, mode: str = "minmax", min_std: float = 0.0,
-            moments: tuple[torch.Tensor, torch.Tensor] | None = None) -> FieldNormalizer:
+    def fit(cls, data: torch.Tensor, mode: str = "minmax", min_std: float = 0.0) -> FieldNormalizer:
         """Fit on ``(..., dim)`` samples. ``min_std`` (gaussian mode) floors each dimension's std so that
-        a nearly constant dimension is not blown up into noise; ``moments`` (gaussian mode) are the data's
-        :func:`column_moments`, when the caller has them already."""
+        a nearly constant dimension is not blown up into noise."""
         data = torch.as_tensor(data, dtype=torch.float32).reshape(-1, data.shape[-1])
         if data.shape[0] == 0:
             raise DataError("cannot fit a normalizer on 0 samples; expected at least 1")
@@ -74,7 +54,8 @@ class FieldNormalizer(nn.Module):
             offset = (hi + lo) / 2
             scale = torch.where(half > _DEGENERATE, 1.0 / half.clamp_min(_DEGENERATE), torch.ones_like(half))
         elif mode == "gaussian":
-            offset, std = moments if moments is not None else column_moments(data)
+            offset = data.mean(0)
+            std = data.std(0, unbiased=False)
             std = torch.where(std > _DEGENERATE, std.clamp_min(float(min_std)), std)
             scale = torch.where(std > _DEGENERATE, 1.0 / std.clamp_min(_DEGENERATE), torch.ones_like(std))
         else:

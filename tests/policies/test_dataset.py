@@ -103,18 +103,6 @@ def test_gaussian_normalizer_and_constant_dimension():
     assert torch.isfinite(m.normalize(data)).all()
 
 
-def test_column_moments_match_a_direct_computation_across_chunks(monkeypatch):
-    from r900ssl.policies import normalize
-
-    monkeypatch.setattr(normalize, "_MOMENT_ROWS", 7)  # several chunks, the last one short
-    data = torch.randn(50, 6) * torch.tensor([1.0, 10.0, 0.1, 1.0, 1.0, 0.0]) + 1000.0  # large offset, one constant
-    mean, std = normalize.column_moments(data)
-    direct = data.double()
-    assert torch.allclose(mean.double(), direct.mean(0), rtol=0, atol=1e-3)
-    assert torch.allclose(std.double(), direct.std(0, unbiased=False), rtol=1e-4, atol=1e-4)
-    assert std[-1] == 0.0
-
-
 def test_normalizer_state_round_trips():
     fitted = Normalizer.fit({"action": torch.randn(20, 5), "proprio": torch.randn(20, 5)}, "gaussian")
     fresh = Normalizer()
