@@ -33,15 +33,17 @@ ACTORS = {
     "push": ("pusher",),
 }
 SUBTASK_OF_ACTOR = {"expert": "full", "random_grasp": "grasp", "random_stack": "stack", "pusher": "full"}
+DONE_DIR = ".done"  # push: one marker per finished chunk, holding its shard infos
+
+
+def grasp_only(cfg: dict) -> bool:
+    """Whether the expert stops once it holds the green cube (``expert.stop_after_grasp``)."""
+    return cfg["actor"] == "expert" and bool((cfg.get("expert") or {}).get("stop_after_grasp"))
 
 
 def subtask_of(cfg: dict) -> str:
-    """The two-layer subtask an episode is judged on: the actor's, or ``grasp`` for an expert that stops
-    once it holds the green cube (``expert.stop_after_grasp``: grasp-only demonstrations)."""
-    if cfg["actor"] == "expert" and (cfg.get("expert") or {}).get("stop_after_grasp"):
-        return "grasp"
-    return SUBTASK_OF_ACTOR[cfg["actor"]]
-DONE_DIR = ".done"  # push: one marker per finished chunk, holding its shard infos
+    """The two-layer subtask an episode is judged on: the actor's, or ``grasp`` for grasp-only demonstrations."""
+    return "grasp" if grasp_only(cfg) else SUBTASK_OF_ACTOR[cfg["actor"]]
 
 
 @dataclass(frozen=True)
@@ -75,7 +77,7 @@ def check_config(cfg: dict) -> None:
             )
     if not cfg.get("out"):
         raise ConfigError("out is empty; pass out=<directory>")
-    if cfg["actor"] == "expert" and (cfg.get("expert") or {}).get("stop_after_grasp") and task != "stack_two_layer":
+    if grasp_only(cfg) and task != "stack_two_layer":
         raise ConfigError(
             f"expert.stop_after_grasp=true judges episodes on stack_two_layer's grasp subtask; task {task!r} "
             "has none (choices: task=stack_two_layer, or expert.stop_after_grasp=false)"
