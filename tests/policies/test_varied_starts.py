@@ -20,20 +20,11 @@ grasp-only demonstrations and 8,000 steps grasped 2/30 and 6/30, 150 full demons
 (docs/policies.md, "Resolving power from varied starts").
 """
 
-import os
-
 import pytest
 
 from r900ssl.sim.gl import preload_triton
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(
-        os.environ.get("R900SSL_RESEARCH_TESTS") != "1",
-        reason="4.5 min of both cores; beside it the SLURM timeout test missed its limit once (docstring); "
-        "R900SSL_RESEARCH_TESTS=1 runs it",
-    ),
-]
+pytestmark = pytest.mark.slow  # about 4.5 minutes of both cores
 
 preload_triton()  # triton must load before any MuJoCo EGL context (r900ssl.sim.gl)
 

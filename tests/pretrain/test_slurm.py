@@ -120,7 +120,7 @@ def test_two_cell_sweep_runs_as_one_job_array_and_writes_both_encoders(slurm, tm
     assert {t.split("_")[1] for t in tasks} == {"0", "1"}
 
 
-# Two long runs (far more steps than they get through): one with a 2-minute limit for the timeout test,
+# Two long runs (far more steps than they get through): one with a 3-minute limit for the timeout test,
 # one for the preemption test; both start when the first of those tests needs them and run side by side.
 LONG = (
     "+experiment=moco_vits",
@@ -129,9 +129,10 @@ LONG = (
     "trainer.ckpt_every=100000",
 )
 # submitit asks SLURM for SIGUSR2 60 s before the limit. slurmctld checks limits every 30 s, so the signal
-# comes 60-90 s into the job (well after the trainer started, even on a busy machine) and always at least
-# one check before the limit itself.
-TIMEOUT = ("hydra.launcher.timeout_min=2", "hydra.launcher.signal_delay_s=60")
+# comes 120-150 s into the job and always at least one check before the limit itself. A 2-minute limit
+# (signal at 60-90 s) was too tight with the suite's longest tests on the other core: once the resumed
+# attempt reached its own limit before it had logged two steps.
+TIMEOUT = ("hydra.launcher.timeout_min=3", "hydra.launcher.signal_delay_s=60")
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +159,7 @@ def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_unin
     folders, jobs = long_runs
     sweep = folders["timeout"]
     run_dir = sweep / "runs" / "moco_vits"
-    resumed = _wait(lambda: _resumed_at(sweep), 300, "resumed attempt", sweep)
+    resumed = _wait(lambda: _resumed_at(sweep), 420, "resumed attempt", sweep)
     _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", sweep)
     subprocess.run(["scancel", jobs["timeout"]], env=slurm, check=False, capture_output=True)
     text = _log_text(sweep)
