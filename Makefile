@@ -31,11 +31,11 @@ quickstart: setup
 
 # The full suite (what CI runs).
 test: setup
-	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile -q
+	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder -q
 
 # The fast lane while editing: everything but the tests marked slow (long end-to-end, DDP, kill -9).
 test-fast: setup
-	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile -q -m "not slow"
+	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder -q -m "not slow"
 
 bench: setup
 	$(BIN)/python bench/bench_data.py

@@ -15,6 +15,22 @@ import torch
 torch.set_num_threads(1)
 
 
+# The files that take minutes, longest first. `make test` runs files on two workers in collection order
+# (--no-loadscope-reorder): started first, these overlap with the many short files instead of running
+# alone at the end while the other worker idles.
+LONGEST_FILES = (
+    "tests/policies/test_varied_starts.py",
+    "tests/pretrain/test_slurm.py",
+    "tests/test_extending.py",
+    "tests/pretrain/test_shard_runs.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {path: i for i, path in enumerate(LONGEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))  # stable: the rest keep their order
+
+
 @pytest.fixture
 def rng():
     import numpy as np

@@ -24,7 +24,7 @@ import pytest
 
 from r900ssl.sim.gl import preload_triton
 
-pytestmark = pytest.mark.slow  # about 4.5 minutes of both cores
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # about 4.5 minutes of both cores
 
 preload_triton()  # triton must load before any MuJoCo EGL context (r900ssl.sim.gl)
 

@@ -153,6 +153,7 @@ def long_runs(slurm, tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)  # the 3-minute limit, the requeue and the uninterrupted rerun: about 4 minutes
 def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_uninterrupted_one(
     slurm, long_runs, compose_pretrain, monkeypatch, tmp_path
 ):
