@@ -75,7 +75,7 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
     ):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", "target_task=stack"), echo=False)
     with (
-        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_table4, micro, paper_table4"),
+        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_table4, cpu_table7, micro, paper_table4"),
         initialize_config_dir(config_dir=CONFIG_DIR, version_base=None),
     ):
         run_study(compose(config_name="study"))
