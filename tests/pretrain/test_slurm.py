@@ -153,6 +153,27 @@ def long_runs(slurm, tmp_path_factory):
 
 
 @pytest.mark.slow
+def test_scontrol_requeue_preempts_and_the_job_resumes_from_its_checkpoint(slurm, long_runs):
+    folders, jobs = long_runs
+    sweep = folders["preempt"]
+    run_dir = sweep / "runs" / "moco_vits"
+    _wait(lambda: len(_rows(run_dir)) >= 3, 180, "three steps", sweep)
+    requeue = subprocess.run(
+        ["scontrol", "requeue", jobs["preempt"]], env=slurm, check=False, capture_output=True, text=True
+    )
+    assert requeue.returncode == 0, requeue.stderr
+    resumed = _wait(lambda: _resumed_at(sweep), 180, "resumed attempt", sweep)
+    _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", sweep)
+    text = _log_text(sweep)
+    # SLURM's SIGTERM: the trainer saved after its step and exited 75; the requeued job resumed there
+    assert f"stopped at step {resumed}; rerun to resume (SIGTERM" in text and resumed >= 3
+    steps = [r["step"] for r in _rows(run_dir)]
+    assert steps == list(range(1, len(steps) + 1))
+    # Stopped here, not at the module's end: the job would train on beside the timeout test's own.
+    subprocess.run(["scancel", jobs["preempt"]], env=slurm, check=False, capture_output=True)
+
+
+@pytest.mark.slow
 @pytest.mark.timeout(600)  # the 3-minute limit, the requeue and the uninterrupted rerun: about 4 minutes
 def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_uninterrupted_one(
     slurm, long_runs, compose_pretrain, monkeypatch, tmp_path
@@ -191,22 +212,3 @@ def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_unin
     reference = _rows(tmp_path / "ref")
     assert [r["step"] for r in reference] == steps
     assert [r["loss"] for r in rows] == [r["loss"] for r in reference]
-
-
-@pytest.mark.slow
-def test_scontrol_requeue_preempts_and_the_job_resumes_from_its_checkpoint(slurm, long_runs):
-    folders, jobs = long_runs
-    sweep = folders["preempt"]
-    run_dir = sweep / "runs" / "moco_vits"
-    _wait(lambda: len(_rows(run_dir)) >= 3, 180, "three steps", sweep)
-    requeue = subprocess.run(
-        ["scontrol", "requeue", jobs["preempt"]], env=slurm, check=False, capture_output=True, text=True
-    )
-    assert requeue.returncode == 0, requeue.stderr
-    resumed = _wait(lambda: _resumed_at(sweep), 180, "resumed attempt", sweep)
-    _wait(lambda: len(_rows(run_dir)) >= resumed + 2, 120, "steps after the resume", sweep)
-    text = _log_text(sweep)
-    # SLURM's SIGTERM: the trainer saved after its step and exited 75; the requeued job resumed there
-    assert f"stopped at step {resumed}; rerun to resume (SIGTERM" in text and resumed >= 3
-    steps = [r["step"] for r in _rows(run_dir)]
-    assert steps == list(range(1, len(steps) + 1))
