@@ -40,8 +40,10 @@ def test_crashing_worker_is_reported_with_its_seed_and_the_rest_completes(policy
     starts = rollout_starts(5, seed=1)
     monkeypatch.setenv("R900_TEST_CRASH_SEED", str(starts[1]["seed"]))
     monkeypatch.setenv("R900_TEST_RAISE_SEED", str(starts[3]["seed"]))
+    # spawn: the workers must see the variables set just now. A forkserver started by an earlier test in
+    # this process keeps the environment it was started with, and forks every later worker from it.
     runner = SimRunner("stack_two_layer", n_rollouts=5, seed=1, workers=2, image_size=16, env_factory=FAKE,
-                       work_dir=tmp_path)
+                       work_dir=tmp_path, start_method="spawn")
     out = runner.run(policy)
     assert out["n_completed"] == 3 and out["n_crashed"] == 2
     crashed = {c["seed"]: c["error"] for c in out["crashed"]}
