@@ -130,8 +130,8 @@ LONG = (
 )
 # submitit asks SLURM for SIGUSR2 60 s before the limit. slurmctld checks limits every 30 s, so the signal
 # comes 120-150 s into the job and always at least one check before the limit itself. A 2-minute limit
-# (signal at 60-90 s) was too tight with the suite's longest tests on the other core: once the resumed
-# attempt reached its own limit before it had logged two steps.
+# (signal at 60-90 s) failed once with the suite's longest test on the other core: the log held no
+# "Caught signal SIGUSR2" though the job had been requeued.
 TIMEOUT = ("hydra.launcher.timeout_min=3", "hydra.launcher.signal_delay_s=60")
 
 
