@@ -56,6 +56,7 @@ services:  # the monitoring services (r900ssl/collect/services)
 
 policy:  # the data-collection policy pi_i (BC-GMM, paper Sec. V-A)
   name: bc_gmm  # policy head (registry name)
+  camera: top  # the camera the policy sees: top (R900) | bottom (looks up through the plate: the cube stays in view between the fingers)
   kwargs:  # constructor arguments of the head
     encoder: {name: resnet_tiny, checkpoint: null, freeze: false, kwargs: {}}  # trained end to end: Paradigm I has no pre-trained encoder
     num_modes: 5  # GMM kernels (paper: 5)

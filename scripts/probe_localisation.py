@@ -9,6 +9,7 @@ start (x, y); prints the held-out mean absolute error per axis in mm for two rea
   weighted mean (x, y) position over the patch grid for each of the D channels (2 D numbers).
 
     python scripts/probe_localisation.py --encoders vit_tiny=none vit_tiny=runs/x/encoder.pt --size 128
+    python scripts/probe_localisation.py --encoders vit_tiny=none --size 64 --camera bottom --task stack_two_layer
 """
 
 from __future__ import annotations
@@ -24,18 +25,18 @@ import r900ssl.encoders  # noqa: F401  (import timm before the EGL context; see 
 from r900ssl.policies.readout import keypoints
 
 
-def render_starts(n: int, size: int, task: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def render_starts(n: int, size: int, task: str, seed: int, camera: str = "top") -> tuple[np.ndarray, np.ndarray]:
     import gymnasium as gym
 
     import r900ssl.sim  # noqa: F401
 
     env_id = {"stack_extended": "r900ssl/StackExtended-v0", "stack_two_layer": "r900ssl/StackTwoLayer-v0"}[task]
-    env = gym.make(env_id, image_size=size, cameras=("top",))
+    env = gym.make(env_id, image_size=size, cameras=(camera,))
     frames, targets = [], []
     for i in range(n):
         obs, _ = env.reset(seed=seed + i)
         u = env.unwrapped
-        frames.append(obs["top_rgb"])
+        frames.append(obs[f"{camera}_rgb"])
         targets.append(np.concatenate([u.object_pos("green_cube")[:2], u.object_pos("red_cube")[:2]]))
     env.close()
     return np.stack(frames), np.stack(targets) * 1000.0  # mm
@@ -82,9 +83,10 @@ def main() -> None:
     ap.add_argument("--train", type=int, default=300)
     ap.add_argument("--task", default="stack_extended")
     ap.add_argument("--seed", type=int, default=5000)
+    ap.add_argument("--camera", default="top", choices=("top", "bottom"), help="the camera rendered")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    frames, y = render_starts(args.n, args.size, args.task, args.seed)
+    frames, y = render_starts(args.n, args.size, args.task, args.seed, args.camera)
     guess = float(np.abs(y[args.train :] - y[: args.train].mean(0)).mean())
     pix = frames.reshape(len(frames), -1).astype(np.float32)
     rows = [{"features": "mean start (guess)", "mm": round(guess, 1)}]

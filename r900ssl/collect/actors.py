@@ -28,10 +28,19 @@ class PolicyActor:
     the start, as in training's edge padding). The commanded target moves at most ``max_step``
     (x, y, z in m, yaw in rad) per 10 Hz step from the previous command, as the real arm's position
     controller moves at bounded speed; the default is the speed of the simulated actors that made the
-    training data (``r900ssl.sim.actors.Speeds``), so a policy's jump never leaves the data's pace."""
+    training data (``r900ssl.sim.actors.Speeds``), so a policy's jump never leaves the data's pace.
+    ``camera`` is the camera the policy was trained on; its frames fill the policy's image input
+    (``top_rgb``, the name every head reads its one camera under)."""
 
-    def __init__(self, policy, seed: int = 0, max_step: tuple[float, float, float] | None = None):
+    def __init__(
+        self, policy, seed: int = 0, max_step: tuple[float, float, float] | None = None, camera: str = "top"
+    ):
         from r900ssl.sim.actors import Speeds
+        from r900ssl.spec import CAMERAS
+
+        if camera not in CAMERAS:
+            raise unknown_choice("policy camera", camera, CAMERAS)
+        self.key = f"{camera}_rgb"
 
         sp = Speeds()
         self.max_step = tuple(max_step) if max_step is not None else (sp.xy, sp.z, sp.yaw)
@@ -55,7 +64,7 @@ class PolicyActor:
             self._history.appendleft(self._history[0])
         if not self._queue:
             stacked = {
-                "top_rgb": np.stack([np.asarray(o["top_rgb"]) for o in self._history]),
+                "top_rgb": np.stack([np.asarray(o[self.key]) for o in self._history]),
                 "proprio": np.stack([np.asarray(o["proprio"], np.float32) for o in self._history]),
             }
             chunk = np.asarray(self.policy.predict_action(stacked), np.float32).reshape(-1, spec.ACTION_DIM)
@@ -126,8 +135,10 @@ def build_actor(
     drop_region: str = "near_red",
     drop_radius: float = 0.042,
     sample_half: float | None = None,
+    camera: str = "top",
 ):
-    """The actor for a stage's ``collector``; ``seed`` fixes its random choices (episode k: base + k)."""
+    """The actor for a stage's ``collector``; ``seed`` fixes its random choices (episode k: base + k).
+    ``camera``: the camera a policy collector's policy sees."""
     from r900ssl.sim.actors import RandomGraspActor, RandomStackActor
 
     # Not default_rng(seed): the simulator's reset(seed) draws the cube starts from that very stream, and
@@ -140,7 +151,7 @@ def build_actor(
             else RandomGraspActor(rng=rng, sample_half=sample_half)
         )
     if collector == "policy":
-        return PolicyActor(policy, seed=seed)
+        return PolicyActor(policy, seed=seed, camera=camera)
     if collector == "policy_then_random_drop":
 
         class _Composite(RandomStackActor):
@@ -155,6 +166,6 @@ def build_actor(
                 super().reset(env)
 
         actor = _Composite(rng=rng, region=drop_region, radius=drop_radius)
-        actor.grasper = PolicyGrasper(PolicyActor(policy, seed=seed), actor)
+        actor.grasper = PolicyGrasper(PolicyActor(policy, seed=seed, camera=camera), actor)
         return actor
     raise unknown_choice("collector", collector, COLLECTORS)

@@ -24,6 +24,7 @@ import numpy as np
 
 from r900ssl.collect import balance
 from r900ssl.collect.cost import CostRates, collection_cost, cost_table_markdown
+from r900ssl.collect.gain import gain_text, stage_gains, start_region, start_region_text
 from r900ssl.collect.stages import RunState
 from r900ssl.collect.store import StageStore, read_json
 from r900ssl.errors import R900Error
@@ -127,13 +128,16 @@ def collection_json(numbers: dict[str, Any]) -> dict[str, Any]:
                 "total_usd": c["total"],
             }
     table_ii = {s: [v["successes"], v["episodes"]] for s, v in st.items()}
+    extra = {"gains": stage_gains(table_ii)}
+    if numbers.get("start_region") is not None:
+        extra["start_region"] = numbers["start_region"]
     table_vi = {}
     for stage, key in COMPOSED.items():
         if stage in st:
             v = st[stage]
             k = v["successes"] if stage.startswith("S3") else v["grasped"]  # Tab. VI: subtask-i success
             table_vi[key] = {"l1_avg": v["train_l1_avg"], "success": [k, v["episodes"]]}
-    return {"table_i": table_i, "table_ii": table_ii, "table_vi": table_vi, "stages": st}
+    return {"table_i": table_i, "table_ii": table_ii, "table_vi": table_vi, "stages": st, **extra}
 
 
 def _fmt(x, spec=".2f") -> str:
@@ -143,6 +147,8 @@ def _fmt(x, spec=".2f") -> str:
 def markdown(numbers: dict[str, Any], figures: list[str]) -> str:
     st = numbers["stages"]
     lines = [f"# Paradigm I bootstrapping report: `{numbers['run_dir']}`", ""]
+    if numbers.get("start_region") is not None:
+        lines += [start_region_text(numbers["start_region"]), ""]
     lines += [
         "## Tab. II: episodes per stage",
         "",
@@ -156,6 +162,9 @@ def markdown(numbers: dict[str, Any], figures: list[str]) -> str:
             f"| {s} | {v['successes']} / {v['episodes']} | {_fmt(v['rate'], '.3f')} "
             f"[{_fmt(lo, '.3f')}, {_fmt(hi, '.3f')}] | {agree} / {of} | {v['restarts']} |"
         )
+    gains = stage_gains({k: (v["successes"], v["episodes"]) for k, v in st.items()})
+    if gains:
+        lines += ["", *[f"- {gain_text(g)}" for g in gains]]
     lines += [
         "",
         "## Tab. VI: L1_avg of the training set vs subtask-i success rate",
@@ -302,6 +311,8 @@ def write_report(run_dir: str | Path, cfg=None, figures: bool = True) -> Path:
     cost_cfg = None if cfg is None else cfg.get("cost")
     rates = CostRates.from_config(dict(cost_cfg) if cost_cfg is not None else None)
     numbers = gather(run_dir, rates)
+    if cfg is not None:
+        numbers["start_region"] = start_region(to_plain(cfg.get("sim") or {}))
     out = run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     names = []

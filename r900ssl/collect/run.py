@@ -41,7 +41,12 @@ def stage_configs(cfg: DictConfig) -> list[DictConfig]:
 def run_collection(cfg: DictConfig, **runner_kwargs) -> dict[str, Any]:
     """Run the configured stage(s) in ``cfg.run_dir``, then the report; -> state of every stage."""
     from r900ssl.collect.stages import RunState, StageRunner, StageSpec
+    from r900ssl.errors import unknown_choice
+    from r900ssl.spec import CAMERAS
 
+    camera = (cfg.get("policy") or {}).get("camera", "top")
+    if camera not in CAMERAS:  # checked before S1: a policy stage would only fail after hours of collection
+        raise unknown_choice("policy.camera", camera, CAMERAS)
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))

@@ -16,7 +16,7 @@ import torch
 from r900ssl.errors import ConfigError
 from r900ssl.io import to_plain
 
-OPTIONS = ("kwargs", "name", "trainer", "val_fraction")
+OPTIONS = ("camera", "kwargs", "name", "trainer", "val_fraction")
 
 
 def train_stage_policy(
@@ -36,10 +36,11 @@ def train_stage_policy(
     policy = build_policy(cfg.get("name", "bc_gmm"), **dict(cfg.get("kwargs") or {}))
     # The stage chose its training episodes (successes by the services' labels): train on all of them.
     # Cached features stay in memory: a stage trains once on its own episodes.
-    options = DemoOptions(only_success=False, val_fraction=float(cfg.get("val_fraction", 0.0)),
-                          feature_cache_dir=None)
+    options = DemoOptions(camera=str(cfg.get("camera", "top")), only_success=False,
+                          val_fraction=float(cfg.get("val_fraction", 0.0)), feature_cache_dir=None)
     train_set, _, info = prepare_training_data(policy, episodes, options)
     fit_policy(policy, train_set, tcfg, train_dir, seed=tcfg.seed, num_workers=tcfg.num_workers)
-    meta = {"episodes": [str(e) for e in episodes], "steps": tcfg.max_steps, "windows": len(train_set),
+    meta = {"episodes": [str(e) for e in episodes], "camera": options.camera, "steps": tcfg.max_steps,
+            "windows": len(train_set),
             "skip_idle_steps": info["skip_idle_steps"], "cached_features": info["cached_features"]}
     return policy.eval().save(out_path, meta=meta)

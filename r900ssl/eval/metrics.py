@@ -73,6 +73,13 @@ def fisher_exact_p(successes_a: int, trials_a: int, successes_b: int, trials_b: 
     return min(1.0, tail / math.comb(total, successes))
 
 
+def format_p(p: float) -> str:
+    """``= 0.31``, ``= 0.0002``, ``< 0.0001``: two decimals down to 0.1, then four."""
+    if p < 1e-4:
+        return "< 0.0001"
+    return f"= {p:.2f}" if p >= 0.1 else f"= {p:.4f}"
+
+
 def success_rate(successes: int, trials: int) -> dict[str, float | int]:
     """``{"rate", "ci_low", "ci_high", "successes", "trials"}`` with the 95 % Wilson interval."""
     lo, hi = wilson_interval(successes, trials)

@@ -380,6 +380,20 @@ def collect(ctx: StepContext, rt) -> dict:
 
 
 # ---- report ---------------------------------------------------------------------------------------
+def paradigm_i_section(collection: dict) -> str:
+    """Markdown: where the collection's episodes started, its settings, and each policy stage against
+    the random stage of its subtask (:mod:`r900ssl.collect.gain`)."""
+    from r900ssl.collect.gain import gain_text, stage_gains, start_region_text
+
+    region = collection.get("start_region")
+    lines = [start_region_text(region) if region is not None else "Start region: not recorded by the collector."]
+    if collection.get("settings"):
+        lines.append("Collector settings: " + " ".join(f"`{o}`" for o in collection["settings"]) + ".")
+    gains = stage_gains(collection.get("table_ii") or {})
+    lines += ["", *([f"- {gain_text(g)}" for g in gains] or ["No policy stage ran beside its random stage."])]
+    return "\n".join(lines)
+
+
 def _record(ctx: StepContext, step: str) -> dict:
     return json.loads((ctx.input(step) / DONE_FILE).read_text())
 
@@ -533,6 +547,8 @@ def report(ctx: StepContext, rt) -> dict:
                 f"| {step.split('_', 1)[1]} | {k['knn_trained']:.3f} | {k['knn_random']:.3f} | {k['knn_chance']:.3f} |"
             )
         sections.append(("Pre-training check", "\n".join(body)))
+    if collection is not None:
+        sections.append(("Paradigm I: did bootstrapping help?", paradigm_i_section(collection)))
     rep = Report(c["title"], summary, study_tables(results, collection), compute=compute, figures=figures,
                  sections=sections, rankings=rank_results(results))  # fmt: skip
     write_report(rep, ctx.out)

@@ -84,3 +84,10 @@ def test_s2_policy_beats_random_actions(tmp_path):
     train = json.loads((StageStore(tmp_path, "S2").root / "train_set.json").read_text())
     assert sorted(e["k"] for e in train["episodes"]) == sorted(e["k"] for e in s1 if e["success"])
     assert StageStore(tmp_path, "S2").dataset_path.exists()
+
+
+def test_an_unknown_policy_camera_fails_before_anything_is_collected(tmp_path):
+    run = tmp_path / "run"
+    with pytest.raises(ValueError, match="unknown policy.camera 'side'; choices: bottom, top"):
+        run_collection(_cfg(["+stage=s1", f"output={run}", "policy.camera=side", *SMALL]))
+    assert not run.exists()

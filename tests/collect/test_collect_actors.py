@@ -78,3 +78,31 @@ def test_policy_actor_queues_chunks():
     for _ in range(4):
         actor.act(obs)
     assert pol.calls == 2
+
+
+class FrameRecorder:
+    """A stand-in policy that keeps the image it was given and holds the arm still."""
+
+    n_obs_steps = 1
+
+    def reset(self, seed=None):
+        self.seen = []
+
+    def predict_action(self, obs):
+        self.seen.append(obs["top_rgb"].copy())
+        return obs["proprio"][-1][None]
+
+
+@pytest.mark.parametrize("camera", ["top", "bottom"])
+def test_policy_actor_feeds_the_chosen_camera_as_the_policys_image(camera):
+    pol = FrameRecorder()
+    actor = build_actor("policy", 0, policy=pol, camera=camera)
+    actor.reset()
+    top, bottom = np.full((4, 4, 3), 1, np.uint8), np.full((4, 4, 3), 2, np.uint8)
+    actor.act({"top_rgb": top, "bottom_rgb": bottom, "proprio": np.array([0, 0, 0.03, 0, 1], np.float32)})
+    assert int(pol.seen[0][-1, 0, 0, 0]) == (1 if camera == "top" else 2)
+
+
+def test_policy_actor_rejects_an_unknown_camera_naming_the_choices():
+    with pytest.raises(ValueError, match="unknown policy camera 'side'; choices: bottom, top"):
+        PolicyActor(FrameRecorder(), camera="side")

@@ -18,7 +18,7 @@ from r900ssl.policies.base import Policy, load_policy
 N_STEPS, PAUSE = 12, range(4, 7)  # steps 3, 4 and 5 are idle: the proprio does not change over them
 
 
-def _demos(path, n_episodes=3, size=32):
+def _demos(path, n_episodes=3, size=32, bottom=False):
     from r900ssl.data.episodes import Episode, EpisodeWriter
 
     g = np.random.default_rng(0)
@@ -26,7 +26,9 @@ def _demos(path, n_episodes=3, size=32):
         for e in range(n_episodes):
             proprio = g.random((N_STEPS, 5), dtype=np.float32)
             proprio[PAUSE] = proprio[PAUSE.start - 1]
+            bottom_rgb = np.full((N_STEPS, size, size, 3), 255, np.uint8) if bottom else None
             w.write(Episode(name=f"ep{e}", top_rgb=g.integers(0, 256, (N_STEPS, size, size, 3), dtype=np.uint8),
+                            bottom_rgb=bottom_rgb,
                             proprio=proprio, actions=g.random((N_STEPS, 5), dtype=np.float32),
                             attrs={"success": True, "task": "stack_extended", "subtask": "full", "stage": "demo",
                                    "seed": e, "green_start": [0.0, 0.0, 0.005], "red_start": [0.03, 0.0, 0.005]}))  # fmt: skip
@@ -92,11 +94,27 @@ def test_train_policy_and_stage_training_take_the_one_path(tmp_path, spy):
         assert torch.equal(saved1.normalizer[field].offset, saved2.normalizer[field].offset)
 
 
+def test_stage_training_reads_the_chosen_camera(tmp_path, spy):
+    from r900ssl.collect.training import train_stage_policy
+
+    demos = _demos(tmp_path / "demos.hdf5", bottom=True)  # bottom frames all white, top ones random
+    stage_cfg = {"name": "bc_gmm", "camera": "bottom",
+                 "kwargs": {"encoder": {"name": "resnet_tiny", "freeze": True}, "hidden_dims": [16, 16]},
+                 "trainer": {"max_steps": 2, "batch_size": 8, "progress": False, "device": "cpu"}}  # fmt: skip
+    train_stage_policy([str(demos)], tmp_path / "p.pt", tmp_path / "t", stage_cfg)
+    (_, _, options, (train_set, _, _)) = spy[0]
+    assert options.camera == "bottom" and train_set.camera == "bottom"
+    # identical (white) frames: every cached feature is the same vector
+    feats = train_set._features[0]
+    assert torch.allclose(feats, feats[:1].expand_as(feats), atol=1e-5)
+    assert load_policy(tmp_path / "p.pt").checkpoint_meta["camera"] == "bottom"
+
+
 def test_stage_training_refuses_unknown_options(tmp_path):
     from r900ssl.collect.training import train_stage_policy
     from r900ssl.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="unknown policy option 'skip_idle'; choices: kwargs, name, trainer, val_fraction"):
+    with pytest.raises(ConfigError, match="unknown policy option 'skip_idle'; choices: camera, kwargs, name, trainer, val_fraction"):
         train_stage_policy([], tmp_path / "p.pt", tmp_path / "t", {"skip_idle": True})
 
 

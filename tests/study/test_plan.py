@@ -29,6 +29,17 @@ def test_every_study_composes_and_names_the_steps_its_tables_need(tmp_path):
         steps["paper_table7"]
     )
     assert "saliency_bc_end_to_end" not in steps["paper_table7"]  # end-to-end encoders get no saliency step
+    assert steps["cpu_paradigm1"] == ["collect", "report"]  # Paradigm I alone: no frames, no pre-training
+
+
+def test_the_paradigm_i_study_narrows_nothing(tmp_path):
+    from r900ssl.collect.gain import NARROWING
+
+    cfg = _cfg("cpu_paradigm1", f"run_dir={tmp_path}")
+    collect = cfg.collect
+    settings = [*collect.overrides, *[o for s in collect.stages for o in s.overrides]]
+    assert not [o for o in settings if o.split("=")[0].removeprefix("sim.") in NARROWING]
+    assert [s.stage for s in collect.stages] == ["s1", "s2"]
 
 
 def test_imagenet_columns_run_only_with_local_weights(tmp_path):
@@ -75,7 +86,7 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
     ):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", "target_task=stack"), echo=False)
     with (
-        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_table4, cpu_table7, micro, paper_table4"),
+        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_paradigm1, cpu_table4, cpu_table7, micro, paper_table4"),
         initialize_config_dir(config_dir=CONFIG_DIR, version_base=None),
     ):
         run_study(compose(config_name="study"))

@@ -206,6 +206,7 @@ class StageRunner:
                             drop_region=str(sim.get("drop_region", "near_red")),
                             drop_radius=float(sim.get("drop_radius", 0.042)),
                             sample_half=sim.get("random_sample_half"),
+                            camera=str((self.cfg.get("policy") or {}).get("camera", "top")),
                         )
                         rec = runner.run(
                             f"{self.spec.name}/{k}",

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from itertools import pairwise
 
-from r900ssl.eval.metrics import fisher_exact_p, wilson_interval
+from r900ssl.eval.metrics import fisher_exact_p, format_p, wilson_interval
 from r900ssl.study.report.tables import SUCCESS_ROWS, UNTRAINED_LABEL, PolicyResult, result_label
 
 ALPHA = 0.05  # significance level of the Fisher exact test
@@ -87,13 +87,6 @@ class Ranking:
     def title(self) -> str:
         title = f"Ranking by {METRIC_NAMES.get(self.metric, self.metric)}"
         return title if self.readout is None else f"{title}, {self.readout} readout"
-
-
-def format_p(p: float) -> str:
-    """``= 0.31``, ``= 0.0002``, ``< 0.0001``: two decimals down to 0.1, then four."""
-    if p < 1e-4:
-        return "< 0.0001"
-    return f"= {p:.2f}" if p >= 0.1 else f"= {p:.4f}"
 
 
 def _rate(row: RankedRow) -> Fraction:
