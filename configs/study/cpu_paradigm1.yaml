@@ -1,10 +1,11 @@
 # @package _global_
-# Paradigm I (paper Sec. IV-A, Tab. II) at CPU scale in the full workspace: S1's random grasps until 50
-# successes (the paper's D_1 size), then pi_2 trained on them collects 200 episodes (about 13 min on
-# 2 cores from an empty run folder, measured: docs/study.md). Nothing about the starts is narrowed:
+# Paradigm I (paper Sec. IV-A, Tab. II) at CPU scale in the full workspace: S1's random grasps until 100
+# successes, then pi_2 trained on all of them collects 200 episodes (measured on 2 cores from an empty run
+# folder: docs/study.md, "cpu_paradigm1"). Nothing about the starts is narrowed:
 # the cubes start anywhere the environment puts them and S1 picks anywhere in the cube start square.
 # The report says where episodes started, and whether S2's interval lies above S1's random-grasp rate.
-# Settings beyond the paper, each declared in the report (docs/collect.md, "Measured"): pi_2 sees the
+# Settings beyond the paper, each declared in the report (docs/collect.md, "Measured"): pi_2 trains on
+# 100 random successes (the paper's D_1 holds 50; with 50 here S2 measured 13/200 and 19/200), sees the
 # bottom camera (the cube stays in view between the fingers) through a frozen random-init ViT-tiny read
 # by a spatial softmax, and predicts the move from the current pose; 64 px cameras.
 name: cpu_paradigm1
@@ -16,8 +17,8 @@ collect:
   enabled: true
   overrides:
     - sim.image_size=64  # px, both cameras (policy input and colour detectors)
-    - budget.random_successes=50  # S1 stops after 50 successes (the paper collected 118 and trained on 50)
-    - budget.take=50  # pi_2 trains on those 50 (the paper's D_1)
+    - budget.random_successes=100  # S1 stops after 100 successes (the paper: 118 of 2365)
+    - budget.take=100  # pi_2 trains on all 100 (the paper's D_1: 50)
     - budget.successes=1000  # S2 stops on its episode count instead
     - policy.camera=bottom  # the paper's policies see the top camera
     - policy.kwargs.encoder.name=vit_tiny  # frozen random-init ViT-tiny (patch 8, 64 px); Paradigm I has no pre-trained encoder
@@ -33,7 +34,7 @@ collect:
     - policy.trainer.weight_decay=0  # no L2
     - policy.trainer.progress=false  # no bar inside the study's output
   stages:
-    - {stage: s1, overrides: []}  # S1: random grasps until 50 successes
+    - {stage: s1, overrides: []}  # S1: random grasps until 100 successes
     - {stage: s2, overrides: [stage.max_episodes=200]}  # S2: 200 episodes of pi_2
 saliency:
   enabled: false

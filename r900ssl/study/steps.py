@@ -380,6 +380,9 @@ def collect(ctx: StepContext, rt) -> dict:
 
 
 # ---- report ---------------------------------------------------------------------------------------
+PARADIGM_I_TABLES = ("I", "II", "VI")  # the collection's tables (a study without policies shows only these)
+
+
 def paradigm_i_section(collection: dict) -> str:
     """Markdown: where the collection's episodes started, its settings, and each policy stage against
     the random stage of its subtask (:mod:`r900ssl.collect.gain`)."""
@@ -512,20 +515,23 @@ def report(ctx: StepContext, rt) -> dict:
     compute = [_compute(ctx, step, prices) for step in ctx.inputs]
     wall = sum(_record(ctx, s)["elapsed_s"] for s in ctx.inputs)
     scale = c["scale"]
+    paradigm_ii = bool(c["policies"])
     summary = [
         (
             f"Study `{c['name']}` on task `{scale['task']}`, {scale['image_size']} px cameras, "
             f"{scale['demos']['episodes']} demonstrations ({scale['demos']['heldout']} held out for PE), "
             f"{scale['rollouts']} rollouts per policy."
-        ),
+        )
+        if paradigm_ii
+        else f"Study `{c['name']}`: Paradigm I only (random-action collection and bootstrapping; no Paradigm-II policies).",
         *(
             [f"Policies see the `{scale['camera']}` camera (the paper's policies see the top one)."]
-            if scale.get("camera", "top") != "top" else []
+            if paradigm_ii and scale.get("camera", "top") != "top" else []
         ),
         *(
             [(f"Demonstrations made with `{' '.join(map(str, scale['demos']['overrides']))}` "
               "(beyond the paper's demonstrations).")]
-            if scale["demos"].get("overrides") else []
+            if paradigm_ii and scale["demos"].get("overrides") else []
         ),
         f"Machine: {_machine()}. Steps' measured wall-clock: {wall / 60:.1f} min.",
     ]
@@ -549,7 +555,10 @@ def report(ctx: StepContext, rt) -> dict:
         sections.append(("Pre-training check", "\n".join(body)))
     if collection is not None:
         sections.append(("Paradigm I: did bootstrapping help?", paradigm_i_section(collection)))
-    rep = Report(c["title"], summary, study_tables(results, collection), compute=compute, figures=figures,
+    tables = study_tables(results, collection)
+    if not paradigm_ii:  # Tables IV, V and VII would only say "not run"
+        tables = [t for t in tables if t.number in PARADIGM_I_TABLES]
+    rep = Report(c["title"], summary, tables, compute=compute, figures=figures,
                  sections=sections, rankings=rank_results(results))  # fmt: skip
     write_report(rep, ctx.out)
     headline = []
