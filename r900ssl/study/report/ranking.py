@@ -140,5 +140,7 @@ INTRO = (
     "Every evaluated policy by its success rate on each metric (ties by name; equal rates share a rank), "
     f"then each row against the next and every row against the {UNTRAINED_LABEL} encoder's row when the "
     f"study has one. Significant: two-sided Fisher exact test, p < {ALPHA}. Intervals disjoint: the higher "
-    "row's 95 % Wilson interval lies above the lower row's, the stricter criterion."
+    "row's 95 % Wilson interval lies above the lower row's, the stricter criterion. Both count the rollouts "
+    "of one training run per row: they do not include the spread between training seeds, which at CPU scale "
+    "was measured as large as the differences between rows (docs/resolving_power.md)."
 )
