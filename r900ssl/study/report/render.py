@@ -202,7 +202,7 @@ def render_html(report: Report) -> str:
         )
     h.append("</table>")
     for heading, body in report.sections:
-        h.append(f"<h2>{html.escape(heading)}</h2><pre>{html.escape(body)}</pre>")
+        h.append(f"<h2>{html.escape(heading)}</h2><pre style='white-space: pre-wrap'>{html.escape(body)}</pre>")
     if report.figures:
         h.append("<h2>Figures</h2>")
     for fig in report.figures:
