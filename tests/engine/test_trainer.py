@@ -92,14 +92,15 @@ class SignalInStep(Toy):
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 75), (signal.SIGINT, 130)])
 def test_a_signal_during_a_step_saves_at_its_end_and_resumes_identically(tmp_path, signum, code):
     _fit(tmp_path / "ref")
+    # whatever the process started with: a shell starts a background job with SIGINT ignored
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     name = signal.Signals(signum).name
     with pytest.raises(TrainingPreempted, match=rf"stopped at step 7; rerun to resume \({name}; .*exit code {code}\)") as info:
         torch.manual_seed(0)  # the same initial weights as _fit's Toy()
         _fit(tmp_path / "run", module=SignalInStep(at=6, signum=signum))
     assert info.value.exit_code == code and info.value.step == 7
     assert torch.load(info.value.checkpoint, weights_only=True)["step"] == 7
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert {s: signal.getsignal(s) for s in before} == before  # handlers restored
     _fit(tmp_path / "run")
     assert _losses(tmp_path / "run") == _losses(tmp_path / "ref")
 
