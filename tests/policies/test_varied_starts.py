@@ -14,7 +14,8 @@ What is asserted: the Wilson 95 % lower bound of the grasp rate exceeds the rand
 over the same start square (3.9 %, 117/3000: docs/sim.md), so the policy's grasps are not luck.
 
 Measured at this size (about 4.5 minutes beside a second job): 11/30 [0.22, 0.54] with ``seed=0`` (the
-test's) and 12/30 [0.25, 0.58] with ``seed=1``; it passed in every clean-clone ``make test`` since. Smaller sizes did not clear the bar reliably: 300
+test's) and 12/30 [0.25, 0.58] with ``seed=1``, later 10/30 [0.19, 0.51] with ``seed=0`` alone in 274 s (CPU
+training differs between processes); it passed in every clean-clone ``make test`` since. Smaller sizes did not clear the bar reliably: 300
 grasp-only demonstrations and 8,000 steps grasped 2/30 and 6/30, 150 full demonstrations 2/30
 (docs/policies.md, "Resolving power from varied starts").
 """
