@@ -39,7 +39,8 @@ def stage_gains(table_ii: Mapping[str, tuple[int, int] | list[int]]) -> list[dic
 
 
 def gain_text(g: Mapping[str, Any]) -> str:
-    """``S2 12/60 = 0.20 [0.12, 0.32] vs S1's random rate 50/1652 = 0.030: above it (...)``."""
+    """``S2 12/60 = 0.20 [0.12, 0.32] vs S1's random rate 50/1652 = 0.030: its interval lies above that
+    rate (intervals disjoint); Fisher p < 0.0001.``"""
     (k, n), (kb, nb) = g["successes"], g["baseline_successes"]
     lo, hi = g["interval"]
     if g["above_rate"]:

@@ -41,6 +41,6 @@ def train_stage_policy(
     train_set, _, info = prepare_training_data(policy, episodes, options)
     fit_policy(policy, train_set, tcfg, train_dir, seed=tcfg.seed, num_workers=tcfg.num_workers)
     meta = {"episodes": [str(e) for e in episodes], "camera": options.camera, "steps": tcfg.max_steps,
-            "windows": len(train_set),
-            "skip_idle_steps": info["skip_idle_steps"], "cached_features": info["cached_features"]}
+            "windows": len(train_set), "skip_idle_steps": info["skip_idle_steps"],
+            "cached_features": info["cached_features"]}
     return policy.eval().save(out_path, meta=meta)
