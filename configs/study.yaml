@@ -47,6 +47,7 @@ demos:  # scripted-expert demonstrations standing in for the paper's 200 human o
   overrides: []  # extra r900ssl.generate overrides for both demonstration sets (e.g. expert.grasp_yaw=keep)
 
 policies: {}  # name -> {policy: bc_gmm | diffusion, encoder: <encoders key> | end_to_end, steps, overrides}
+training_seeds: null  # e.g. [0,1,2]: train (and evaluate) every policy once per seed; the report then tests rows over seeds. null: one run with `seed`
 policy_train:
   overrides: []  # Hydra overrides added to every r900ssl.train_policy run
 

@@ -9,6 +9,9 @@
   the interval [0.58, 0.92], which is why rates are never reported bare.
 - Two success rates compared with the two-sided Fisher exact test (:func:`fisher_exact_p`): with 20
   trials each, 8/20 against 2/20 gives p = 0.065, not a significant difference at alpha 0.05.
+- Two policies trained with several seeds each, compared over their training seeds
+  (:func:`seed_permutation_p`): the rollouts of one trained policy say nothing about how far another
+  training of it would land, so rows replicated over seeds are tested on their per-seed rates.
 
 >>> lo, hi = wilson_interval(16, 20)
 >>> round(lo, 3), round(hi, 3)
@@ -18,6 +21,8 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
+from itertools import combinations
 from statistics import NormalDist
 
 import numpy as np
@@ -71,6 +76,44 @@ def fisher_exact_p(successes_a: int, trials_a: int, successes_b: int, trials_b: 
     low, high = max(0, successes - trials_b), min(trials_a, successes)
     tail = sum(w for w in (weight(x) for x in range(low, high + 1)) if w <= observed)
     return min(1.0, tail / math.comb(total, successes))
+
+
+MAX_PERMUTATIONS = 1_000_000  # splits an exact permutation test enumerates (20 seeds against 20: 1.4e11)
+
+
+def seed_permutation_p(rates_a: list[Fraction | float], rates_b: list[Fraction | float]) -> float:
+    """Two-sided exact permutation test: do two rows' per-seed success rates differ?
+
+    The statistic is the difference of the two mean rates. Under the null hypothesis the training
+    seeds' rates are exchangeable between the rows, so the p-value is the share of all
+    ``C(n_a + n_b, n_a)`` splits of the pooled rates into groups of the two sizes whose absolute
+    difference of means is at least the observed one. Rates given as :class:`~fractions.Fraction`
+    (successes / trials) are compared exactly. The smallest p it can give is ``2 / C(n_a + n_b, n_a)``
+    for two separated groups: 0.1 for three seeds against three, 0.0079 for five against five.
+
+    >>> from fractions import Fraction as F
+    >>> seed_permutation_p([F(18, 50), F(16, 50), F(3, 50)], [F(5, 50), F(11, 50), F(0, 50)])
+    0.3
+    """
+    a, b = [Fraction(r) for r in rates_a], [Fraction(r) for r in rates_b]
+    if not a or not b:
+        raise R900Error(f"a permutation test needs rates on both sides; found {len(a)} and {len(b)}")
+    if any(not 0 <= r <= 1 for r in a + b):
+        raise R900Error(f"success rates must lie in [0, 1]; found {[float(r) for r in a + b]}")
+    pooled, n_a = a + b, len(a)
+    if math.comb(len(pooled), n_a) > MAX_PERMUTATIONS:
+        raise R900Error(
+            f"{len(a)} against {len(b)} seeds is {math.comb(len(pooled), n_a):,} splits, more than the "
+            f"{MAX_PERMUTATIONS:,} an exact test enumerates"
+        )
+    total = sum(pooled)
+
+    def gap(sum_a: Fraction) -> Fraction:
+        return abs(sum_a / n_a - (total - sum_a) / len(b))
+
+    observed = gap(sum(a))
+    splits = [sum(group) for group in combinations(pooled, n_a)]
+    return sum(gap(s) >= observed for s in splits) / len(splits)
 
 
 def format_p(p: float) -> str:

@@ -10,6 +10,8 @@ The steps, in order (each one's fingerprint covers only the config it reads, so 
     demos                     scripted-expert demonstrations (training + held-out)
     policy_<policy>           train each policy head (on a frozen encoder, or end to end)
     eval_<policy>             PE on held-out demonstrations + success over N simulator rollouts
+                              (with ``training_seeds: [0, 1, ...]``: policy_<policy>_seed<k> and
+                              eval_<policy>_seed<k> per training seed, every seed on the same rollout starts)
     saliency_<policy>         FullGrad saliency grid of the policy's encoder
     collect                   Paradigm I random-action bootstrapping (optional)
     report                    report.md + report.html in the run folder
@@ -104,6 +106,21 @@ def source_signature(source: str) -> dict[str, Any]:
     }
 
 
+def training_seeds(value: Any) -> list[int | None]:
+    """The training seeds every policy row is trained with: ``[None]`` (one run with the study's seed)
+    for ``null``, else the given distinct integers, in order."""
+    if value is None:
+        return [None]
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ConfigError(f"training_seeds={value!r}, expected null or a non-empty list of integers, e.g. [0,1,2]")
+    bad = [v for v in value if isinstance(v, bool) or not isinstance(v, int) or v < 0]
+    if bad:
+        raise ConfigError(f"training_seeds={list(value)!r}: {bad[0]!r} is not a non-negative integer")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"training_seeds={list(value)!r} repeats a seed")
+    return list(value)
+
+
 def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
     """The study's step graph from its (Hydra) config."""
     c = to_plain(cfg)
@@ -194,6 +211,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
 
     report_inputs: dict[str, dict] = {}
     heads = policy_heads() if policies else []
+    seeds = training_seeds(c.get("training_seeds"))
     for name, p in policies.items():
         p = dict(p or {})
         head = p.get("policy")
@@ -222,17 +240,22 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
                 "device": device}  # fmt: skip
         if enc["data"] == UNTRAINED:  # only then: the other policies' fingerprints stay what they were
             pcfg["untrained"] = {"kwargs": enc.get("kwargs") or {}}
-        add(
-            f"policy_{name}",
-            steps.train_policy,
-            deps=deps,
-            config=pcfg,
-            outputs=("train/policy.pt",),
-            heavy=True,
-        )
-        add(f"eval_{name}", steps.evaluate, deps=(f"policy_{name}", "demos"),
-            config={**common, "eval": c["eval"], "workers": c["workers"], "policy": head},
-            outputs=("results.json",))  # fmt: skip
+        runs = []
+        for seed in seeds:  # None: the one run with the study's seed, under the step names of old
+            suffix = "" if seed is None else f"_seed{seed}"
+            add(
+                f"policy_{name}{suffix}",
+                steps.train_policy,
+                deps=deps,
+                config=pcfg if seed is None else {**pcfg, "seed": seed},
+                outputs=("train/policy.pt",),
+                heavy=True,
+            )
+            # The evaluation keeps the study's seed: every training seed is rolled out from the same starts.
+            add(f"eval_{name}{suffix}", steps.evaluate, deps=(f"policy_{name}{suffix}", "demos"),
+                config={**common, "eval": c["eval"], "workers": c["workers"], "policy": head},
+                outputs=("results.json",))  # fmt: skip
+            runs.append({"seed": seed, "policy_step": f"policy_{name}{suffix}", "eval_step": f"eval_{name}{suffix}"})
         report_inputs[name] = {
             "policy": head,
             "encoder": enc["arch"],
@@ -242,12 +265,11 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
             "end_to_end": enc_name == END_TO_END,
             "task": c["target_task"],
             "encoder_step": deps[1] if len(deps) > 1 else None,
-            "policy_step": f"policy_{name}",
-            "eval_step": f"eval_{name}",
+            "runs": runs,
             "saliency_step": None,
         }
-        if c["saliency"]["enabled"] and enc_name != END_TO_END:
-            add(f"saliency_{name}", steps.saliency, deps=(f"policy_{name}", "demos"),
+        if c["saliency"]["enabled"] and enc_name != END_TO_END:  # drawn for the first training seed
+            add(f"saliency_{name}", steps.saliency, deps=(runs[0]["policy_step"], "demos"),
                 config={**common, "saliency": c["saliency"]}, outputs=("saliency.png",))  # fmt: skip
             report_inputs[name]["saliency_step"] = f"saliency_{name}"
 

@@ -412,6 +412,22 @@ def _compute(ctx: StepContext, step: str, prices: dict) -> Any:
     return Compute(step, hours, kind, gpu_cost(hours, rate), rec.get("cpu_s"))
 
 
+def _mean_compute(computes: list) -> Any:
+    """One training's compute when a row was trained once per seed: the mean over its trainings."""
+    if len(computes) == 1:
+        return computes[0]
+    from r900ssl.study.report.tables import Compute
+
+    cpu = [c.cpu_s for c in computes if c.cpu_s is not None]
+    return Compute(
+        f"{computes[0].step} (mean of {len(computes)} training seeds)",
+        sum(c.hours for c in computes) / len(computes),
+        computes[0].device_kind,
+        sum(c.usd for c in computes) / len(computes),
+        sum(cpu) / len(cpu) if cpu else None,
+    )
+
+
 def _machine() -> str:
     cpus = os.cpu_count()
     try:
@@ -428,7 +444,7 @@ def report(ctx: StepContext, rt) -> dict:
     from r900ssl.study.report.figures import success_map, training_curves
     from r900ssl.study.report.ranking import rank_results
     from r900ssl.study.report.render import Figure, Report, write_report
-    from r900ssl.study.report.tables import PolicyResult, format_rate, study_tables
+    from r900ssl.study.report.tables import PolicyResult, format_rate, seed_counts, study_tables
 
     c = ctx.config
     prices = c["prices"]
@@ -438,36 +454,50 @@ def report(ctx: StepContext, rt) -> dict:
     fig_dir.mkdir(parents=True, exist_ok=True)
     curves_pre, curves_pol = {}, {}
     for name, p in c["policies"].items():
-        ev = ctx.result(p["eval_step"])
+        runs = p["runs"]
+        evals = [ctx.result(run["eval_step"]) for run in runs]
         enc_rec = ctx.result(p["encoder_step"]) if p["encoder_step"] else {}
         num_params = enc_rec.get("num_params")
-        pol_rec = ctx.result(p["policy_step"])
-        if "readout" not in pol_rec:  # a policy step finished before it recorded this: its run folder says
-            pol_rec = {**pol_rec, **policy_readout(ctx.input(p["policy_step"]) / "train")}
+        pol_recs = []
+        for run in runs:
+            pol_rec = ctx.result(run["policy_step"])
+            if "readout" not in pol_rec:  # a policy step finished before it recorded this: its run folder says
+                pol_rec = {**pol_rec, **policy_readout(ctx.input(run["policy_step"]) / "train")}
+            pol_recs.append(pol_rec)
+        per_seed = {m: [tuple(ev["success"][m]) for ev in evals] for m in evals[0].get("success", {})}
+        pes = [ev["pe"] for ev in evals if ev.get("pe") is not None]
+        seeds = [run["seed"] for run in runs]
         results.append(
             PolicyResult(
                 name=name, policy=p["policy"], encoder=p["encoder"], stands_for=p["stands_for"],
                 objective=p["objective"], data=p["data"], end_to_end=p["end_to_end"], task=p["task"],
-                pe=ev.get("pe"), success={k: tuple(v) for k, v in ev.get("success", {}).items()},
+                pe=sum(pes) / len(pes) if pes else None,
+                success={m: (sum(k for k, _ in v), sum(n for _, n in v)) for m, v in per_seed.items()},
                 params_m=None if num_params is None else num_params / 1e6,
                 pretrain=_compute(ctx, p["encoder_step"], prices) if p["encoder_step"] else None,
-                policy_compute=_compute(ctx, p["policy_step"], prices),
-                readout=pol_rec["readout"], input_size=pol_rec["input_size"],
+                policy_compute=_mean_compute([_compute(ctx, run["policy_step"], prices) for run in runs]),
+                readout=pol_recs[0]["readout"], input_size=pol_recs[0]["input_size"],
+                seeds=tuple(seeds) if seeds != [None] else (),
+                seed_success=per_seed if seeds != [None] else {},
             )
         )  # fmt: skip
         if p["encoder_step"] and enc_rec.get("metrics_csv"):
             curves_pre[p["encoder_step"].split("_", 1)[1]] = (
                 ctx.input(p["encoder_step"]) / enc_rec["metrics_csv"]
             )
-        if pol_rec.get("metrics_csv"):
-            curves_pol[name] = ctx.input(p["policy_step"]) / pol_rec["metrics_csv"]
+        for run, pol_rec in zip(runs, pol_recs):
+            if pol_rec.get("metrics_csv"):
+                label = name if run["seed"] is None else f"{name} seed {run['seed']}"
+                curves_pol[label] = ctx.input(run["policy_step"]) / pol_rec["metrics_csv"]
+        ev, first = evals[0], runs[0]  # the success map of the first training seed
         rollouts = ev.get("rollouts") or []
         metrics = [m for m in ("s_grasping", "s_one", "s_two") if m in ev.get("success", {})]
+        map_title = name if first["seed"] is None else f"{name} (training seed {first['seed']})"
         if ev.get("success_map"):  # r900ssl.evaluate's own map: one panel per metric
             figures.append(
                 Figure(
-                    f"Success map: {name}",
-                    ctx.input(p["eval_step"]) / ev["success_map"],
+                    f"Success map: {map_title}",
+                    ctx.input(first["eval_step"]) / ev["success_map"],
                     "Cube start positions of every rollout; green = success, red = failure.",
                 )
             )
@@ -475,13 +505,13 @@ def report(ctx: StepContext, rt) -> dict:
             png = success_map(
                 rollouts,
                 fig_dir / f"success_map_{name}.png",
-                f"Success over start positions: {name}",
+                f"Success over start positions: {map_title}",
                 metrics,
             )
             if png:
                 figures.append(
                     Figure(
-                        f"Success map: {name}",
+                        f"Success map: {map_title}",
                         png,
                         "Each dot: one rollout's cube start, coloured by the last stage reached.",
                     )
@@ -563,7 +593,7 @@ def report(ctx: StepContext, rt) -> dict:
     write_report(rep, ctx.out)
     headline = []
     for r in results:
-        rates = ", ".join(f"{k} {format_rate(*v)}" for k, v in r.success.items()) or "no rollouts"
+        rates = ", ".join(f"{k} {format_rate(*v)}{seed_counts(r, k)}" for k, v in r.success.items()) or "no rollouts"
         pe = "PE not run" if r.pe is None else f"PE {r.pe:.4f}"
         headline.append(f"{r.name}: {pe}; {rates}")
     for stage, (k, n) in ((collection or {}).get("table_ii") or {}).items():

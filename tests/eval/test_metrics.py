@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from r900ssl.errors import R900Error
-from r900ssl.eval.metrics import fisher_exact_p, prediction_error, success_rate, wilson_interval
+from r900ssl.eval.metrics import (
+    fisher_exact_p,
+    prediction_error,
+    seed_permutation_p,
+    success_rate,
+    wilson_interval,
+)
 
 
 def _wilson_by_hand(k, n, z=1.959963984540054):
@@ -54,6 +60,39 @@ def test_fisher_exact_matches_tables_computed_by_hand():
         fisher_exact_p(21, 20, 0, 20)
     with pytest.raises(R900Error, match="success count 0 of 0 trials"):
         fisher_exact_p(1, 5, 0, 0)
+
+
+def test_seed_permutation_p_counts_the_splits_as_the_definition_does():
+    from fractions import Fraction as F
+    from itertools import permutations
+
+    # Three seeds against three, fully separated: of the C(6, 3) = 20 splits only the observed one and
+    # its mirror image are as far apart, so p = 2 / 20; five against five: 2 / C(10, 5) = 2 / 252.
+    assert seed_permutation_p([F(3, 10)] * 3, [F(3, 10)] * 3) == 1.0  # equal rates: every split is as far apart
+    assert seed_permutation_p([F(9, 50), F(8, 50), F(7, 50)], [F(1, 50), F(2, 50), F(3, 50)]) == 2 / 20
+    assert seed_permutation_p([0.5, 0.6, 0.7, 0.8, 0.9], [0.1, 0.2, 0.3, 0.4, 0.45]) == 2 / 252
+
+    def by_definition(a, b):  # every ordering of the pooled rates, first len(a) to one side
+        pooled, observed = a + b, abs(sum(a) / len(a) - sum(b) / len(b))
+        orders = list(permutations(pooled))
+        gaps = [abs(sum(o[: len(a)]) / len(a) - sum(o[len(a) :]) / len(b)) for o in orders]
+        return F(sum(g >= observed for g in gaps), len(orders))
+
+    cases = [
+        ([F(18, 50), F(16, 50), F(3, 50)], [F(5, 50), F(11, 50), F(0, 50)]),  # cpu_table4's spatial rows
+        ([F(1, 4), F(3, 4)], [F(0, 4), F(1, 4), F(2, 4)]),
+        ([F(2, 20), F(2, 20)], [F(2, 20), F(1, 20)]),
+    ]
+    for a, b in cases:
+        assert seed_permutation_p(a, b) == pytest.approx(float(by_definition(a, b)), abs=1e-15)
+        assert seed_permutation_p(a, b) == seed_permutation_p(b, a)
+    assert seed_permutation_p(*cases[0]) == pytest.approx(0.3)
+    with pytest.raises(R900Error, match=r"^success rates must lie in \[0, 1\]; found \[1.5, 0.0\]$"):
+        seed_permutation_p([1.5], [0.0])
+    with pytest.raises(R900Error, match="needs rates on both sides; found 2 and 0"):
+        seed_permutation_p([0.1, 0.2], [])
+    with pytest.raises(R900Error, match="^12 against 12 seeds is 2,704,156 splits, more than the 1,000,000"):
+        seed_permutation_p([0.1] * 12, [0.2] * 12)
 
 
 def test_fisher_exact_matches_scipy():

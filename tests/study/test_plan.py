@@ -175,3 +175,40 @@ def test_dry_run_lists_the_random_init_policy(tmp_path, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert any(line.split()[:2] == ["policy_untrained_vit_tiny_bc_gmm", "todo"] for line in lines)
     assert not any(line.startswith(("pretrain_untrained", "import_untrained")) for line in lines)
+
+
+def test_training_seeds_train_and_evaluate_every_row_once_per_seed_on_the_same_starts(tmp_path):
+    one = build_plan(_cfg("micro", f"run_dir={tmp_path}", *UNTRAINED), echo=False).graph
+    seeded = build_plan(_cfg("micro", f"run_dir={tmp_path}", *UNTRAINED, "training_seeds=[0,3]"), echo=False).graph
+    for row in ("moco_vit_tiny_bc_gmm", "untrained_vit_tiny_bc_gmm"):
+        assert f"policy_{row}" in one.steps and f"policy_{row}" not in seeded.steps
+        trainings = [seeded.steps[f"policy_{row}_seed{s}"] for s in (0, 3)]
+        assert [t.config["seed"] for t in trainings] == [0, 3]
+        # Seed 0 trains what the one-run study trains; only the seed differs between the two trainings.
+        assert trainings[0].config == one.steps[f"policy_{row}"].config
+        assert {k for k in trainings[0].config if trainings[0].config[k] != trainings[1].config[k]} == {"seed"}
+        evals = [seeded.steps[f"eval_{row}_seed{s}"] for s in (0, 3)]
+        assert evals[0].config == evals[1].config == one.steps[f"eval_{row}"].config  # the same rollout starts
+        assert [e.deps[0] for e in evals] == [f"policy_{row}_seed0", f"policy_{row}_seed3"]
+        assert seeded.steps[f"saliency_{row}"].deps[0] == f"policy_{row}_seed0"
+        runs = seeded.steps["report"].config["policies"][row]["runs"]
+        assert runs == [{"seed": s, "policy_step": f"policy_{row}_seed{s}", "eval_step": f"eval_{row}_seed{s}"}
+                        for s in (0, 3)]  # fmt: skip
+    assert one.steps["report"].config["policies"]["moco_vit_tiny_bc_gmm"]["runs"] == [
+        {"seed": None, "policy_step": "policy_moco_vit_tiny_bc_gmm", "eval_step": "eval_moco_vit_tiny_bc_gmm"}
+    ]
+    # Steps that do not train a policy are the same steps either way.
+    assert {k: v for k, v in one.fingerprints().items() if k in ("frames", "demos", "pretrain_moco_vit_tiny")} == {
+        k: v for k, v in seeded.fingerprints().items() if k in ("frames", "demos", "pretrain_moco_vit_tiny")
+    }
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    ("[]", r"^training_seeds=\[\], expected null or a non-empty list of integers, e\.g\. \[0,1,2\]$"),
+    ("[0,0]", r"^training_seeds=\[0, 0\] repeats a seed$"),
+    ("[0,x]", r"^training_seeds=\[0, 'x'\]: 'x' is not a non-negative integer$"),
+    ("3", r"^training_seeds=3, expected null or a non-empty list"),
+])  # fmt: skip
+def test_bad_training_seeds_fail_with_one_line(tmp_path, value, message):
+    with pytest.raises(ConfigError, match=message):
+        build_plan(_cfg("micro", f"run_dir={tmp_path}", f"training_seeds={value}"), echo=False)

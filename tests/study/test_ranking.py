@@ -165,3 +165,49 @@ def test_readout_and_input_size_come_from_the_policy_run_folder(tmp_path):
     assert policy_readout(keypoints) == {"readout": "keypoints", "input_size": 128}
     assert policy_readout(diffusion) == {"readout": "pooled", "input_size": None}  # no readout key: pooled
     assert policy_readout(empty) == {"readout": "pooled", "input_size": None}
+
+
+def _seeded(name, counts, **kw):
+    """A row trained once per seed: ``counts`` grasps of 50 per seed, pooled in ``success``."""
+    return _result(name, 0, success={"s_grasping": (sum(counts), 50 * len(counts))},
+                   seeds=tuple(range(len(counts))), seed_success={"s_grasping": [(k, 50) for k in counts]}, **kw)  # fmt: skip
+
+
+def test_rows_trained_with_several_seeds_are_compared_over_their_seeds():
+    # cpu_table4's two spatial rows over three training seeds (docs/resolving_power.md): the pooled
+    # rollouts call the gap significant, the seeds do not.
+    random_init = _seeded("untrained_spatial", [18, 16, 3], objective=None, data="untrained")
+    moco = _seeded("moco_spatial", [5, 11, 0])
+    ranking = rank_metric([moco, random_init], "s_grasping")
+    assert [(r.name, r.successes, r.trials, r.seed_counts) for r in ranking.rows] == [
+        ("untrained_spatial", 37, 150, ((18, 50), (16, 50), (3, 50))),
+        ("moco_spatial", 16, 150, ((5, 50), (11, 50), (0, 50))),
+    ]
+    (c,) = ranking.against_random
+    assert c.p < 0.05 and c.seed_p == pytest.approx(0.3) and not c.seeds_apart and not c.significant
+    assert c.text() == (
+        "untrained_spatial (37/150; seeds 18, 16, 3) > moco_spatial (16/150; seeds 5, 11, 0): not significant "
+        "over 3 and 3 training seeds (permutation p = 0.30; seeds overlap; rollouts pooled: Fisher p = 0.0022)"
+    )
+    # Five seeds each, every one above: significant over seeds.
+    (c,) = rank_metric([_seeded("a", [20, 18, 25, 22, 19]), _seeded("b", [3, 5, 0, 8, 2])], "s_grasping").adjacent
+    assert c.seeds_apart and c.seed_p == pytest.approx(2 / 252) and c.significant
+    # A row with one training is compared as before, on its rollouts.
+    (c,) = rank_metric([_seeded("a", [20, 18, 25]), _result("b", 2)], "s_grasping").adjacent
+    assert c.seed_p is None and c.text().startswith("a (63/150) > b (2/50): significant (Fisher p")
+
+
+def test_a_seeded_report_says_what_its_tests_count_and_shows_every_seed(tmp_path):
+    from r900ssl.study.report.ranking import INTRO, SEEDS_INTRO, ranking_intro
+
+    one_run = rank_results(_study())
+    seeded = rank_results([_seeded("a", [20, 18, 25]), _seeded("b", [3, 5, 0], objective=None, data="untrained")])
+    assert ranking_intro(one_run) == INTRO and "one training run per row" in INTRO
+    assert ranking_intro(seeded) == SEEDS_INTRO and "permutation test of the per-seed rates" in SEEDS_INTRO
+    md = ranking_markdown(seeded[0])
+    assert "| 63/150 (per training seed: 20, 18, 25) |" in md
+    rows = dict(table_other([_seeded("b", [3, 5, 0], objective=None, data="untrained")]).rows)
+    (cells,) = rows.values()
+    assert any(c.measured == "0.05 [0.03, 0.10] (8/150); per training seed 3, 5, 0 of 50" for c in cells)
+    report = Report("t", [], study_tables([]), rankings=seeded)
+    assert SEEDS_INTRO in render_markdown(report, {}) and "per-seed rates" in render_html(report)

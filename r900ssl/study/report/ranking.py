@@ -8,6 +8,12 @@ the random-init encoder read the same way, so that the readout's own effect is n
 encoder's. Each comparison is a two-sided Fisher exact test at :data:`ALPHA`, and whether the two 95 % Wilson
 intervals are disjoint (the higher one's interval above the lower one's: the stricter criterion, the one
 the project's claims use).
+
+Rows trained once per seed (a study's ``training_seeds``) are compared over their seeds instead: an
+exact permutation test of the per-seed rates (:func:`~r900ssl.eval.metrics.seed_permutation_p`), and
+whether every seed of the higher row scored above every seed of the lower one. The rollouts of one
+trained policy do not say how far another training of it would land, and at CPU scale that spread was
+measured as large as the differences between rows.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from itertools import pairwise
 
-from r900ssl.eval.metrics import fisher_exact_p, format_p, wilson_interval
+from r900ssl.eval.metrics import fisher_exact_p, format_p, seed_permutation_p, wilson_interval
 from r900ssl.study.report.tables import SUCCESS_ROWS, UNTRAINED_LABEL, PolicyResult, result_label
 
 ALPHA = 0.05  # significance level of the Fisher exact test
@@ -35,6 +41,11 @@ class RankedRow:
     input_size: int | None = None  # px
     untrained: bool = False  # the random-init (frozen) encoder's row
     rank: int = 0  # 1 = best; equal rates share a rank
+    seed_counts: tuple[tuple[int, int], ...] = ()  # (successes, trials) per training seed, when replicated
+
+    @property
+    def seed_rates(self) -> list[Fraction]:
+        return [Fraction(k, n) for k, n in self.seed_counts]
 
     @property
     def rate(self) -> float:
@@ -56,23 +67,38 @@ class Comparison:
 
     higher: RankedRow
     lower: RankedRow
-    p: float  # two-sided Fisher exact test
+    p: float  # two-sided Fisher exact test of the (pooled) rollout counts
     disjoint: bool  # the higher row's Wilson interval lies above the lower row's
+    seed_p: float | None = None  # exact permutation test over training seeds, when both rows have several
+    seeds_apart: bool | None = None  # every seed of the higher row above every seed of the lower row
 
     @property
     def significant(self) -> bool:
-        return self.p < ALPHA
+        return (self.p if self.seed_p is None else self.seed_p) < ALPHA
 
     def text(self) -> str:
-        """``a (12/50) > b (0/50): significant (Fisher p = 0.0002; intervals disjoint)``."""
+        """``a (12/50) > b (0/50): significant (Fisher p = 0.0002; intervals disjoint)``; over seeds
+        ``a (37/150; seeds 18, 16, 3) > b (16/150; seeds 5, 11, 0): not significant over 3 and 3
+        training seeds (permutation p = 0.30; seeds overlap; rollouts pooled: Fisher p = 0.0009)``."""
         h, lo = self.higher, self.lower
         relation = "=" if _rate(h) == _rate(lo) else ">"
         verdict = "significant" if self.significant else "not significant"
-        intervals = "intervals disjoint" if self.disjoint else "intervals overlap"
+        if self.seed_p is None:
+            intervals = "intervals disjoint" if self.disjoint else "intervals overlap"
+            return (
+                f"{h.name} ({h.successes}/{h.trials}) {relation} {lo.name} ({lo.successes}/{lo.trials}): "
+                f"{verdict} (Fisher p {format_p(self.p)}; {intervals})"
+            )
+        apart = "every seed above" if self.seeds_apart else "seeds overlap"
         return (
-            f"{h.name} ({h.successes}/{h.trials}) {relation} {lo.name} ({lo.successes}/{lo.trials}): "
-            f"{verdict} (Fisher p {format_p(self.p)}; {intervals})"
+            f"{h.name} ({_seed_text(h)}) {relation} {lo.name} ({_seed_text(lo)}): {verdict} over "
+            f"{len(h.seed_counts)} and {len(lo.seed_counts)} training seeds (permutation p {format_p(self.seed_p)}; "
+            f"{apart}; rollouts pooled: Fisher p {format_p(self.p)})"
         )
+
+
+def _seed_text(row: RankedRow) -> str:
+    return f"{row.successes}/{row.trials}; seeds {', '.join(str(k) for k, _ in row.seed_counts)}"
 
 
 @dataclass
@@ -97,7 +123,12 @@ def compare(a: RankedRow, b: RankedRow) -> Comparison:
     """Fisher exact test and Wilson-interval overlap of two rows, the higher rate first (``a`` on a tie)."""
     higher, lower = (a, b) if _rate(a) >= _rate(b) else (b, a)
     p = fisher_exact_p(higher.successes, higher.trials, lower.successes, lower.trials)
-    return Comparison(higher, lower, p, higher.interval[0] > lower.interval[1])
+    disjoint = higher.interval[0] > lower.interval[1]
+    if len(higher.seed_counts) < 2 or len(lower.seed_counts) < 2:
+        return Comparison(higher, lower, p, disjoint)
+    seed_p = seed_permutation_p(higher.seed_rates, lower.seed_rates)
+    apart = min(higher.seed_rates) > max(lower.seed_rates)
+    return Comparison(higher, lower, p, disjoint, seed_p, apart)
 
 
 def rank_metric(results: list[PolicyResult], metric: str, readout: str | None = None) -> Ranking | None:
@@ -105,7 +136,7 @@ def rank_metric(results: list[PolicyResult], metric: str, readout: str | None = 
     with the comparisons; None when none did."""
     rows = [
         RankedRow(r.name, result_label(r), *r.success[metric], readout=r.readout, input_size=r.input_size,
-                  untrained=r.untrained)
+                  untrained=r.untrained, seed_counts=tuple(r.seed_success.get(metric, ())))
         for r in results
         if metric in r.success and r.success[metric][1] > 0 and readout in (None, r.readout)
     ]
@@ -144,3 +175,18 @@ INTRO = (
     "of one training run per row: they do not include the spread between training seeds, which at CPU scale "
     "was measured as large as the differences between rows (docs/resolving_power.md)."
 )
+SEEDS_INTRO = (
+    "Every evaluated policy by its success rate on each metric, the rollouts of all its training seeds "
+    "together (ties by name; equal rates share a rank), then each row against the next and every row "
+    f"against the {UNTRAINED_LABEL} encoder's row when the study has one. Rows trained with several seeds "
+    "are compared over their seeds: significant means that an exact permutation test of the per-seed rates "
+    f"gives p < {ALPHA}, and 'every seed above' is the stricter criterion. The Fisher p beside it counts "
+    "the pooled rollouts as if they were independent, which leaves out the spread between trainings. "
+    "Three seeds against three cannot reach p < 0.1; five against five can reach 0.008."
+)
+
+
+def ranking_intro(rankings: list[Ranking]) -> str:
+    """The ranking section's first paragraph: what its tests count."""
+    seeded = any(len(row.seed_counts) > 1 for r in rankings for row in r.rows)
+    return SEEDS_INTRO if seeded else INTRO

@@ -13,8 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from r900ssl.io import atomic_write_text
-from r900ssl.study.report.ranking import INTRO as RANKING_INTRO
-from r900ssl.study.report.ranking import Ranking
+from r900ssl.study.report.ranking import Ranking, ranking_intro
 from r900ssl.study.report.tables import Compute, Table, usd
 
 
@@ -64,7 +63,10 @@ def _ranking_cells(ranking: Ranking) -> list[list[str]]:
     cells = []
     for row in ranking.rows:
         lo, hi = row.interval
-        cells.append([str(row.rank), f"{row.name}: {row.label}", f"{row.successes}/{row.trials}",
+        counts = f"{row.successes}/{row.trials}"
+        if len(row.seed_counts) > 1:
+            counts += f" (per training seed: {', '.join(str(k) for k, _ in row.seed_counts)})"
+        cells.append([str(row.rank), f"{row.name}: {row.label}", counts,
                       f"{row.rate:.2f}", f"[{lo:.2f}, {hi:.2f}]", row.reads])  # fmt: skip
     return cells
 
@@ -127,7 +129,7 @@ def render_markdown(report: Report, figure_links: dict[str, str]) -> str:
     for table in report.tables:
         out.append(table_markdown(table))
     if report.rankings:
-        out.append(f"## Ranking\n\n{RANKING_INTRO}\n")
+        out.append(f"## Ranking\n\n{ranking_intro(report.rankings)}\n")
         out.extend(ranking_markdown(r) for r in report.rankings)
     out.append("## Measured compute\n")
     out.append(
@@ -187,7 +189,7 @@ def render_html(report: Report) -> str:
     )
     h.extend(table_html(t) for t in report.tables)
     if report.rankings:
-        h.append(f"<h2>Ranking</h2><p>{html.escape(RANKING_INTRO)}</p>")
+        h.append(f"<h2>Ranking</h2><p>{html.escape(ranking_intro(report.rankings))}</p>")
         h.extend(ranking_html(r) for r in report.rankings)
     h.append(
         "<h2>Measured compute</h2><table><tr><th>Step</th><th>Wall-clock x devices</th><th>Cost</th>"

@@ -77,6 +77,8 @@ class PolicyResult:
     policy_compute: Compute | None = None
     readout: str = "pooled"  # how the head reads the encoder (the policy config's ``readout``)
     input_size: int | None = None  # the encoder's input side (px), when known
+    seeds: tuple[int, ...] = ()  # the training seeds, when the row was trained once per seed (else one run)
+    seed_success: dict[str, list[tuple[int, int]]] = field(default_factory=dict)  # metric -> per-seed counts
 
     @property
     def untrained(self) -> bool:
@@ -87,6 +89,10 @@ class PolicyResult:
     def from_dict(cls, d: dict[str, Any]) -> PolicyResult:
         d = dict(d)
         d["success"] = {k: (int(v[0]), int(v[1])) for k, v in (d.get("success") or {}).items()}
+        d["seed_success"] = {
+            k: [(int(a), int(b)) for a, b in v] for k, v in (d.get("seed_success") or {}).items()
+        }
+        d["seeds"] = tuple(d.get("seeds") or ())
         for key in ("pretrain", "policy_compute"):
             if d.get(key) is not None:
                 d[key] = Compute(**d[key])
@@ -122,6 +128,17 @@ def format_rate(successes: int, trials: int) -> str:
     return f"{successes / trials:.2f} [{lo:.2f}, {hi:.2f}] ({successes}/{trials})"
 
 
+def seed_counts(result: PolicyResult, metric: str) -> str:
+    """``; per training seed 18, 16, 3 of 50`` for a row trained once per seed, else ``""``."""
+    counts = result.seed_success.get(metric) or []
+    if len(counts) < 2:
+        return ""
+    trials = {n for _, n in counts}
+    if len(trials) == 1:
+        return f"; per training seed {', '.join(str(k) for k, _ in counts)} of {trials.pop()}"
+    return "; per training seed " + ", ".join(f"{k}/{n}" for k, n in counts)
+
+
 def _measured(result: PolicyResult | None, row: str) -> str:
     if result is None:
         return NOT_RUN
@@ -130,7 +147,7 @@ def _measured(result: PolicyResult | None, row: str) -> str:
     if row in SUCCESS_ROWS:
         if row not in result.success:
             return "n/a for task" if result.success else NOT_RUN
-        return format_rate(*result.success[row])
+        return format_rate(*result.success[row]) + seed_counts(result, row)
     if row == "params_m":
         return NOT_RUN if result.params_m is None else f"{result.params_m:.2g}"
     if row == "pretrain_usd":
