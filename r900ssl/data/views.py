@@ -567,9 +567,14 @@ def moco_v3_views(
     seed: int | None = None,
     scale: tuple[float, float] = (0.08, 1.0),
     photometric: str = "batch",
+    flip_p: float = 0.5,
 ):
-    """MoCo v3's asymmetric two-view recipe (``moco-v3/main_moco.py``, augmentation1/2)."""
-    crop = CropView(image_size, tuple(scale))
+    """MoCo v3's asymmetric two-view recipe (``moco-v3/main_moco.py``, augmentation1/2).
+
+    ``scale=(1, 1)`` and ``flip_p=0`` leave only the photometric differences between the two views, so
+    the pooled vector is not taught to forget where things are (the recipe's crops and flips teach
+    invariance to translation and to the sign of x)."""
+    crop = CropView(image_size, tuple(scale), flip_p=_probability("flip_p", flip_p))
     view1 = ColorAugment(blur_p=1.0, solarize_p=0.0)
     view2 = replace(view1, blur_p=0.1, solarize_p=0.2)
     return _split([crop, crop], [view1, view2], seed, photometric)
@@ -584,12 +589,15 @@ def dino_views(
     global_scale: tuple[float, float] = (0.4, 1.0),
     local_scale: tuple[float, float] = (0.05, 0.4),
     photometric: str = "batch",
+    flip_p: float = 0.5,
 ):
-    """DINO's multi-crop (``dino/main_dino.py`` DataAugmentationDINO, ViT defaults)."""
+    """DINO's multi-crop (``dino/main_dino.py`` DataAugmentationDINO, ViT defaults); ``flip_p`` is
+    every crop's horizontal-flip probability."""
     if isinstance(n_local, bool) or not isinstance(n_local, int) or n_local < 0:
         raise ConfigError(f"n_local={n_local!r}, expected a non-negative integer")
-    glob = CropView(image_size, tuple(global_scale))
-    local = CropView(local_size, tuple(local_scale))
+    flip_p = _probability("flip_p", flip_p)
+    glob = CropView(image_size, tuple(global_scale), flip_p=flip_p)
+    local = CropView(local_size, tuple(local_scale), flip_p=flip_p)
     g1 = ColorAugment(blur_p=1.0, solarize_p=0.0)
     g2 = replace(g1, blur_p=0.1, solarize_p=0.2)
     loc = replace(g1, blur_p=0.5, solarize_p=0.0)
@@ -603,12 +611,20 @@ def mae_views(
     seed: int | None = None,
     scale: tuple[float, float] = (0.2, 1.0),
     photometric: str = "batch",
+    flip_p: float = 0.5,
 ):
     """MAE's single view: random-resized crop (0.2, 1), flip, normalise (``mae/main_pretrain.py``).
     There are no photometric augmentations to place, so ``photometric`` changes nothing."""
-    return MultiView([CropView(image_size, tuple(scale))], seed=seed), BatchAugment(
+    crop = CropView(image_size, tuple(scale), flip_p=_probability("flip_p", flip_p))
+    return MultiView([crop], seed=seed), BatchAugment(
         [_NORMALISE_ONLY], seed=None if seed is None else seed + 1
     )
+
+
+def _probability(name: str, p: float) -> float:
+    if isinstance(p, bool) or not isinstance(p, (int, float)) or not 0.0 <= p <= 1.0:
+        raise ConfigError(f"{name}={p!r}, expected a probability in [0, 1]")
+    return float(p)
 
 
 def resolve_photometric(photometric: str, device: str = "auto") -> str:

@@ -110,6 +110,22 @@ def test_flip_happens_about_half_the_time():
     assert 70 < sum(left_white) < 130
 
 
+@pytest.mark.parametrize("name", ["moco_v3", "dino", "mae"])
+def test_flip_p_zero_and_full_scale_keep_the_frame_where_it_is(name):
+    # A square frame, scale (1, 1) and no flip: the crop is the whole frame, so the CPU part returns it
+    # unchanged (photometric augmentations run in the batch part here).
+    kw = {"dino": {"global_scale": (1.0, 1.0), "n_local": 0}}.get(name, {"scale": (1.0, 1.0)})
+    cpu, _ = build_views(name, image_size=16, seed=0, flip_p=0.0, photometric="batch", **kw)
+    img = frame(hw=(16, 16))
+    for _ in range(20):
+        views = cpu(img)
+        for v in [views] if isinstance(views, torch.Tensor) else views:
+            assert torch.equal(v, torch.from_numpy(img).permute(2, 0, 1))
+    assert all(v.flip_p == 0.0 for v in cpu.views)
+    with pytest.raises(ConfigError, match=r"^flip_p=1\.5, expected a probability in \[0, 1\]$"):
+        build_views(name, flip_p=1.5)
+
+
 def test_blur_matches_torchvision_gaussian_blur():
     x = torch.rand(3, 3, 20, 20)
     sigma = torch.tensor([0.3, 1.0, 2.0])
