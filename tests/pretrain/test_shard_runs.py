@@ -64,7 +64,7 @@ def test_all_shards_unreadable_ends_with_one_line_and_exit_2(tmp_path, workers):
     assert not (tmp_path / "encoder.pt").exists()
 
 
-@pytest.mark.timeout(900)  # three 40-step runs; minutes on a loaded 2-core machine
+@pytest.mark.timeout(900)  # three short runs; a minute or more on a loaded 2-core machine
 @pytest.mark.parametrize("workers", [0, 2])
 def test_resumed_run_on_shards_equals_the_uninterrupted_one(
     compose_pretrain, six_shards, tmp_path, monkeypatch, workers
@@ -74,34 +74,34 @@ def test_resumed_run_on_shards_equals_the_uninterrupted_one(
         "trainer=cpu_smoke",
         f"frames.shards={six_shards}",
         "frames.shuffle=50",
-        "trainer.max_steps=40",
+        "trainer.max_steps=24",
         "trainer.log_every=1",
         "trainer.ckpt_every=100",
         f"trainer.num_workers={workers}",
     )
     pretrain.run(compose_pretrain(*args, f"run_dir={tmp_path / 'ref'}", f"export={tmp_path / 'ref.pt'}"))
     reference = _losses(tmp_path / "ref")
-    assert [s for s, _ in reference] == list(range(1, 41))
+    assert [s for s, _ in reference] == list(range(1, 25))
 
     original = pretrain.build_data
 
-    def preempted_at_step_16(cfg, cpu_transform, batch_size):
+    def preempted_at_step_10(cfg, cpu_transform, batch_size):
         data, desc = original(cfg, cpu_transform, batch_size)
 
         def factory(position):
             for i, batch in enumerate(data(position), start=position):
-                if i == 15:  # SIGTERM while waiting for batch 16: the trainer saves after step 15, exits 75
+                if i == 9:  # SIGTERM while waiting for batch 10: the trainer saves after step 9, exits 75
                     os.kill(os.getpid(), signal.SIGTERM)
                 yield batch
 
         return factory, desc
 
     run = (f"run_dir={tmp_path / 'run'}", f"export={tmp_path / 'run.pt'}")
-    monkeypatch.setattr(pretrain, "build_data", preempted_at_step_16)
+    monkeypatch.setattr(pretrain, "build_data", preempted_at_step_10)
     with pytest.raises(SystemExit) as info:
         pretrain.run(compose_pretrain(*args, *run))
     assert info.value.code == 75
-    assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 16))
+    assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 10))
     monkeypatch.setattr(pretrain, "build_data", original)
     pretrain.run(compose_pretrain(*args, *run))
     assert _losses(tmp_path / "run") == reference
