@@ -1,5 +1,5 @@
 # python -m r900ssl.study +study=<name>: the whole R900 study as resumable steps, then report.md/html.
-# Pick a study with +study=quickstart | micro | cpu_table4 | cpu_table7 | cpu_paradigm1 | paper_table4 | paper_table5 | paper_table7 (configs/study/).
+# Pick a study with +study=quickstart | micro | cpu_table4 | cpu_seeds | cpu_table7 | cpu_paradigm1 | paper_table4 | paper_table5 | paper_table7 (configs/study/).
 # Every key below is a default that a study file or a command-line override may change.
 defaults:
   - cost: default  # $/h rates of paper Tab. I and Tab. VII (configs/cost/default.yaml)

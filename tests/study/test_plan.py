@@ -86,7 +86,7 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
     ):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", "target_task=stack"), echo=False)
     with (
-        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_paradigm1, cpu_table4, cpu_table7, micro, paper_table4"),
+        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_paradigm1, cpu_seeds, cpu_table4, cpu_table7, micro, paper_table4"),
         initialize_config_dir(config_dir=CONFIG_DIR, version_base=None),
     ):
         run_study(compose(config_name="study"))
@@ -212,3 +212,17 @@ def test_training_seeds_train_and_evaluate_every_row_once_per_seed_on_the_same_s
 def test_bad_training_seeds_fail_with_one_line(tmp_path, value, message):
     with pytest.raises(ConfigError, match=message):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", f"training_seeds={value}"), echo=False)
+
+
+def test_the_seeds_study_is_cpu_table4s_spatial_rows_four_times(tmp_path):
+    table4 = build_plan(_cfg("cpu_table4", f"run_dir={tmp_path}"), echo=False).graph
+    seeds = build_plan(_cfg("cpu_seeds", f"run_dir={tmp_path}"), echo=False).graph
+    prints4, prints = table4.fingerprints(), seeds.fingerprints()
+    for step in ("frames", "pretrain_moco_vit_tiny", "demos"):  # the same frames, encoder and demonstrations
+        assert prints[step] == prints4[step]
+    for row in ("moco_vit_tiny_spatial_bc_gmm", "untrained_vit_tiny_spatial_bc_gmm"):
+        trainings = [seeds.steps[f"policy_{row}_seed{s}"].config for s in range(4)]
+        assert trainings[0] == table4.steps[f"policy_{row}"].config  # seed 0 is cpu_table4's own training
+        assert [t["seed"] for t in trainings] == [0, 1, 2, 3]
+        assert seeds.steps[f"eval_{row}_seed3"].config == table4.steps[f"eval_{row}"].config
+    assert not any(s.startswith(("policy_dino", "policy_mae", "policy_bc_end")) for s in seeds.steps)
