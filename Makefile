@@ -29,9 +29,10 @@ sysdeps:
 quickstart: setup
 	$(BIN)/python -m r900ssl.study +study=quickstart
 
-# The full suite (what CI runs).
+# The full suite (what CI runs). Three workers on two cores: the SLURM tests spend minutes waiting for the
+# scheduler's time limit, and a third worker keeps both cores busy meanwhile.
 test: setup
-	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder -q
+	$(TEST_ENV) $(BIN)/python -m pytest -n 3 --dist loadfile --no-loadscope-reorder -q
 
 # The fast lane while editing: everything but the tests marked slow (long end-to-end, DDP, kill -9).
 test-fast: setup

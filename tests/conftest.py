@@ -15,14 +15,17 @@ import torch
 torch.set_num_threads(1)
 
 
-# The files that take minutes, longest first. `make test` runs files on two workers in collection order
+# The files that take minutes, longest first. `make test` runs files on three workers in collection order
 # (--no-loadscope-reorder): started first, these overlap with the many short files instead of running
-# alone at the end while the other worker idles.
+# alone at the end while the other workers idle.
 LONGEST_FILES = (
     "tests/policies/test_varied_starts.py",
     "tests/pretrain/test_slurm.py",
-    "tests/test_extending.py",
+    "tests/objectives/test_compile_bf16.py",
     "tests/pretrain/test_shard_runs.py",
+    "tests/test_cli.py",
+    "tests/test_extending.py",
+    "tests/study/test_training_seeds_study.py",
 )
 
 
