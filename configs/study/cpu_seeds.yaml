@@ -3,7 +3,7 @@
 # and rolled out 50 times per seed from the full (varied) start distribution: does pre-training beat random
 # init over training seeds, not only over the rollouts of one training? (docs/resolving_power.md, "One
 # training run per row"). The frames, encoder, demonstrations and recipe are cpu_table4's; only the rows
-# and the seeds differ. About 70 min on 2 cores from an empty run folder (measured: docs/study.md).
+# and the seeds differ. 38 min on 2 cores (measured: docs/study.md).
 name: cpu_seeds
 target_task: stack_two_layer  # two-layer stacking: S_grasping and S_two (the report says so)
 image_size: 64  # px, demonstrations, policies and rollouts (vit_tiny's input)
