@@ -19,6 +19,8 @@ readout: pooled  # how the head reads the frozen encoder: pooled (R900: the enco
 num_kp: 32  # keypoints of readout=spatial_softmax
 action_frame: absolute  # absolute: the commanded target (R900, robomimic) | relative: on relative_dims, the move from the current proprio to the target (beyond the paper; docs/resolving_power.md)
 relative_dims: [0, 1, 2, 3]  # action dimensions read relative to the proprio with action_frame=relative (x, y, z, yaw; the gripper stays absolute)
+use_ema: false  # true: act with a power-law EMA of the trained readout and head (Diffusion Policy's EMAModel; beyond the paper and robomimic's BC)
+ema_power: 0.75  # EMA power: decay = 1 - (1 + n) ** -power, capped at 0.9999
 use_proprio: true  # concatenate the normalised 5-D proprio to the image feature (R900: "visual and proprioceptive")
 n_obs_steps: 1  # observation steps (BC-GMM: the current step only)
 n_action_steps: 1  # actions executed per prediction (BC-GMM: one)

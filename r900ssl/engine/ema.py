@@ -1,5 +1,5 @@
 """Exponential moving averages of weights: MoCo v3's momentum encoder, DINO's teacher, Diffusion Policy's
-EMA model.
+EMA model (and BC-GMM's, with ``use_ema``).
 
 >>> import torch
 >>> target, source = [torch.zeros(2)], [torch.ones(2)]
@@ -50,3 +50,25 @@ def ema_update_module(shadow: nn.Module, model: nn.Module, decay: float) -> None
                 s.copy_(p.detach())
         for s, b in zip(shadow.buffers(), model.buffers()):
             s.copy_(b)
+
+
+def ema_decay(
+    step: int,
+    inv_gamma: float = 1.0,
+    power: float = 0.75,
+    min_value: float = 0.0,
+    max_value: float = 0.9999,
+    update_after_step: int = 0,
+) -> float:
+    """Decay of Diffusion Policy's ``EMAModel`` at its ``step``-th update (0-based).
+
+    ``decay = clip(1 - (1 + n / inv_gamma) ** -power, min_value, max_value)`` with
+    ``n = step - update_after_step - 1``; ``decay = 0`` (copy the weights) while ``n <= 0``. With
+    ``power = 3/4`` the EMA's effective averaging window grows with training (Karras et al. 2023's
+    power-function EMA; ``power = 2/3`` suits very long runs).
+    """
+    n = max(0, step - update_after_step - 1)
+    if n <= 0:
+        return 0.0
+    value = 1.0 - (1.0 + n / inv_gamma) ** -power
+    return max(min_value, min(value, max_value))

@@ -30,12 +30,14 @@ the move itself is what the image has to supply (docs/resolving_power.md measure
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
+from r900ssl.engine.ema import ema_decay, ema_update_module
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
@@ -101,6 +103,8 @@ class BCGMMPolicy(Policy):
         proprio_dim: int = PROPRIO_DIM,
         action_frame: str = "absolute",
         relative_dims: list[int] | tuple[int, ...] = (0, 1, 2, 3),
+        use_ema: bool = False,
+        ema_power: float = 0.75,
     ):
         if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
             raise ConfigError(
@@ -149,6 +153,8 @@ class BCGMMPolicy(Policy):
             "proprio_dim": int(proprio_dim),
             "action_frame": action_frame,
             "relative_dims": relative_dims,
+            "use_ema": bool(use_ema),
+            "ema_power": float(ema_power),
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -180,6 +186,16 @@ class BCGMMPolicy(Policy):
             # What the mixture models: the action with relative_dims replaced by (action - proprio),
             # min-max scaled per dimension like the action (statistics from the training set).
             self.normalizer.add_field("target", self.action_dim, normalizer_mode)
+        self.use_ema = bool(use_ema)
+        self.ema_power = float(ema_power)
+        if self.use_ema:
+            if not 0.0 < self.ema_power <= 1.0:
+                raise ConfigError(f"ema_power={ema_power!r}, expected a number in (0, 1]")
+            # Power-law EMA of the trained readout and head (Diffusion Policy's EMAModel), used at inference;
+            # a sub-module so the checkpoint holds it.
+            self.ema = nn.ModuleDict({"readout": copy.deepcopy(self.readout), "head": copy.deepcopy(self.head)})
+            self.ema.requires_grad_(False)
+            self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self._generator = torch.Generator().manual_seed(0)
 
     def set_normalizer(self, normalizer) -> None:
@@ -270,18 +286,22 @@ class BCGMMPolicy(Policy):
             raise DataError(f"observation lacks 'top_rgb' (or cached 'feature'); found keys {sorted(obs)}")
         return self.encoder.encode_uint8(obs["top_rgb"][:, -1])
 
-    def mixture(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Mixture parameters in normalised action units: means, stds (B, K, 5), logits (B, K)."""
+    def mixture(
+        self, obs: dict[str, torch.Tensor], inference: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Mixture parameters in normalised action units: means, stds (B, K, 5), logits (B, K).
+        ``inference``: through the EMA readout and head when ``use_ema`` (as a rollout acts)."""
+        readout, head = (self.ema["readout"], self.ema["head"]) if inference and self.use_ema else (self.readout, self.head)
         feat = self.features(obs)
         if "token" in self.normalizer.fields:
             feat = self.normalizer["token"].normalize(feat.view(feat.shape[0], -1, self.encoder.channels)).flatten(1)
-        x = self.readout(feat)
+        x = readout(feat)
         if self.feature_norm and self.readout_name != "spatial_softmax":
             x = self.normalizer["feature"].normalize(x)
         if self.use_proprio:
             prop = torch.as_tensor(obs["proprio"])[:, -1].to(x.device, torch.float32)
             x = torch.cat([x, self.normalizer["proprio"].normalize(prop)], dim=-1)
-        means, raw, logits = self.head(x)
+        means, raw, logits = head(x)
         if self.mean_activation == "tanh":
             means = torch.tanh(means)  # robomimic: means in (-1, 1), the normalised action range
         return means, gmm_scales(raw, self.min_std), logits
@@ -304,6 +324,18 @@ class BCGMMPolicy(Policy):
         """L2 weight decay on every trainable parameter, as robomimic's Adam(weight_decay=l2)."""
         return [{"params": [p for p in self.parameters() if p.requires_grad], "weight_decay": weight_decay}]
 
+    def on_step_end(self, step: int, max_steps: int) -> None:
+        if self.use_ema:
+            decay = ema_decay(int(self.ema_updates), power=self.ema_power)
+            ema_update_module(self.ema, nn.ModuleDict({"readout": self.readout, "head": self.head}), decay)
+            self.ema_updates += 1
+
+    def train(self, mode: bool = True) -> BCGMMPolicy:
+        super().train(mode)
+        if self.use_ema:
+            self.ema.eval()
+        return self
+
     # --- inference ------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
         """Restart the sampling stream (``seed`` makes a rollout's sampled actions reproducible)."""
@@ -313,7 +345,7 @@ class BCGMMPolicy(Policy):
     @torch.no_grad()
     def predict_action_batch(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """Batched :meth:`predict_action`: ``(B, 1, 5)`` actions in env units."""
-        means, stds, logits = self.mixture(obs)
+        means, stds, logits = self.mixture(obs, inference=True)
         if self.eval_sampling == "mode":
             action = gmm_mode(means, logits)
         else:

@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from r900ssl.engine.ema import ema_update_module
+from r900ssl.engine.ema import ema_decay, ema_update_module
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
@@ -39,28 +39,6 @@ from r900ssl.policies.unet1d import ConditionalUnet1D
 from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 SAMPLERS = ("ddpm", "ddim")
-
-
-def ema_decay(
-    step: int,
-    inv_gamma: float = 1.0,
-    power: float = 0.75,
-    min_value: float = 0.0,
-    max_value: float = 0.9999,
-    update_after_step: int = 0,
-) -> float:
-    """Decay of Diffusion Policy's ``EMAModel`` at its ``step``-th update (0-based).
-
-    ``decay = clip(1 - (1 + n / inv_gamma) ** -power, min_value, max_value)`` with
-    ``n = step - update_after_step - 1``; ``decay = 0`` (copy the weights) while ``n <= 0``. With
-    ``power = 3/4`` the EMA's effective averaging window grows with training (Karras et al. 2023's
-    power-function EMA; ``power = 2/3`` suits very long runs).
-    """
-    n = max(0, step - update_after_step - 1)
-    if n <= 0:
-        return 0.0
-    value = 1.0 - (1.0 + n / inv_gamma) ** -power
-    return max(min_value, min(value, max_value))
 
 
 @torch.no_grad()

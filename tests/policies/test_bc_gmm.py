@@ -115,3 +115,42 @@ def test_bad_observation_is_one_line():
     policy = _policy()
     with pytest.raises(DataError, match=r"proprio must be \(1, 5\); found shape \(1, 4\)"):
         policy.predict_action({"top_rgb": np.zeros((1, 8, 8, 3), np.uint8), "proprio": np.zeros((1, 4), np.float32)})
+
+
+def test_ema_tracks_the_trained_head_and_the_rollout_acts_with_it(tmp_path):
+    from r900ssl.engine.ema import ema_decay
+
+    policy = _policy(eval_sampling="mode", use_ema=True, ema_power=0.75)
+    policy.set_normalizer(Normalizer.fit({"action": torch.rand(50, 5) * 0.1, "proprio": torch.rand(50, 5)}))
+    assert not any(p.requires_grad for p in policy.ema.parameters())
+    trained = {id(p) for g in policy.param_groups(0.0) for p in g["params"]}
+    assert not trained & {id(p) for p in policy.ema.parameters()}  # the optimiser never sees the copy
+    batch = {"obs": {"top_rgb": torch.zeros(3, 1, 32, 32, 3, dtype=torch.uint8), "proprio": torch.rand(3, 1, 5)},
+             "action": torch.rand(3, 1, 5) * 0.1}
+    opt = torch.optim.Adam([p for g in policy.param_groups(0.0) for p in g["params"]], lr=1e-2)
+    expected = [p.detach().clone() for p in policy.head.parameters()]
+    for step in range(5):  # the EMA recurrence by hand, beside the policy's own
+        policy.training_step(batch, step)["loss"].backward()
+        opt.step()
+        opt.zero_grad()
+        policy.on_step_end(step, 5)
+        d = ema_decay(step, power=0.75)
+        expected = [d * e + (1 - d) * p.detach() for e, p in zip(expected, policy.head.parameters())]
+    for e, p in zip(expected, policy.ema["head"].parameters()):
+        torch.testing.assert_close(p, e)
+    assert int(policy.ema_updates) == 5
+    assert not all(torch.equal(a, b) for a, b in zip(policy.ema["head"].parameters(), policy.head.parameters()))
+    obs = {"top_rgb": np.zeros((1, 32, 32, 3), np.uint8), "proprio": np.full((1, 5), 0.5, np.float32)}
+    tensors = {"top_rgb": torch.zeros(1, 1, 32, 32, 3, dtype=torch.uint8), "proprio": torch.full((1, 1, 5), 0.5)}
+    with torch.no_grad():
+        ema_means, _, ema_logits = policy.mixture(tensors, inference=True)
+        own_means, _, _ = policy.mixture(tensors)
+    assert not torch.allclose(ema_means, own_means)
+    acted = policy.predict_action(obs)
+    by_ema = policy.target_to_action(policy._target_field().unnormalize(gmm_mode(ema_means, ema_logits)), tensors["proprio"][:, -1])
+    np.testing.assert_allclose(acted, by_ema.numpy(), atol=1e-6)
+    loaded = load_policy(policy.save(tmp_path / "p.pt"), expect="bc_gmm")  # the copy is in the checkpoint
+    np.testing.assert_allclose(loaded.predict_action(obs), acted, atol=1e-6)
+    assert not hasattr(_policy(), "ema")  # off by default: the paper's (and robomimic's) BC has none
+    with pytest.raises(ConfigError, match=r"^ema_power=0, expected a number in \(0, 1\]$"):
+        _policy(use_ema=True, ema_power=0)
