@@ -466,7 +466,6 @@ def report(ctx: StepContext, rt) -> dict:
             pol_recs.append(pol_rec)
         per_seed = {m: [tuple(ev["success"][m]) for ev in evals] for m in evals[0].get("success", {})}
         pes = [ev["pe"] for ev in evals if ev.get("pe") is not None]
-        seeds = [run["seed"] for run in runs]
         results.append(
             PolicyResult(
                 name=name, policy=p["policy"], encoder=p["encoder"], stands_for=p["stands_for"],
@@ -477,8 +476,7 @@ def report(ctx: StepContext, rt) -> dict:
                 pretrain=_compute(ctx, p["encoder_step"], prices) if p["encoder_step"] else None,
                 policy_compute=_mean_compute([_compute(ctx, run["policy_step"], prices) for run in runs]),
                 readout=pol_recs[0]["readout"], input_size=pol_recs[0]["input_size"],
-                seeds=tuple(seeds) if seeds != [None] else (),
-                seed_success=per_seed if seeds != [None] else {},
+                seed_success=per_seed if runs[0]["seed"] is not None else {},
             )
         )  # fmt: skip
         if p["encoder_step"] and enc_rec.get("metrics_csv"):

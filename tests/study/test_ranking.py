@@ -170,7 +170,7 @@ def test_readout_and_input_size_come_from_the_policy_run_folder(tmp_path):
 def _seeded(name, counts, **kw):
     """A row trained once per seed: ``counts`` grasps of 50 per seed, pooled in ``success``."""
     return _result(name, 0, success={"s_grasping": (sum(counts), 50 * len(counts))},
-                   seeds=tuple(range(len(counts))), seed_success={"s_grasping": [(k, 50) for k in counts]}, **kw)  # fmt: skip
+                   seed_success={"s_grasping": [(k, 50) for k in counts]}, **kw)  # fmt: skip
 
 
 def test_rows_trained_with_several_seeds_are_compared_over_their_seeds():

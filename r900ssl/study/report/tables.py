@@ -77,7 +77,6 @@ class PolicyResult:
     policy_compute: Compute | None = None
     readout: str = "pooled"  # how the head reads the encoder (the policy config's ``readout``)
     input_size: int | None = None  # the encoder's input side (px), when known
-    seeds: tuple[int, ...] = ()  # the training seeds, when the row was trained once per seed (else one run)
     seed_success: dict[str, list[tuple[int, int]]] = field(default_factory=dict)  # metric -> per-seed counts
 
     @property
@@ -92,7 +91,6 @@ class PolicyResult:
         d["seed_success"] = {
             k: [(int(a), int(b)) for a, b in v] for k, v in (d.get("seed_success") or {}).items()
         }
-        d["seeds"] = tuple(d.get("seeds") or ())
         for key in ("pretrain", "policy_compute"):
             if d.get(key) is not None:
                 d[key] = Compute(**d[key])
