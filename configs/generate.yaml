@@ -21,6 +21,8 @@ expert:
   grasp_yaw: align  # align: turn the hand to the cube's yaw before a grasp (the paper's demonstrations) | keep: never turn; the closing fingers square the cube up (with hold_gap >= 0.026)
   hold_gap: 0.018  # m, how far the hand opens to grasp and to release (cube + 8 mm; 0.026 fits the cube at any yaw)
   pace: [0.75, 1.15]  # range of each demonstration's speed factor (like people's); [1,1]: every demonstration at the same speed
+  execution_noise: 0.0  # m, std of a DART-style (x, y) disturbance of the executed command; the recorded action stays the expert's (0: none)
+  execution_corr: 0.9  # step-to-step correlation of that disturbance (AR(1); 0: independent every step)
   stop_after_grasp: false  # true: grasp-only demonstrations (task=stack_two_layer): the expert stops once it holds the green cube, and episodes are judged on the grasp subtask
 
 random_grasp:

@@ -81,6 +81,10 @@ class _WaypointActor:
             self.done = True
             return self._cmd.astype(np.float32)
 
+    def execute(self, action: np.ndarray) -> np.ndarray:
+        """The command sent to the arm for the labelled ``action`` (the same, unless disturbed)."""
+        return action
+
     def _script(self) -> Iterator[np.ndarray]:
         raise NotImplementedError
 
@@ -129,6 +133,15 @@ class ScriptedExpert(_WaypointActor):
     each demonstration's speed factor (uniform); ``(1, 1)`` gives every demonstration the same speed, so
     that a one-step policy, which cannot see a demonstration's pace, is not taught several step lengths
     for one image (docs/resolving_power.md measures it).
+
+    ``execution_noise`` (m, beyond the paper's demonstrations) disturbs the executed command, DART-style
+    (Laskey et al., "DART: Noise Injection for Robust Imitation Learning", CoRL 2017): ``execute`` adds
+    to the commanded (x, y) a disturbance that follows an AR(1) process with standard deviation
+    ``execution_noise`` and step correlation ``execution_corr``, while ``act`` still returns the expert's
+    own command, which is what a demonstration records. The arm then drifts off the plan the way a
+    policy's errors move it, and the recorded commands lead back to the plan: corrections a learner
+    never sees in clean demonstrations. Height, yaw and gripper are not disturbed. The disturbance has
+    its own random stream, so the demonstration's plan draws are those of an undisturbed one.
     """
 
     GRASP_YAWS = ("align", "keep")
@@ -145,6 +158,8 @@ class ScriptedExpert(_WaypointActor):
         grasp_yaw: str = "align",
         hold_gap: float = HOLD_GAP,
         pace: tuple[float, float] = PACE,
+        execution_noise: float = 0.0,
+        execution_corr: float = 0.9,
     ):
         if task not in self.TASKS:
             raise ConfigError(f"unknown task {task!r}; choices: {', '.join(self.TASKS)}")
@@ -157,9 +172,16 @@ class ScriptedExpert(_WaypointActor):
         lo, hi = (float(v) for v in pace)
         if not (0.25 <= lo <= hi <= 2.0):
             raise ConfigError(f"expert pace {list(pace)!r} out of range; expected [low, high] with 0.25 <= low <= high <= 2")
+        if not (0.0 <= float(execution_noise) <= 0.01):
+            raise ConfigError(f"expert execution_noise {execution_noise!r} out of range; expected 0..0.01 m")
+        if not (0.0 <= float(execution_corr) < 1.0):
+            raise ConfigError(f"expert execution_corr {execution_corr!r} out of range; expected 0 <= corr < 1")
         super().__init__(rng)
         self.task = task
         self.noise = float(noise)
+        self.execution_noise, self.execution_corr = float(execution_noise), float(execution_corr)
+        self._disturbance = np.zeros(2)
+        self._disturb_rng: np.random.Generator | None = None
         self.max_retries = int(max_retries)
         self.stop_after_grasp = stop_after_grasp
         self.grasp_yaw, self.hold_gap, self.pace = grasp_yaw, float(hold_gap), (lo, hi)
@@ -169,7 +191,21 @@ class ScriptedExpert(_WaypointActor):
         # so that a fixed pace leaves every other draw of the demonstration as it was).
         f = float(self.rng.uniform(*self.pace))
         self.speeds = Speeds(xy=0.012 * f, z=0.008 * f, yaw=0.3 * f)
+        # spawn() derives a child stream without drawing from the parent: the plan's draws stay the same
+        self._disturb_rng = self.rng.spawn(1)[0] if self.execution_noise > 0 else None
+        self._disturbance = np.zeros(2)
         super().reset(env)
+
+    def execute(self, action: np.ndarray) -> np.ndarray:
+        """``action`` with the (x, y) disturbance of this step added (``action`` when execution_noise is 0)."""
+        if self._disturb_rng is None:
+            return action
+        rho = self.execution_corr
+        step = self._disturb_rng.normal(0.0, self.execution_noise, size=2)
+        self._disturbance = rho * self._disturbance + math.sqrt(1.0 - rho * rho) * step
+        out = np.array(action, dtype=np.float64)
+        out[:2] += self._disturbance
+        return np.clip(out, spec.ACTION_LOW, spec.ACTION_HIGH).astype(np.float32)
 
     def _jitter(self, sigma: float) -> float:
         return float(self.rng.normal(0.0, sigma))

@@ -141,8 +141,8 @@ def run_episode(env, cfg: dict, seed: int) -> dict[str, Any]:
             stored.append(obs[key])
         proprio.append(obs["proprio"])
         action = actor.act(obs, info)
-        actions.append(action)
-        obs, _, terminated, truncated, info = env.step(action)
+        actions.append(action)  # the actor's own command is the label, also when the arm is disturbed
+        obs, _, terminated, truncated, info = env.step(actor.execute(action))
         if success_step is None and info.get("success"):
             success_step = len(actions) - 1  # the step whose action completed the task
         if detector is not None:
@@ -303,7 +303,10 @@ def _run_job(job: Job) -> dict:
 FREE_SETTINGS = ("out", "workers", "progress", "episodes")
 SETTINGS_FILE = "settings.json"
 # Expert settings added after folders were made: a folder whose settings lack them was made with these.
-EXPERT_SETTINGS_BEFORE = {"grasp_yaw": "align", "hold_gap": 0.018, "pace": [0.75, 1.15], "stop_after_grasp": False}
+EXPERT_SETTINGS_BEFORE = {
+    "grasp_yaw": "align", "hold_gap": 0.018, "pace": [0.75, 1.15], "stop_after_grasp": False,
+    "execution_noise": 0.0, "execution_corr": 0.9,
+}  # fmt: skip
 
 
 def check_settings(out: Path, cfg: dict) -> None:

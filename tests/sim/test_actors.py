@@ -178,3 +178,42 @@ def test_actor_errors_name_the_bad_value():
         ScriptedExpert(hold_gap=0.005)
     with pytest.raises(ConfigError, match=r"expert pace \[1.2, 0.8\] out of range"):
         ScriptedExpert(pace=(1.2, 0.8))
+
+
+def test_execution_noise_disturbs_the_executed_xy_and_leaves_the_label_and_the_plan_alone():
+    env = StackTwoLayerEnv(cameras=())
+    start = {"green_start": (0.03, 0.02), "red_start": (-0.03, -0.02), "green_yaw": 0.1, "red_yaw": -0.2}
+    clean = ScriptedExpert(rng=np.random.default_rng(3))
+    clean.reset(env)
+    assert np.array_equal(clean.execute(np.ones(5, np.float32)), np.ones(5, np.float32))
+    for rho in (0.0, 0.9):
+        expert = ScriptedExpert(rng=np.random.default_rng(3), execution_noise=0.003, execution_corr=rho)
+        expert.reset(env)
+        # the disturbance has its own stream: the plan's draws are those of the undisturbed expert
+        assert expert.rng.bit_generator.state == clean.rng.bit_generator.state
+        action = np.array([0.0, 0.0, 0.05, 0.3, 0.5], np.float32)
+        d = np.stack([expert.execute(action) - action for _ in range(4000)])
+        assert np.all(d[:, 2:] == 0.0), "height, yaw and gripper must not be disturbed"
+        assert d[:, :2].std() == pytest.approx(0.003, rel=0.15)
+        lag1 = np.corrcoef(d[1:, 0], d[:-1, 0])[0, 1]
+        assert lag1 == pytest.approx(rho, abs=0.06)
+    # In an episode the arm is moved off the plan, and the recorded commands still lead to a success.
+    obs, info = env.reset(seed=5, options=start)
+    expert = ScriptedExpert(rng=np.random.default_rng(0), execution_noise=0.003)
+    expert.reset(env)
+    gaps = []
+    for _ in range(env.max_steps):
+        a = expert.act(obs, info)
+        sent = expert.execute(a)
+        gaps.append(np.abs(sent[:2] - a[:2]).max())
+        obs, _, term, trunc, info = env.step(sent)
+        if term or trunc:
+            break
+    assert info["success"] and max(gaps) > 0.002
+
+
+def test_execution_noise_errors_name_the_bad_value():
+    with pytest.raises(ConfigError, match="expert execution_noise 0.05 out of range; expected 0..0.01 m"):
+        ScriptedExpert(execution_noise=0.05)
+    with pytest.raises(ConfigError, match="expert execution_corr 1.0 out of range"):
+        ScriptedExpert(execution_corr=1.0)

@@ -179,3 +179,19 @@ def test_grasp_only_demonstrations_stop_once_the_expert_holds_the_cube(tmp_path)
         assert flags[-1] and not any(flags[:-1])  # success_step is the grasp
     with pytest.raises(ConfigError, match="expert.stop_after_grasp=true judges episodes on stack_two_layer's grasp subtask"):
         generate(config(tmp_path / "ext", task="stack_extended", **{"expert.stop_after_grasp": True}))
+
+
+def test_disturbed_demonstrations_record_the_expert_commands_and_the_disturbed_poses(tmp_path):
+    clean = config(tmp_path / "clean", episodes=1, chunk=1, image_size=32, cameras=["top"])
+    noisy = config(tmp_path / "noisy", episodes=1, chunk=1, image_size=32, cameras=["top"],
+                   **{"expert.execution_noise": 0.003})  # fmt: skip
+    generate(clean), generate(noisy)
+    a, b = EpisodeReader(tmp_path / "clean"), EpisodeReader(tmp_path / "noisy")
+    name = a.names()[0]
+    ea, eb = a.load(name), b.load(name)
+    # Until the hand first closes, the plan depends only on the untouched cube: the recorded commands are
+    # the undisturbed expert's to the bit, while the arm (proprio) was moved off them.
+    close = int(np.flatnonzero(np.asarray(ea.actions)[:, 4] < 0.05)[0])
+    np.testing.assert_array_equal(ea.actions[:close], eb.actions[:close])
+    assert np.abs(np.asarray(ea.proprio)[:close, :2] - np.asarray(eb.proprio)[:close, :2]).max() > 0.001
+    assert json.loads((tmp_path / "noisy" / "settings.json").read_text())["expert"]["execution_noise"] == 0.003
