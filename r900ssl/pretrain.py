@@ -240,6 +240,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "run_dir": str(run_dir),
             "final_loss": result.get("loss"),
         }
+        collapse = objective.collapse(trainer.last_metrics)
+        if collapse:
+            meta["collapse"] = result["collapse"] = collapse
+            log.warning("%s; the exported encoder is not a trained one", collapse)
         save_encoder(cfg.export, exported, meta)
         result["export"] = str(cfg.export)
         if cfg.knn.enabled:

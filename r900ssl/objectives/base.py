@@ -76,6 +76,14 @@ class Objective(TrainModule):
         """The encoder whose weights the paper releases and R900 evaluates (MoCo: base; DINO: teacher)."""
         return self.encoder
 
+    def collapse(self, metrics: dict[str, float]) -> str | None:
+        """One line saying how training collapsed, judged from the last logged ``metrics``; ``None`` if not.
+
+        A collapsed objective still exports an encoder, and a study would rank it as if it were trained;
+        ``r900ssl.pretrain`` records this line with the export so that reports can say so.
+        """
+        return None
+
     def check_views(self, batch: dict[str, Any]) -> list[torch.Tensor]:
         """The batch's views, checked for count and shape; one-line DataError otherwise."""
         views = batch.get("views") if isinstance(batch, dict) else None

@@ -14,6 +14,8 @@ scale 0.05-0.4). DINO's optimiser settings (AdamW, lr 5e-4 x batch/256, weight d
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -28,6 +30,26 @@ from r900ssl.objectives.losses import (
     teacher_temperature,
     update_center,
 )
+
+#: Teacher entropy at or above this share of log K counts as the uniform collapse.
+UNIFORM_SHARE = 0.98
+
+
+def uniform_collapse(teacher_entropy: float, out_dim: int) -> str | None:
+    """The uniform collapse, read from the mean entropy of the teacher's targets.
+
+    Centring without enough sharpening drives every teacher target to the uniform distribution over the
+    K outputs: entropy log K, loss log K, and nothing left for the student to match (DINO Sec. 5.3).
+    Per-sample entropy cannot show the other collapse (one dimension for every image), since healthy
+    sharpened targets are peaked too, so that one is not judged here.
+    """
+    top = math.log(out_dim)
+    if out_dim > 1 and teacher_entropy >= UNIFORM_SHARE * top:
+        return (
+            f"DINO collapsed to the uniform output: teacher entropy {teacher_entropy:.3f} of "
+            f"log {out_dim} = {top:.3f} at the end of training"
+        )
+    return None
 
 
 def multicrop_forward(encoder: nn.Module, head: nn.Module, crops: list[torch.Tensor]) -> torch.Tensor:
@@ -140,6 +162,10 @@ class DINO(Objective):
         self.register_buffer("center", torch.zeros(1, out_dim))
         # the teacher momentum of the cosine schedule; a buffer so that a resumed run logs the same value
         self.register_buffer("momentum_teacher", torch.tensor(float(momentum_teacher)))
+
+    def collapse(self, metrics: dict[str, float]) -> str | None:
+        entropy = metrics.get("teacher_entropy")
+        return None if entropy is None else uniform_collapse(float(entropy), int(self.center.shape[-1]))
 
     def export_encoder(self) -> nn.Module:
         """DINO evaluates and releases the teacher's backbone (DINO Sec. 5.1 "teacher performs better")."""

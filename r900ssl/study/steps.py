@@ -169,6 +169,9 @@ def _encoder_result(ctx: StepContext, metrics: str | None) -> dict:
     out = {"encoder": "encoder.pt", "num_params": meta.get("num_params"), "arch": meta.get("encoder")}
     if metrics and (ctx.out / metrics).exists():
         out["metrics_csv"] = metrics
+    collapse = (meta.get("meta") or {}).get("collapse")
+    if collapse:  # r900ssl.pretrain judged the objective collapsed: the report must not rank it as trained
+        out["collapse"] = collapse
     knn = ctx.out / "train" / "knn.json"
     if knn.exists():  # r900ssl.pretrain's k-NN check (knn.enabled=true): did pre-training learn anything?
         out["knn"] = json.loads(knn.read_text())
@@ -564,6 +567,12 @@ def report(ctx: StepContext, rt) -> dict:
         f"Machine: {_machine()}. Steps' measured wall-clock: {wall / 60:.1f} min.",
     ]
     summary += [f"Not run: {reason}" for reason in c["not_run"]]
+    summary += [
+        f"Pre-training of `{s.split('_', 1)[1]}` collapsed ({ctx.result(s)['collapse']}): its rows measure an "
+        "encoder that did not learn."
+        for s in ctx.inputs
+        if s.startswith("pretrain_") and ctx.result(s).get("collapse")
+    ]
     sections = []
     knn_rows = [
         (s, ctx.result(s)["knn"])

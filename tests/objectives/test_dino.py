@@ -1,3 +1,5 @@
+import math
+
 import pytest
 import torch
 
@@ -118,3 +120,19 @@ def test_teacher_has_no_stochastic_depth():
     dino = build_objective("dino", encoder, **SMALL["dino"])
     rates = lambda m: [x.drop_prob for x in m.modules() if isinstance(x, DropPath)]
     assert max(rates(dino.encoder)) > 0 and set(rates(dino.teacher_encoder)) == {0.0}
+
+
+def test_uniform_collapse_is_read_from_the_teacher_entropy():
+    from r900ssl.objectives.dino import uniform_collapse
+
+    log64 = math.log(64)
+    assert uniform_collapse(log64, 64) == (
+        "DINO collapsed to the uniform output: teacher entropy 4.159 of log 64 = 4.159 at the end of training"
+    )
+    assert uniform_collapse(0.98 * log64, 64) is not None
+    assert uniform_collapse(0.9 * log64, 64) is None and uniform_collapse(0.0, 64) is None
+    dino = _dino()
+    assert dino.collapse({"loss": 4.16}) is None  # no teacher entropy logged: nothing to judge
+    assert "uniform" in dino.collapse({"teacher_entropy": log64})
+    moco = build_objective("moco_v3", tiny_encoder("vit_tiny"), **SMALL["moco_v3"])
+    assert moco.collapse({"loss": 0.0}) is None

@@ -134,3 +134,24 @@ def test_export_records_frames_seen_and_a_finished_run_rerun_changes_nothing(com
     again = run(compose_pretrain(*args))
     assert again["loss"] == first["loss"] and again["step"] == 3
     assert [(p.read_bytes(), p.stat().st_mtime_ns) for p in files] == before
+
+
+@pytest.mark.slow
+def test_a_collapsed_dino_run_says_so_in_its_export(compose_pretrain, tmp_path, caplog):
+    from types import SimpleNamespace
+
+    from r900ssl.study.steps import _encoder_result
+
+    # A teacher temperature of 10 sharpens nothing: the centred targets are uniform from the first step.
+    flat = ("objective.teacher_temp=10", "objective.warmup_teacher_temp=10")
+    result = run(compose_pretrain("+experiment=dino_vits", *SMOKE, "trainer.max_steps=2", *flat,
+                                  f"run_dir={tmp_path / 'flat'}"))  # fmt: skip
+    meta = json.loads((tmp_path / "flat" / "encoder.pt.json").read_text())["meta"]
+    assert meta["collapse"].startswith("DINO collapsed to the uniform output") and result["collapse"] == meta["collapse"]
+    assert "the exported encoder is not a trained one" in caplog.text
+    # a study's pre-training step carries the line to its report
+    step = SimpleNamespace(out=tmp_path / "flat")
+    assert _encoder_result(step, metrics=None)["collapse"] == meta["collapse"]
+    run(compose_pretrain("+experiment=dino_vits", *SMOKE, "trainer.max_steps=2", f"run_dir={tmp_path / 'ok'}"))
+    assert "collapse" not in json.loads((tmp_path / "ok" / "encoder.pt.json").read_text())["meta"]
+    assert "collapse" not in _encoder_result(SimpleNamespace(out=tmp_path / "ok"), metrics=None)
