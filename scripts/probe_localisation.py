@@ -5,6 +5,7 @@ them with each given encoder, and fits ridge regression from the features to the
 start (x, y); prints the held-out mean absolute error per axis in mm for two readouts:
 
 - ``pooled``: the encoder's own vector (ViT class token, as the policy's default readout);
+- ``gap``: the mean of the ViT's final-normed patch tokens (the other pooled vector, MAE's fine-tuning one);
 - ``spatial``: fixed (untrained) spatial-softmax keypoints of every token channel, i.e. the softmax-
   weighted mean (x, y) position over the patch grid for each of the D channels (2 D numbers).
 
@@ -48,12 +49,13 @@ def features(name: str, ckpt: str | None, frames: np.ndarray, size: int | None) 
 
     kwargs = {"image_size": size} if size else {}
     enc = build_encoder(name, pretrained=ckpt, **kwargs).eval()
-    out = {"pooled": [], "spatial": []}
+    out = {"pooled": [], "gap": [], "spatial": []}
     for i in range(0, len(frames), 32):
         x = enc.preprocess(torch.from_numpy(frames[i : i + 32]))
         out["pooled"].append(enc(x))
         if enc.is_vit:
             tok = enc.forward_tokens(x)[:, 1:]
+            out["gap"].append(tok.mean(1))
             out["spatial"].append(keypoints(tok))
     return {k: torch.cat(v).numpy() for k, v in out.items() if v}
 
