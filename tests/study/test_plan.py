@@ -86,7 +86,7 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
     ):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", "target_task=stack"), echo=False)
     with (
-        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_paradigm1, cpu_seeds, cpu_table4, cpu_table7, micro, paper_table4"),
+        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_dart, cpu_paradigm1, cpu_seeds, cpu_table4, cpu_table7, micro, paper_table4"),
         initialize_config_dir(config_dir=CONFIG_DIR, version_base=None),
     ):
         run_study(compose(config_name="study"))
@@ -226,3 +226,15 @@ def test_the_seeds_study_is_cpu_table4s_spatial_rows_four_times(tmp_path):
         assert [t["seed"] for t in trainings] == [0, 1, 2, 3]
         assert seeds.steps[f"eval_{row}_seed3"].config == table4.steps[f"eval_{row}"].config
     assert not any(s.startswith(("policy_dino", "policy_mae", "policy_bc_end")) for s in seeds.steps)
+
+
+def test_the_dart_study_is_cpu_seeds_with_disturbed_demonstrations(tmp_path):
+    seeds = build_plan(_cfg("cpu_seeds", f"run_dir={tmp_path}"), echo=False).graph
+    dart = build_plan(_cfg("cpu_dart", f"run_dir={tmp_path}"), echo=False).graph
+    assert sorted(dart.steps) == sorted(seeds.steps)
+    prints, prints_seeds = dart.fingerprints(), seeds.fingerprints()
+    for step in ("frames", "pretrain_moco_vit_tiny"):
+        assert prints[step] == prints_seeds[step]
+    overrides = dart.steps["demos"].config["demos"]["overrides"]
+    assert overrides == [*seeds.steps["demos"].config["demos"]["overrides"], "expert.execution_noise=0.002"]
+    assert prints["demos"] != prints_seeds["demos"]  # and so every training after it
