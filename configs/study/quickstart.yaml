@@ -1,7 +1,7 @@
 # @package _global_
 # The whole study in minutes on 2 CPU cores: tiny encoders, a few hundred pre-training steps, scripted demos.
 # Set up to show a Paradigm-II policy learning from the full (varied) start distribution; as measured the
-# random-init spatial-softmax row grasped 8/20 in one run and 2/20 in another, MoCo pooled 0/20 (docs/study.md). Beyond the paper, and said so
+# random-init spatial-softmax row grasped 12/20 with DART-style demonstrations (8/20 and 2/20 in two runs without), MoCo pooled 0/20 (docs/study.md). Beyond the paper, and said so
 # in the report: the policies see the bottom camera (the cube stays in view between the fingers; from the top
 # camera nothing grasped at this size) and predict the move from the current pose (policy.action_frame=relative).
 name: quickstart
@@ -29,10 +29,11 @@ encoders:
 demos:
   episodes: 400  # scripted-expert demonstrations for BC (BC from varied starts needs them: docs/resolving_power.md)
   heldout: 5  # held-out demonstrations for PE
-  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (fits the cube at any yaw), one pace
+  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (fits the cube at any yaw), one pace, disturbed execution
     - expert.grasp_yaw=keep
     - expert.hold_gap=0.026
     - expert.pace=[1.0,1.0]  # every demonstration at the same speed (a one-step policy cannot see a demonstration's pace)
+    - expert.execution_noise=0.002  # DART: the executed (x, y) drifts 2 mm off the plan (AR(1), corr 0.9); the demonstration records the expert's command
 policy_train:
   overrides:  # every BC-GMM row below
     - policy.action_frame=relative  # the move from the current pose (beyond the paper; measured in docs/resolving_power.md)
