@@ -141,7 +141,7 @@ def test_report_prints_the_ranking_in_markdown_and_html():
     assert "| 3 | untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm | 0/50 | 0.00 | [0.00, 0.07] | pooled, 64 px |" in section
     assert ("- moco_vit_tiny_bc_gmm (12/50) > untrained_vit_tiny_bc_gmm (0/50): significant "
             "(Fisher p = 0.0002; intervals disjoint)") in section  # fmt: skip
-    assert "Each row against random init (frozen):" in section
+    assert "Each other row against random init (frozen):" in section
     page = render_html(report)
     assert "<h3>Ranking by S_two, pooled readout</h3>" in page
     assert ("<li>moco_vit_tiny_bc_gmm (12/50) &gt; untrained_vit_tiny_bc_gmm (0/50): significant "
@@ -211,3 +211,14 @@ def test_a_seeded_report_says_what_its_tests_count_and_shows_every_seed(tmp_path
     assert any(c.measured == "0.05 [0.03, 0.10] (8/150); per training seed 3, 5, 0 of 50" for c in cells)
     report = Report("t", [], study_tables([]), rankings=seeded)
     assert SEEDS_INTRO in render_markdown(report, {}) and "per-seed rates" in render_html(report)
+
+
+def test_a_pair_compared_as_neighbours_is_not_printed_again_against_random_init():
+    untrained = {"objective": None, "data": "untrained"}
+    two = ranking_markdown(rank_metric([_result("a", 12), _result("r", 2, **untrained)], "s_grasping"))
+    assert two.count("a (12/50) > r (2/50)") == 1 and "against random init" not in two
+    # a > b > r: b-r are neighbours, a-r is not, so only a-r is listed against random init
+    three = ranking_markdown(rank_metric([_result("a", 12), _result("b", 6), _result("r", 2, **untrained)], "s_grasping"))
+    block = three.split("Each other row against random init (frozen):")[1]
+    assert "a (12/50) > r (2/50)" in block and "b (6/50) > r (2/50)" not in block
+    assert three.count("b (6/50) > r (2/50)") == 1

@@ -76,8 +76,11 @@ def _comparison_lists(ranking: Ranking) -> list[tuple[str, list[str]]]:
     if len(ranking.rows) < 2:
         return [("Comparisons", ["one policy measured this: nothing to compare"])]
     lists = [("Each row against the next", [c.text() for c in ranking.adjacent])]
-    if ranking.against_random:
-        lists.append(("Each row against random init (frozen)", [c.text() for c in ranking.against_random]))
+    # A pair already compared as neighbours is not printed twice (two rows: the only pair is both).
+    shown = {frozenset((c.higher.name, c.lower.name)) for c in ranking.adjacent}
+    others = [c.text() for c in ranking.against_random if frozenset((c.higher.name, c.lower.name)) not in shown]
+    if others:
+        lists.append(("Each other row against random init (frozen)", others))
     return lists
 
 
