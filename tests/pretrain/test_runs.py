@@ -38,6 +38,7 @@ def test_smoke_run_per_objective_and_encoder_family_exports_the_trained_backbone
         meta["meta"]["steps"] == 2
         and meta["meta"]["experiment"] == cell
         and len(meta["meta"]["config_hash"]) == 16
+        and "collapse" not in meta["meta"]  # none of these runs ends collapsed
     )
     exported = load_encoder(tmp_path / "encoder.pt")
     # The export is the backbone the objective releases (MoCo: base encoder, DINO: teacher), as stored
@@ -152,6 +153,3 @@ def test_a_collapsed_dino_run_says_so_in_its_export(compose_pretrain, tmp_path, 
     # a study's pre-training step carries the line to its report
     step = SimpleNamespace(out=tmp_path / "flat")
     assert _encoder_result(step, metrics=None)["collapse"] == meta["collapse"]
-    run(compose_pretrain("+experiment=dino_vits", *SMOKE, "trainer.max_steps=2", f"run_dir={tmp_path / 'ok'}"))
-    assert "collapse" not in json.loads((tmp_path / "ok" / "encoder.pt.json").read_text())["meta"]
-    assert "collapse" not in _encoder_result(SimpleNamespace(out=tmp_path / "ok"), metrics=None)
