@@ -126,18 +126,21 @@ def test_a_folder_made_with_other_settings_is_refused(tmp_path):
     assert json.loads((tmp_path / "settings.json").read_text()) == recorded
 
 
-def test_a_folder_made_before_the_expert_grasp_settings_resumes_with_their_old_values(tmp_path):
+def test_a_folder_made_before_the_expert_grasp_and_disturbance_settings_resumes_with_their_old_values(tmp_path):
     cfg = config(tmp_path, episodes=0, chunk=1, image_size=48)
     generate(cfg)
     recorded = json.loads((tmp_path / "settings.json").read_text())
     assert (recorded["expert"]["grasp_yaw"], recorded["expert"]["hold_gap"]) == ("align", 0.018)
-    for key in ("grasp_yaw", "hold_gap"):
+    for key in ("grasp_yaw", "hold_gap", "execution_noise", "execution_corr"):
         del recorded["expert"][key]
     (tmp_path / "settings.json").write_text(json.dumps(recorded))
     generate(cfg)  # made with the expert's settings of then: align, 0.018
     keep = {**cfg, "expert": {**cfg["expert"], "grasp_yaw": "keep"}}
     with pytest.raises(ConfigError, match=r"other settings \(expert.grasp_yaw: 'align' -> 'keep'"):
         generate(keep)
+    disturbed = {**cfg, "expert": {**cfg["expert"], "execution_noise": 0.002}}
+    with pytest.raises(ConfigError, match=r"other settings \(expert.execution_noise: 0.0 -> 0.002"):
+        generate(disturbed)
 
 
 def test_episodes_record_the_step_that_completed_the_task(tmp_path):
