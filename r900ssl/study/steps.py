@@ -163,6 +163,12 @@ def pretrain(ctx: StepContext, rt) -> dict:
     return _encoder_result(ctx, metrics="train/metrics.csv")
 
 
+def _successful_demos(ctx: StepContext) -> str:
+    """"N successful, which the policies train on; " for the report's summary ("" for an older demos step)."""
+    n = ctx.result("demos").get("successful") if "demos" in ctx.inputs else None
+    return "" if n is None else f"{n} successful, which the policies train on; "
+
+
 def _encoder_result(ctx: StepContext, metrics: str | None) -> dict:
     meta_file = ctx.out / "encoder.pt.json"
     meta = json.loads(meta_file.read_text()) if meta_file.exists() else {}
@@ -214,11 +220,17 @@ def demos(ctx: StepContext, rt) -> dict:
             overrides.append(f"max_steps={d['max_steps']}")
         overrides += [str(o) for o in d.get("overrides") or []]
         _run(ctx, rt, "r900ssl.generate", overrides)
+    from r900ssl.data.episodes import EpisodeReader
+
+    # The policies train on the successful demonstrations only (train_policy's data.only_success), so the
+    # report says how many those are: a disturbed or noisy demonstrator fails some.
+    reader = EpisodeReader(ctx.out / "train")
     return {
         "train": "train",
         "heldout": "heldout",
         "episodes": d["episodes"],
         "heldout_episodes": d["heldout"],
+        "successful": sum(bool(reader.attrs(name)["success"]) for name in reader.names()),
     }
 
 
@@ -550,7 +562,7 @@ def report(ctx: StepContext, rt) -> dict:
     summary = [
         (
             f"Study `{c['name']}` on task `{scale['task']}`, {scale['image_size']} px cameras, "
-            f"{scale['demos']['episodes']} demonstrations ({scale['demos']['heldout']} held out for PE), "
+            f"{scale['demos']['episodes']} demonstrations ({_successful_demos(ctx)}{scale['demos']['heldout']} held out for PE), "
             f"{scale['rollouts']} rollouts per policy."
         )
         if paradigm_ii

@@ -41,3 +41,5 @@ def test_a_row_trained_with_two_seeds_is_reported_per_seed(tmp_path):
     pooled = f"({counts[0][0] + counts[1][0]}/4); per training seed {counts[0][0]}, {counts[1][0]} of 2"
     assert pooled in md, md
     assert SEEDS_INTRO in md
+    successful = json.loads((steps / "demos" / "done.json").read_text())["result"]["successful"]
+    assert f"({successful} successful, which the policies train on; " in md

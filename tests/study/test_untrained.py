@@ -84,6 +84,11 @@ def test_demos_overrides_reach_the_generator(tmp_path):
     assert graph.steps["demos"].config["demos"]["overrides"] == ["expert.grasp_yaw=keep", "expert.hold_gap=0.026"]
     assert graph.fingerprints()["demos"] != plain.fingerprints()["demos"]
     graph.run(targets=["demos"])
+    from r900ssl.data.episodes import EpisodeReader
+
+    reader = EpisodeReader(tmp_path / "steps" / "demos" / "train")
+    made = json.loads((tmp_path / "steps" / "demos" / "done.json").read_text())["result"]
+    assert made["successful"] == sum(bool(reader.attrs(n)["success"]) for n in reader.names()) <= made["episodes"]
     for split in ("train", "heldout"):
         settings = json.loads((tmp_path / "steps" / "demos" / split / "settings.json").read_text())
         assert (settings["expert"]["grasp_yaw"], settings["expert"]["hold_gap"]) == ("keep", 0.026)
