@@ -1,17 +1,12 @@
 """scripts/privileged_bc.py: the privileged-state control runs end to end and reports what it measured."""
 
-import importlib.util
 import json
-from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "privileged_bc.py"
+from tests._helpers.scripts import load_script
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("privileged_bc", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("privileged_bc")
 
 
 def test_cube_state_is_the_simulators_pose():

@@ -1,8 +1,6 @@
 """scripts/trace_rollout.py: one rollout, step by step, with the commanded moves the policy really sent."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,15 +9,11 @@ import torch
 from r900ssl.policies import build_policy
 from r900ssl.policies.dataset import relative_actions
 from r900ssl.policies.normalize import FieldNormalizer, Normalizer
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "trace_rollout.py"
+from tests._helpers.scripts import load_script
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("trace_rollout", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("trace_rollout")
 
 
 def _policy_file(tmp_path):
