@@ -119,7 +119,8 @@ def roll_out(act, n: int, seed: int) -> dict[str, int]:
     return {"grasp": grasps, "stack": stacks, "rollouts": n}
 
 
-def main(argv: list[str] | None = None) -> list[dict]:
+def parser() -> argparse.ArgumentParser:
+    """The command line (tests parse the commands in docs/ with it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--demos", type=int, default=100, help="successful expert demonstrations (seeds 0..)")
     ap.add_argument("--steps", type=int, default=15000, help="BC iterations")
@@ -128,7 +129,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--rollouts", type=int, default=50, help="rollouts from the default varied starts")
     ap.add_argument("--seed", type=int, default=100000, help="first rollout seed")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    args = parser().parse_args(argv)
     t0 = time.perf_counter()
     data = demonstrations(args.demos, 0)
     print(f"{args.demos} demonstrations, {len(data[0])} steps ({time.perf_counter() - t0:.0f} s)", flush=True)

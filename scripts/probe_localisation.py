@@ -11,6 +11,10 @@ start (x, y); prints the held-out mean absolute error per axis in mm for two rea
 
     python scripts/probe_localisation.py --encoders vit_tiny=none vit_tiny=runs/x/encoder.pt --size 128
     python scripts/probe_localisation.py --encoders vit_tiny=none --size 64 --camera bottom --task stack_two_layer
+    python scripts/probe_localisation.py --encoders vit_tiny=none --size 64 --camera bottom --task stack_two_layer --relight 0.3
+
+``--relight a`` multiplies each frame by its own brightness and colour gains in [1 - a, 1 + a]: how much a
+readout's localisation depends on the light the frames were rendered under.
 """
 
 from __future__ import annotations
@@ -69,6 +73,8 @@ def ridge_error(x: np.ndarray, y: np.ndarray, n_train: int, alphas=(1e-3, 1e-2, 
 
     def solve(a, rows):
         zz = z[rows]
+        if zz.shape[1] > zz.shape[0]:  # more features than frames (raw pixels): the dual form, same weights
+            return zz.T @ np.linalg.solve(zz @ zz.T + a * np.eye(len(zz)), y[rows])
         return np.linalg.solve(zz.T @ zz + a * np.eye(zz.shape[1]), zz.T @ y[rows])
 
     best = min(alphas, key=lambda a: np.abs(z[sel] @ solve(a, slice(0, fit)) - y[sel]).mean())
@@ -76,33 +82,65 @@ def ridge_error(x: np.ndarray, y: np.ndarray, n_train: int, alphas=(1e-3, 1e-2, 
     return float(np.abs(z[n_train:] @ w - y[n_train:]).mean())
 
 
-def main() -> None:
+def relight(frames: np.ndarray, amplitude: float, seed: int = 0) -> np.ndarray:
+    """The frames under another light each: every frame's pixels times one brightness factor and one
+    factor per colour channel, each drawn uniformly from [1 - amplitude, 1 + amplitude] (clipped to 0-255).
+    A screen for how much a readout depends on the light; amplitude 0 returns the frames unchanged."""
+    if not 0.0 <= amplitude < 1.0:
+        raise SystemExit(f"probe_localisation: --relight must be in [0, 1), got {amplitude}")
+    if amplitude == 0.0:
+        return frames
+    rng = np.random.default_rng(seed)
+    n = len(frames)
+    gain = rng.uniform(1 - amplitude, 1 + amplitude, (n, 1, 1, 1)) * rng.uniform(1 - amplitude, 1 + amplitude, (n, 1, 1, 3))
+    return np.clip(frames.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line (tests parse the commands in docs/ with it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--encoders", nargs="+", required=True, help="name=checkpoint|none [name=...]")
     ap.add_argument("--size", type=int, default=128, help="render size (px)")
     ap.add_argument("--input", type=int, default=None, help="encoder input size (px); default: its own")
     ap.add_argument("--n", type=int, default=400)
     ap.add_argument("--train", type=int, default=300)
-    ap.add_argument("--task", default="stack_extended")
+    ap.add_argument("--task", default="stack_extended", choices=("stack_extended", "stack_two_layer"))
     ap.add_argument("--seed", type=int, default=5000)
     ap.add_argument("--camera", default="top", choices=("top", "bottom"), help="the camera rendered")
-    args = ap.parse_args()
-    t0 = time.perf_counter()
+    ap.add_argument("--relight", type=float, default=0.0,
+                    help="per-frame brightness and colour gains in [1 - a, 1 + a] (0: the simulator's light)")  # fmt: skip
+    return ap
+
+
+def probe(args: argparse.Namespace) -> list[dict]:
+    """The rows the probe prints: the guess, then every encoder's readouts, then raw pixels (<= 64 px)."""
+    if not 0 < args.train < args.n:
+        raise SystemExit(f"probe_localisation: --train must be between 0 and --n ({args.n}), got {args.train}")
     frames, y = render_starts(args.n, args.size, args.task, args.seed, args.camera)
+    frames = relight(frames, args.relight, args.seed)
     guess = float(np.abs(y[args.train :] - y[: args.train].mean(0)).mean())
-    pix = frames.reshape(len(frames), -1).astype(np.float32)
     rows = [{"features": "mean start (guess)", "mm": round(guess, 1)}]
     for spec in args.encoders:
-        name, ckpt = spec.split("=", 1)
+        name, sep, ckpt = spec.partition("=")
+        if not sep:
+            raise SystemExit(f"probe_localisation: an encoder is name=checkpoint or name=none, got {spec!r}")
         ckpt = None if ckpt in ("none", "") else ckpt
         feats = features(name, ckpt, frames, args.input)
         for readout, x in feats.items():
             rows.append({"features": f"{name} {ckpt or 'random'} {readout}", "mm": round(ridge_error(x, y, args.train), 1)})
     if args.size <= 64:
+        pix = frames.reshape(len(frames), -1).astype(np.float32)
         rows.append({"features": "raw pixels", "mm": round(ridge_error(pix, y, args.train), 1)})
-    for r in rows:
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
+    t0 = time.perf_counter()
+    for r in probe(args):
         print(json.dumps(r))
-    print(json.dumps({"wall_s": round(time.perf_counter() - t0, 1), "size": args.size, "input": args.input}))
+    print(json.dumps({"wall_s": round(time.perf_counter() - t0, 1), "size": args.size, "input": args.input,
+                      "relight": args.relight}))  # fmt: skip
 
 
 if __name__ == "__main__":

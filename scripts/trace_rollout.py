@@ -61,14 +61,19 @@ def trace(policy_path: str, task: str, seed: int, every: int, max_steps: int | N
     return rows
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line (tests parse the commands in docs/ with it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--policy", required=True, help="a policy.pt written by python -m r900ssl.train_policy")
     ap.add_argument("--task", default="stack_two_layer", choices=("stack_two_layer", "stack_extended"))
     ap.add_argument("--seed", type=int, default=0, help="the simulator seed: it draws the cube starts")
     ap.add_argument("--every", type=int, default=5, help="print every N-th step")
     ap.add_argument("--max-steps", type=int, default=None, help="control steps (default: the task's)")
-    args = ap.parse_args()
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
     if args.every < 1:
         raise SystemExit(f"trace_rollout: --every must be >= 1, got {args.every}")
     torch.set_num_threads(1)

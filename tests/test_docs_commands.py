@@ -183,3 +183,32 @@ def test_documented_run_folders_are_the_ones_the_entry_points_make():
         if not ok:
             wrong.append(f"{where}: runs/{kind}/{folder}")
     assert wrong == []
+
+
+SCRIPT_COMMAND = re.compile(r"python (scripts/(\w+)\.py(?: [^`\n]*)?)")
+
+
+def _script_commands() -> list[tuple[str, str, list[str]]]:
+    """``(where, script, arguments)`` of every ``python scripts/<name>.py ...`` command in README.md, docs/
+    and the scripts' own docstrings (one line each; the scripts' usage examples are one-liners)."""
+    found = []
+    for doc in [*DOCS, *sorted((ROOT / "scripts").glob("*.py"))]:
+        for n, line in enumerate(doc.read_text().splitlines(), 1):
+            for m in SCRIPT_COMMAND.finditer(line):
+                found.append((f"{doc.name}:{n}", m[2], shlex.split(m[1], comments=True)[1:]))
+    return found
+
+
+SCRIPT_COMMANDS = _script_commands()
+
+
+def test_the_docs_show_every_diagnostic_script():
+    assert {s for _, s, _ in SCRIPT_COMMANDS} >= {"probe_localisation", "trace_rollout", "privileged_bc"}
+
+
+@pytest.mark.parametrize(("where", "script", "arguments"), SCRIPT_COMMANDS, ids=[w for w, _, _ in SCRIPT_COMMANDS])
+def test_documented_script_command_parses(where, script, arguments):
+    """The script's own argument parser takes the documented arguments (names, choices and types)."""
+    from tests._helpers.scripts import load_script
+
+    load_script(script).parser().parse_args(arguments)
