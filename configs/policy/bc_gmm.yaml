@@ -15,8 +15,10 @@ eval_sampling: sample  # sample: draw a component by its weight, take its mean (
 feature_dim: null  # expected encoder feature size; null = take the encoder's (set it to catch a wrong encoder)
 normalizer_mode: minmax  # action/proprio normalisation fitted on the training set: minmax ([-1, 1]) | gaussian | identity
 feature_norm: false  # true: standardise frozen features per dimension (statistics fitted on the training set's cached features)
-readout: pooled  # how the head reads the frozen encoder: pooled (R900: the encoder's vector) | keypoints (fixed spatial softmax of every token channel, 2C) | spatial_softmax (robomimic SpatialSoftmax trained with the head on the cached token grid); beyond the paper except pooled
+readout: pooled  # how the head reads the frozen encoder: pooled (R900: the encoder's vector) | keypoints (fixed spatial softmax of every token channel, 2C) | spatial_softmax (robomimic SpatialSoftmax trained with the head on the cached token grid) | attention (one learned query pools the cached token grid, trained with the head); beyond the paper except pooled
 num_kp: 32  # keypoints of readout=spatial_softmax
+attn_dim: 64  # readout=attention: channels the tokens are projected to, and the pooled vector's size
+attn_heads: 4  # readout=attention: attention heads (attn_dim must be a multiple)
 action_frame: absolute  # absolute: the commanded target (R900, robomimic) | relative: on relative_dims, the move from the current proprio to the target (beyond the paper; docs/resolving_power.md)
 relative_dims: [0, 1, 2, 3]  # action dimensions read relative to the proprio with action_frame=relative (x, y, z, yaw; the gripper stays absolute)
 use_ema: false  # true: act with a power-law EMA of the trained readout and head (Diffusion Policy's EMAModel; beyond the paper and robomimic's BC)

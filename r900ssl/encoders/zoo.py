@@ -17,6 +17,7 @@ import timm
 from torch import nn
 
 from r900ssl.encoders.encoder import Encoder
+from r900ssl.encoders.posembed import POS_EMBEDS, fix_sincos_pos_embed
 from r900ssl.encoders.weights import load_backbone_weights, metadata_path, read_metadata
 from r900ssl.errors import ConfigError
 from r900ssl.registry import Registry
@@ -42,7 +43,10 @@ def _vit(
     image_size: int | None = None,
     num_heads: int | None = None,
     drop_path_rate: float = 0.0,
+    pos_embed: str = "learned",
 ) -> Encoder:
+    if pos_embed not in POS_EMBEDS:
+        raise ConfigError(f"unknown pos_embed {pos_embed!r} for encoder {name!r}; choices: {', '.join(POS_EMBEDS)}")
     size = int(image_size or default_size)
     timm_kwargs = dict(fixed, img_size=size, drop_path_rate=float(drop_path_rate))
     if num_heads is not None:
@@ -54,6 +58,9 @@ def _vit(
         )
     build = {"image_size": size, "drop_path_rate": float(drop_path_rate)}
     build["num_heads"] = int(backbone.blocks[0].attn.num_heads)
+    if pos_embed == "sincos":  # recorded only when asked for: exports of MAE and MoCo v3 hold theirs as weights
+        fix_sincos_pos_embed(backbone)
+        build["pos_embed"] = pos_embed
     return Encoder(
         backbone, name=name, image_size=size, timm_name=timm_name, timm_kwargs=timm_kwargs, build_kwargs=build
     )

@@ -14,10 +14,10 @@ import torch
 from timm.models.vision_transformer import Block
 from torch import nn
 
+from r900ssl.encoders.posembed import fix_sincos_pos_embed, sincos_pos_embed_2d
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective
-from r900ssl.objectives.heads import fix_sincos_pos_embed, sincos_pos_embed_2d
 from r900ssl.objectives.losses import mae_loss, patchify, random_masking
 
 

@@ -26,11 +26,12 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from r900ssl.encoders.posembed import fix_sincos_pos_embed
 from r900ssl.engine.ema import ema_update
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
 from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
-from r900ssl.objectives.heads import fix_sincos_pos_embed, freeze_patch_embedding, moco_mlp
+from r900ssl.objectives.heads import freeze_patch_embedding, moco_mlp
 from r900ssl.objectives.losses import cosine_momentum, infonce_loss
 
 _VIT_DEFAULTS = {"temperature": 0.2, "projector_layers": 3, "predictor_last_bn": True}

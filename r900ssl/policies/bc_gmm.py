@@ -43,7 +43,7 @@ from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
 from r900ssl.policies.frozen import PolicyEncoder
 from r900ssl.policies.gmm import MIN_STD, gmm_mode, gmm_nll, gmm_sample, gmm_scales
-from r900ssl.policies.readout import SpatialSoftmaxReadout, check_readout
+from r900ssl.policies.readout import TRAINED_READOUTS, build_readout, check_readout
 from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 EVAL_SAMPLING = ("sample", "mode")
@@ -99,6 +99,8 @@ class BCGMMPolicy(Policy):
         mean_activation: str = "tanh",
         readout: str = "pooled",
         num_kp: int = 32,
+        attn_dim: int = 64,
+        attn_heads: int = 4,
         action_dim: int = ACTION_DIM,
         proprio_dim: int = PROPRIO_DIM,
         action_frame: str = "absolute",
@@ -128,7 +130,7 @@ class BCGMMPolicy(Policy):
         if int(num_modes) < 1:
             raise ConfigError(f"num_modes must be >= 1; found {num_modes}")
         readout = check_readout(readout)
-        output = {"pooled": "pooled", "keypoints": "keypoints", "spatial_softmax": "grid"}[readout]
+        output = "grid" if readout in TRAINED_READOUTS else readout
         self_encoder = PolicyEncoder(encoder, output=output)
         if feature_dim is not None and int(feature_dim) != self_encoder.feature_dim:
             raise ConfigError(
@@ -149,6 +151,8 @@ class BCGMMPolicy(Policy):
             "mean_activation": mean_activation,
             "readout": readout,
             "num_kp": int(num_kp),
+            "attn_dim": int(attn_dim),
+            "attn_heads": int(attn_heads),
             "action_dim": int(action_dim),
             "proprio_dim": int(proprio_dim),
             "action_frame": action_frame,
@@ -168,12 +172,11 @@ class BCGMMPolicy(Policy):
         self.mean_activation = mean_activation
         # Standardised frozen features (fitted with the cached features; identity until fitted).
         self.readout_name = readout
-        # spatial_softmax: a trained keypoint layer between the frozen token grid and the MLP.
-        self.readout = (SpatialSoftmaxReadout(self_encoder.channels, int(num_kp))
-                        if readout == "spatial_softmax" else nn.Identity())
-        head_in = self.readout.out_dim if readout == "spatial_softmax" else self.feature_dim
+        # spatial_softmax, attention: a trained layer between the frozen token grid and the MLP.
+        self.readout = build_readout(readout, self_encoder.channels, int(num_kp), int(attn_dim), int(attn_heads))
+        head_in = self.readout.out_dim if readout in TRAINED_READOUTS else self.feature_dim
         self.normalizer.add_field("feature", head_in, "gaussian")
-        if readout == "spatial_softmax" and self.feature_norm:
+        if readout in TRAINED_READOUTS and self.feature_norm:
             # Each token channel standardised over frames and positions (statistics from the cached grid):
             # a random encoder's tokens differ little between positions next to their channel offsets,
             # and the keypoint projection sees the differences only once the offsets are gone.
@@ -199,12 +202,13 @@ class BCGMMPolicy(Policy):
         self._generator = torch.Generator().manual_seed(0)
 
     def set_normalizer(self, normalizer) -> None:
-        """As :meth:`Policy.set_normalizer`; with ``readout=spatial_softmax`` the cached features are the
-        token grid, not what the head reads (trained keypoints, already in [-1, 1]), so the ``feature``
+        """As :meth:`Policy.set_normalizer`; with a trained readout (``spatial_softmax``, ``attention``) the
+        cached features are the token grid, not what the head reads (keypoints in [-1, 1], or the attention
+        pool's output), so the ``feature``
         statistics are not loaded as such: with ``feature_norm`` they give each token channel's mean and std
-        over frames and positions, which standardise the grid before the readout; the keypoints are left as
-        they are."""
-        fields = [f for f in self.normalizer.fields if not (f == "feature" and self.readout_name == "spatial_softmax")]
+        over frames and positions, which standardise the grid before the readout; the readout's output is left
+        as it is."""
+        fields = [f for f in self.normalizer.fields if not (f == "feature" and self.readout_name in TRAINED_READOUTS)]
         self.normalizer.load_from(normalizer, fields=[f for f in fields if f in normalizer.fields])
         if "token" in self.normalizer.fields and "feature" in normalizer.fields:
             self._fit_token_statistics(normalizer["feature"])
@@ -296,7 +300,7 @@ class BCGMMPolicy(Policy):
         if "token" in self.normalizer.fields:
             feat = self.normalizer["token"].normalize(feat.view(feat.shape[0], -1, self.encoder.channels)).flatten(1)
         x = readout(feat)
-        if self.feature_norm and self.readout_name != "spatial_softmax":
+        if self.feature_norm and self.readout_name not in TRAINED_READOUTS:
             x = self.normalizer["feature"].normalize(x)
         if self.use_proprio:
             prop = torch.as_tensor(obs["proprio"])[:, -1].to(x.device, torch.float32)

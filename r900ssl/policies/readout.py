@@ -14,6 +14,11 @@ spatial grid instead:
   maps and a learned temperature, softmax over positions, expected ``(x, y)`` per keypoint; ``2 num_kp``
   numbers, trained with the head while the encoder stays frozen. The cache then holds the whole token
   grid (``h w C`` numbers a frame).
+- ``attention``: attention pooling (the multi-head attention pooling of frozen-ViT probes, one learned
+  query): the token grid projected to ``attn_dim`` channels, one query attends over the positions, and its
+  ``attn_dim`` output is what the head reads; trained with the head on the cached grid. Unlike a spatial
+  softmax it is not told where each token sits: the position must be in the tokens themselves, through
+  the encoder's position embedding (a fixed sin-cos one in MAE and MoCo v3, ``encoder.pos_embed``).
 
 >>> import torch
 >>> grid = torch.zeros(2, 4 * 4, 8); grid[:, 5] = 10.0   # channel peak at row 1, column 1
@@ -28,7 +33,8 @@ from torch import nn
 
 from r900ssl.errors import ConfigError, DataError
 
-READOUTS = ("pooled", "keypoints", "spatial_softmax")
+READOUTS = ("pooled", "keypoints", "spatial_softmax", "attention")
+TRAINED_READOUTS = ("spatial_softmax", "attention")  # read the cached token grid with trained weights
 
 
 def check_readout(readout: str) -> str:
@@ -71,3 +77,35 @@ class SpatialSoftmaxReadout(nn.Module):
                 raise DataError(f"a grid of {grid.shape[1]} numbers is not a multiple of {self.channels} channels")
             grid = grid.view(grid.shape[0], -1, self.channels)
         return keypoints(self.proj(grid), self.temperature)
+
+
+class AttentionPoolReadout(nn.Module):
+    """One learned query attending over a token grid: ``(B, N * C)`` or ``(B, N, C)`` -> ``(B, dim)``."""
+
+    def __init__(self, channels: int, dim: int = 64, heads: int = 4):
+        super().__init__()
+        self.channels, self.out_dim = int(channels), int(dim)
+        if self.out_dim < 1 or int(heads) < 1 or self.out_dim % int(heads):
+            raise ConfigError(f"attention readout: attn_dim={dim} must be a positive multiple of attn_heads={heads}")
+        self.proj = nn.Linear(self.channels, self.out_dim)  # keys and values in a narrow space: cheap on CPU
+        self.query = nn.Parameter(torch.randn(1, 1, self.out_dim) * 0.02)
+        self.attn = nn.MultiheadAttention(self.out_dim, int(heads), batch_first=True)
+
+    def forward(self, grid: torch.Tensor) -> torch.Tensor:
+        if grid.dim() == 2:
+            if grid.shape[1] % self.channels:
+                raise DataError(f"a grid of {grid.shape[1]} numbers is not a multiple of {self.channels} channels")
+            grid = grid.view(grid.shape[0], -1, self.channels)
+        tokens = self.proj(grid)
+        pooled, _ = self.attn(self.query.expand(len(tokens), -1, -1), tokens, tokens, need_weights=False)
+        return pooled[:, 0]
+
+
+def build_readout(readout: str, channels: int, num_kp: int = 32, attn_dim: int = 64, attn_heads: int = 4) -> nn.Module:
+    """The trained readout module of ``readout`` on a grid of ``channels`` (``out_dim`` numbers), or
+    ``nn.Identity`` for the readouts the encoder output already is (pooled, keypoints)."""
+    if check_readout(readout) == "spatial_softmax":
+        return SpatialSoftmaxReadout(channels, num_kp)
+    if readout == "attention":
+        return AttentionPoolReadout(channels, attn_dim, attn_heads)
+    return nn.Identity()

@@ -1,9 +1,9 @@
 import pytest
 import torch
 
+from r900ssl.encoders.posembed import sincos_pos_embed_2d
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import build_objective
-from r900ssl.objectives.heads import sincos_pos_embed_2d
 from r900ssl.objectives.losses import mae_loss, patchify
 from tests._helpers.objtools import SMALL, images, tiny_encoder
 

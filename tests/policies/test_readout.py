@@ -1,13 +1,14 @@
-"""Spatial readouts of a frozen encoder for BC-GMM: keypoints, robomimic's spatial softmax, caching."""
+"""Spatial readouts of a frozen encoder for BC-GMM: keypoints, robomimic's spatial softmax, attention
+pooling, caching."""
 
 import pytest
 import torch
 
-from r900ssl.errors import ConfigError
+from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies import build_policy
 from r900ssl.policies.base import load_policy
 from r900ssl.policies.normalize import Normalizer
-from r900ssl.policies.readout import SpatialSoftmaxReadout, keypoints
+from r900ssl.policies.readout import AttentionPoolReadout, SpatialSoftmaxReadout, keypoints
 
 
 def test_keypoints_find_a_peak_on_the_grid():
@@ -26,7 +27,29 @@ def test_spatial_softmax_reads_flat_or_grid_and_trains_its_temperature():
     assert ro.temperature.grad is not None and ro.proj.weight.grad is not None
 
 
-@pytest.mark.parametrize("readout,dim", [("pooled", 192), ("keypoints", 384), ("spatial_softmax", 64 * 192)])
+def test_attention_pooling_reads_flat_or_grid_and_ignores_where_tokens_sit():
+    """One query over the positions: the output does not change when the tokens are shuffled (it knows a
+    token's place only from what the token holds), while a spatial softmax's keypoints move."""
+    torch.manual_seed(0)
+    ro, ss = AttentionPoolReadout(channels=8, dim=12, heads=3), SpatialSoftmaxReadout(channels=8, num_kp=4)
+    grid = torch.randn(3, 16, 8)
+    out = ro(grid)
+    assert out.shape == (3, 12) and ro.out_dim == 12
+    assert torch.allclose(out, ro(grid.flatten(1)))
+    shuffled = grid[:, torch.randperm(16)]
+    assert torch.allclose(ro(shuffled), out, atol=1e-6)
+    assert not torch.allclose(ss(shuffled), ss(grid), atol=1e-3)
+    out.sum().backward()
+    assert ro.query.grad is not None and ro.proj.weight.grad is not None
+    with pytest.raises(DataError, match="a grid of 20 numbers is not a multiple of 8 channels"):
+        ro(torch.randn(2, 20))
+    with pytest.raises(ConfigError, match="attn_dim=10 must be a positive multiple of attn_heads=4"):
+        AttentionPoolReadout(channels=8, dim=10, heads=4)
+
+
+@pytest.mark.parametrize(
+    "readout,dim", [("pooled", 192), ("keypoints", 384), ("spatial_softmax", 64 * 192), ("attention", 64 * 192)]
+)
 def test_cached_features_give_the_same_mixture_as_frames(readout, dim, tmp_path):
     torch.manual_seed(0)
     policy = build_policy("bc_gmm", encoder={"name": "vit_tiny", "checkpoint": None, "freeze": True},
@@ -52,24 +75,26 @@ def test_readouts_have_distinct_cache_keys_and_encoder_stays_frozen():
     torch.manual_seed(0)
     b = build_policy("bc_gmm", encoder=enc, hidden_dims=[8], readout="keypoints")
     assert a.encoder.fingerprint() != b.encoder.fingerprint()
-    c = build_policy("bc_gmm", encoder=enc, hidden_dims=[8], readout="spatial_softmax")
-    assert not any(p.requires_grad for p in c.encoder.parameters())
-    assert all(p.requires_grad for p in c.readout.parameters())
+    for readout in ("spatial_softmax", "attention"):
+        c = build_policy("bc_gmm", encoder=enc, hidden_dims=[8], readout=readout)
+        assert not any(p.requires_grad for p in c.encoder.parameters())
+        assert all(p.requires_grad for p in c.readout.parameters())
 
 
 def test_unknown_readout_is_one_line():
-    with pytest.raises(ConfigError, match="unknown readout 'sum'; choices: pooled, keypoints, spatial_softmax"):
+    with pytest.raises(ConfigError, match="unknown readout 'sum'; choices: pooled, keypoints, spatial_softmax, attention"):
         build_policy("bc_gmm", encoder={"name": "resnet_tiny"}, readout="sum")
 
 
-def test_feature_norm_standardises_each_token_channel_before_the_spatial_softmax(tmp_path):
+@pytest.mark.parametrize("readout", ["spatial_softmax", "attention"])
+def test_feature_norm_standardises_each_token_channel_before_the_trained_readout(tmp_path, readout):
     """With ``feature_norm`` the grid is standardised per channel over frames and positions (the
     statistics derived from the dataset's per-dimension ones), and a saved policy keeps them."""
     from r900ssl.policies.normalize import FieldNormalizer
 
     torch.manual_seed(0)
     policy = build_policy("bc_gmm", encoder={"name": "vit_tiny", "checkpoint": None, "freeze": True},
-                          hidden_dims=[16], readout="spatial_softmax", num_kp=8, feature_norm=True)
+                          hidden_dims=[16], readout=readout, num_kp=8, feature_norm=True)
     n, c = 64, policy.encoder.channels
     grid = torch.randn(40, n, c) * torch.rand(c) * 3 + torch.randn(c) * 5 + torch.randn(n, 1)
     norm = Normalizer.fit({"action": torch.rand(9, 5), "proprio": torch.rand(9, 5)})

@@ -86,7 +86,7 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
     ):
         build_plan(_cfg("micro", f"run_dir={tmp_path}", "target_task=stack"), echo=False)
     with (
-        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_dart, cpu_paradigm1, cpu_seeds, cpu_table4, cpu_table7, micro, paper_table4"),
+        pytest.raises(ConfigError, match="choose a study with \\+study=<name>; choices: cpu_attention, cpu_dart, cpu_paradigm1, cpu_seeds, cpu_table4, cpu_table7, micro, paper_table4"),
         initialize_config_dir(config_dir=CONFIG_DIR, version_base=None),
     ):
         run_study(compose(config_name="study"))
@@ -238,3 +238,19 @@ def test_the_dart_study_is_cpu_seeds_with_disturbed_demonstrations(tmp_path):
     overrides = dart.steps["demos"].config["demos"]["overrides"]
     assert overrides == [*seeds.steps["demos"].config["demos"]["overrides"], "expert.execution_noise=0.002"]
     assert prints["demos"] != prints_seeds["demos"]  # and so every training after it
+
+
+def test_the_attention_study_adds_three_rows_to_cpu_seeds_and_keeps_its_steps(tmp_path):
+    seeds = build_plan(_cfg("cpu_seeds", f"run_dir={tmp_path}"), echo=False).graph
+    att = build_plan(_cfg("cpu_attention", f"run_dir={tmp_path}"), echo=False).graph
+    prints, prints_seeds = att.fingerprints(), seeds.fingerprints()
+    for step, value in prints_seeds.items():  # cpu_seeds' frames, encoder, demos and spatial rows are reused
+        if step != "report":
+            assert prints[step] == value, step
+    added = sorted(set(att.steps) - set(seeds.steps) - {"report"})
+    rows = ["moco_vit_tiny", "untrained_vit_tiny", "untrained_sincos_vit_tiny"]
+    assert added == sorted(f"{kind}_{row}_attention_bc_gmm_seed{s}" for row in rows for s in range(4)
+                           for kind in ("policy", "eval"))  # fmt: skip
+    control = att.steps["policy_untrained_sincos_vit_tiny_attention_bc_gmm_seed0"].config
+    assert control["untrained"] == {"kwargs": {"pos_embed": "sincos"}}
+    assert "policy.readout=attention" in control["overrides"]
