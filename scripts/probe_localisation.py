@@ -12,9 +12,13 @@ start (x, y); prints the held-out mean absolute error per axis in mm for two rea
     python scripts/probe_localisation.py --encoders vit_tiny=none vit_tiny=runs/x/encoder.pt --size 128
     python scripts/probe_localisation.py --encoders vit_tiny=none --size 64 --camera bottom --task stack_two_layer
     python scripts/probe_localisation.py --encoders vit_tiny=none --size 64 --camera bottom --task stack_two_layer --relight 0.3
+    python scripts/probe_localisation.py --encoders vit_tiny=none vit_tiny=none+sincos --size 64 --camera bottom --task stack_two_layer --attention-steps 3000
 
 ``--relight a`` multiplies each frame by its own brightness and colour gains in [1 - a, 1 + a]: how much a
-readout's localisation depends on the light the frames were rendered under.
+readout's localisation depends on the light the frames were rendered under. ``--attention-steps N`` also
+trains the policies' attention readout (one learned query over the tokens) with an MLP on the fitting
+frames, a minute or so per 1,000 steps and encoder; ``none+sincos`` is a random-init ViT with the fixed
+sin-cos position embedding of MAE and MoCo v3.
 """
 
 from __future__ import annotations
@@ -48,12 +52,16 @@ def render_starts(n: int, size: int, task: str, seed: int, camera: str = "top") 
 
 
 @torch.no_grad()
-def features(name: str, ckpt: str | None, frames: np.ndarray, size: int | None) -> dict[str, np.ndarray]:
+def features(name: str, ckpt: str | None, frames: np.ndarray, size: int | None, grid: bool = False,
+             pos_embed: str | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+    """``pooled``, and for a ViT ``gap`` and ``spatial`` (and with ``grid`` the patch tokens themselves)."""
     from r900ssl.encoders import build_encoder
 
     kwargs = {"image_size": size} if size else {}
+    if pos_embed:
+        kwargs["pos_embed"] = pos_embed
     enc = build_encoder(name, pretrained=ckpt, **kwargs).eval()
-    out = {"pooled": [], "gap": [], "spatial": []}
+    out = {"pooled": [], "gap": [], "spatial": [], "grid": []}
     for i in range(0, len(frames), 32):
         x = enc.preprocess(torch.from_numpy(frames[i : i + 32]))
         out["pooled"].append(enc(x))
@@ -61,7 +69,35 @@ def features(name: str, ckpt: str | None, frames: np.ndarray, size: int | None) 
             tok = enc.forward_tokens(x)[:, 1:]
             out["gap"].append(tok.mean(1))
             out["spatial"].append(keypoints(tok))
+            if grid:
+                out["grid"].append(tok)
     return {k: torch.cat(v).numpy() for k, v in out.items() if v}
+
+
+def attention_error(grid: np.ndarray, y: np.ndarray, n_train: int, steps: int, seed: int = 0) -> float:
+    """Held-out mean |error| (mm) of the policies' attention readout (``policy.readout=attention``: one
+    learned query over the token grid, standardised per channel as ``feature_norm`` does) and a 256-unit
+    MLP, trained with L1 on the first ``n_train`` frames (Adam 1e-3, batch 64)."""
+    from torch import nn
+
+    from r900ssl.policies.readout import AttentionPoolReadout
+
+    g = torch.from_numpy(grid).float()
+    g = (g - g[:n_train].mean((0, 1))) / (g[:n_train].std((0, 1)) + 1e-6)
+    t = torch.from_numpy(y).float()
+    mu, sd = t[:n_train].mean(0), t[:n_train].std(0)
+    torch.manual_seed(seed)
+    readout = AttentionPoolReadout(g.shape[-1])
+    model = nn.Sequential(readout, nn.Linear(readout.out_dim, 256), nn.ReLU(), nn.Linear(256, t.shape[1]))
+    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    for _ in range(steps):
+        idx = torch.randint(0, n_train, (64,))
+        loss = (model(g[idx]) - (t[idx] - mu) / sd).abs().mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        return float((model(g[n_train:]) * sd + mu - t[n_train:]).abs().mean())
 
 
 def ridge_error(x: np.ndarray, y: np.ndarray, n_train: int, alphas=(1e-3, 1e-2, 1e-1, 1, 10, 100)) -> float:
@@ -99,7 +135,8 @@ def relight(frames: np.ndarray, amplitude: float, seed: int = 0) -> np.ndarray:
 def parser() -> argparse.ArgumentParser:
     """The command line (tests parse the commands in docs/ with it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--encoders", nargs="+", required=True, help="name=checkpoint|none [name=...]")
+    ap.add_argument("--encoders", nargs="+", required=True,
+                    help="name=checkpoint|none|none+sincos [name=...] (none+sincos: random init, fixed sin-cos position embedding)")  # fmt: skip
     ap.add_argument("--size", type=int, default=128, help="render size (px)")
     ap.add_argument("--input", type=int, default=None, help="encoder input size (px); default: its own")
     ap.add_argument("--n", type=int, default=400)
@@ -109,11 +146,15 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--camera", default="top", choices=("top", "bottom"), help="the camera rendered")
     ap.add_argument("--relight", type=float, default=0.0,
                     help="per-frame brightness and colour gains in [1 - a, 1 + a] (0: the simulator's light)")  # fmt: skip
+    ap.add_argument("--attention-steps", type=int, default=0,
+                    help="also train the attention readout for this many steps per encoder (0: not run; ~1 min a 1,000)")  # fmt: skip
     return ap
 
 
 def probe(args: argparse.Namespace) -> list[dict]:
     """The rows the probe prints: the guess, then every encoder's readouts, then raw pixels (<= 64 px)."""
+    if args.attention_steps < 0:
+        raise SystemExit(f"probe_localisation: --attention-steps must be >= 0, got {args.attention_steps}")
     if not 0 < args.train < args.n:
         raise SystemExit(f"probe_localisation: --train must be between 0 and --n ({args.n}), got {args.train}")
     frames, y = render_starts(args.n, args.size, args.task, args.seed, args.camera)
@@ -124,10 +165,16 @@ def probe(args: argparse.Namespace) -> list[dict]:
         name, sep, ckpt = spec.partition("=")
         if not sep:
             raise SystemExit(f"probe_localisation: an encoder is name=checkpoint or name=none, got {spec!r}")
-        ckpt = None if ckpt in ("none", "") else ckpt
-        feats = features(name, ckpt, frames, args.input)
+        pos_embed = "sincos" if ckpt == "none+sincos" else None
+        ckpt = None if ckpt in ("none", "", "none+sincos") else ckpt
+        feats = features(name, ckpt, frames, args.input, grid=args.attention_steps > 0, pos_embed=pos_embed)
+        label = f"{name} {ckpt or 'random' + ('+sincos' if pos_embed else '')}"
+        grid = feats.pop("grid", None)
+        if grid is not None:
+            err = attention_error(grid, y, args.train, args.attention_steps)
+            rows.append({"features": f"{label} attention", "mm": round(err, 1)})
         for readout, x in feats.items():
-            rows.append({"features": f"{name} {ckpt or 'random'} {readout}", "mm": round(ridge_error(x, y, args.train), 1)})
+            rows.append({"features": f"{label} {readout}", "mm": round(ridge_error(x, y, args.train), 1)})
     if args.size <= 64:
         pix = frames.reshape(len(frames), -1).astype(np.float32)
         rows.append({"features": "raw pixels", "mm": round(ridge_error(pix, y, args.train), 1)})

@@ -263,6 +263,7 @@ def build_plan(cfg: Any, *, echo: bool = True, stream=None) -> StudyPlan:
             "objective": enc["objective"],
             "data": enc["data"],
             "end_to_end": enc_name == END_TO_END,
+            "encoder_kwargs": dict(enc.get("kwargs") or {}) if enc["data"] == UNTRAINED else {},
             "task": c["target_task"],
             "encoder_step": deps[1] if len(deps) > 1 else None,
             "runs": runs,

@@ -485,6 +485,7 @@ def report(ctx: StepContext, rt) -> dict:
             PolicyResult(
                 name=name, policy=p["policy"], encoder=p["encoder"], stands_for=p["stands_for"],
                 objective=p["objective"], data=p["data"], end_to_end=p["end_to_end"], task=p["task"],
+                encoder_kwargs=p.get("encoder_kwargs") or {},
                 pe=sum(pes) / len(pes) if pes else None,
                 success={m: (sum(k for k, _ in v), sum(n for _, n in v)) for m, v in per_seed.items()},
                 params_m=None if num_params is None else num_params / 1e6,

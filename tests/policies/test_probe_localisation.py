@@ -42,11 +42,20 @@ def test_the_probe_prints_the_guess_each_readout_and_raw_pixels(probe, capsys):
     assert rows[-1]["relight"] == 0.2 and rows[-1]["size"] == 64
 
 
+def test_the_attention_readout_row_and_the_sincos_control(probe, capsys):
+    probe.main(["--encoders", "vit_tiny=none+sincos", "--size", "64", "--n", "24", "--train", "16",
+                "--task", "stack_two_layer", "--camera", "bottom", "--attention-steps", "20"])  # fmt: skip
+    rows = {r["features"]: r["mm"] for r in map(json.loads, capsys.readouterr().out.splitlines()) if "features" in r}
+    assert {"vit_tiny random+sincos attention", "vit_tiny random+sincos spatial"} <= set(rows)
+    assert np.isfinite(rows["vit_tiny random+sincos attention"]) and rows["vit_tiny random+sincos attention"] > 0
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["--encoders", "vit_tiny"], "an encoder is name=checkpoint or name=none, got 'vit_tiny'"),
         (["--encoders", "vit_tiny=none", "--n", "10", "--train", "10"], r"--train must be between 0 and --n \(10\)"),
+        (["--encoders", "vit_tiny=none", "--attention-steps", "-1"], "--attention-steps must be >= 0, got -1"),
     ],
 )
 def test_bad_arguments_stop_with_one_line(probe, argv, message):

@@ -222,3 +222,13 @@ def test_a_pair_compared_as_neighbours_is_not_printed_again_against_random_init(
     block = three.split("Each other row against random init (frozen):")[1]
     assert "a (12/50) > r (2/50)" in block and "b (6/50) > r (2/50)" not in block
     assert three.count("b (6/50) > r (2/50)") == 1
+
+
+def test_a_random_init_encoder_with_the_sincos_embedding_is_labelled_apart():
+    from r900ssl.study.report.tables import result_label
+
+    plain = _result("untrained", 0, objective=None, data="untrained")
+    control = _result("untrained_sincos", 1, objective=None, data="untrained", encoder_kwargs={"pos_embed": "sincos"})
+    assert result_label(plain) == "random init (frozen) ViT-tiny + bc_gmm"
+    assert result_label(control) == "random init (frozen, sin-cos position embedding) ViT-tiny + bc_gmm"
+    assert PolicyResult.from_dict(vars(control)).encoder_kwargs == {"pos_embed": "sincos"}  # the report's record

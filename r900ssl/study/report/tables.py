@@ -78,6 +78,7 @@ class PolicyResult:
     readout: str = "pooled"  # how the head reads the encoder (the policy config's ``readout``)
     input_size: int | None = None  # the encoder's input side (px), when known
     seed_success: dict[str, list[tuple[int, int]]] = field(default_factory=dict)  # metric -> per-seed counts
+    encoder_kwargs: dict[str, Any] = field(default_factory=dict)  # a random-init encoder's build arguments
 
     @property
     def untrained(self) -> bool:
@@ -360,6 +361,8 @@ def result_label(result: PolicyResult) -> str:
     "end to end" for one trained with the head), architecture, head."""
     if result.untrained:
         source = UNTRAINED_LABEL
+        if result.encoder_kwargs.get("pos_embed") == "sincos":  # the control of MAE's and MoCo v3's embedding
+            source = source[:-1] + ", sin-cos position embedding)"
     elif result.end_to_end or result.objective is None:
         source = "end to end"
     else:
