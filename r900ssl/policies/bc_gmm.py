@@ -204,10 +204,9 @@ class BCGMMPolicy(Policy):
     def set_normalizer(self, normalizer) -> None:
         """As :meth:`Policy.set_normalizer`; with a trained readout (``spatial_softmax``, ``attention``) the
         cached features are the token grid, not what the head reads (keypoints in [-1, 1], or the attention
-        pool's output), so the ``feature``
-        statistics are not loaded as such: with ``feature_norm`` they give each token channel's mean and std
-        over frames and positions, which standardise the grid before the readout; the readout's output is left
-        as it is."""
+        pool's output), so the ``feature`` statistics are not loaded as such: with ``feature_norm`` they give
+        each token channel's mean and std over frames and positions, which standardise the grid before the
+        readout; the readout's output is left as it is."""
         fields = [f for f in self.normalizer.fields if not (f == "feature" and self.readout_name in TRAINED_READOUTS)]
         self.normalizer.load_from(normalizer, fields=[f for f in fields if f in normalizer.fields])
         if "token" in self.normalizer.fields and "feature" in normalizer.fields:

@@ -60,6 +60,15 @@ def keypoints(grid: torch.Tensor, temperature: torch.Tensor | float = 1.0) -> to
     return torch.cat([(att * xs[None, :, None]).sum(1), (att * ys[None, :, None]).sum(1)], dim=-1)
 
 
+def as_grid(grid: torch.Tensor, channels: int) -> torch.Tensor:
+    """A cached ``(B, N * C)`` row back to its ``(B, N, C)`` grid; a ``(B, N, C)`` grid as it is."""
+    if grid.dim() == 2:
+        if grid.shape[1] % channels:
+            raise DataError(f"a grid of {grid.shape[1]} numbers is not a multiple of {channels} channels")
+        grid = grid.view(grid.shape[0], -1, channels)
+    return grid
+
+
 class SpatialSoftmaxReadout(nn.Module):
     """robomimic's SpatialSoftmax on a token grid: 1x1 projection to ``num_kp`` maps, learned temperature."""
 
@@ -72,11 +81,7 @@ class SpatialSoftmaxReadout(nn.Module):
 
     def forward(self, grid: torch.Tensor) -> torch.Tensor:
         """``(B, N * C)`` flattened or ``(B, N, C)`` grid -> ``(B, 2 num_kp)`` expected keypoint positions."""
-        if grid.dim() == 2:
-            if grid.shape[1] % self.channels:
-                raise DataError(f"a grid of {grid.shape[1]} numbers is not a multiple of {self.channels} channels")
-            grid = grid.view(grid.shape[0], -1, self.channels)
-        return keypoints(self.proj(grid), self.temperature)
+        return keypoints(self.proj(as_grid(grid, self.channels)), self.temperature)
 
 
 class AttentionPoolReadout(nn.Module):
@@ -92,11 +97,7 @@ class AttentionPoolReadout(nn.Module):
         self.attn = nn.MultiheadAttention(self.out_dim, int(heads), batch_first=True)
 
     def forward(self, grid: torch.Tensor) -> torch.Tensor:
-        if grid.dim() == 2:
-            if grid.shape[1] % self.channels:
-                raise DataError(f"a grid of {grid.shape[1]} numbers is not a multiple of {self.channels} channels")
-            grid = grid.view(grid.shape[0], -1, self.channels)
-        tokens = self.proj(grid)
+        tokens = self.proj(as_grid(grid, self.channels))
         pooled, _ = self.attn(self.query.expand(len(tokens), -1, -1), tokens, tokens, need_weights=False)
         return pooled[:, 0]
 
