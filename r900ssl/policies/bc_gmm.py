@@ -13,6 +13,11 @@ L2 weight decay of 1e-4 and 50,000 iterations", following robomimic's BC-GMM (Ma
   ``use_tanh=False`` (BC-GMM's default: no tanh-wrapped *distribution*, so the means themselves are
   squashed); ``mean_activation="none"`` leaves them unbounded;
 - loss: mean negative log-likelihood of the demonstrated action (:mod:`r900ssl.policies.gmm`);
+  ``proprio_noise`` (env units, beyond the paper) adds Gaussian noise to the proprio while training, as
+  robomimic's ``GaussianNoiseRandomizer`` does to low-dimensional observations: the head then maps a
+  neighbourhood of every demonstrated state to its demonstrated action (with ``action_frame=relative``,
+  to the move from the disturbed state), so a rollout that drifts a millimetre off the demonstrations
+  is pulled back instead of meeting an input it was never trained on;
 - evaluation (``low_noise_eval``, robomimic's default): every component's std is set to 1e-4, then
   ``eval_sampling="sample"`` (default, robomimic) draws a component from the mixture weights and takes
   its mean plus 1e-4 noise; ``eval_sampling="mode"`` returns the mean of the most probable component
@@ -25,7 +30,7 @@ target itself; ``relative`` models, on ``relative_dims`` (default x, y, z, yaw),
 current proprio to the target, and adds the proprio back at inference. The simulator's controller
 reaches a target within one step, so an absolute target is "the current pose plus a few millimetres":
 a regression of it from a weak image feature shrinks toward the demonstrations' mean position, while
-the move itself is what the image has to supply (docs/resolving_power.md measures both).
+the move itself is what the image has to supply.
 """
 
 from __future__ import annotations
@@ -107,6 +112,7 @@ class BCGMMPolicy(Policy):
         relative_dims: list[int] | tuple[int, ...] = (0, 1, 2, 3),
         use_ema: bool = False,
         ema_power: float = 0.75,
+        proprio_noise: float | list[float] | tuple[float, ...] = 0.0,
     ):
         if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
             raise ConfigError(
@@ -129,6 +135,11 @@ class BCGMMPolicy(Policy):
             )
         if int(num_modes) < 1:
             raise ConfigError(f"num_modes must be >= 1; found {num_modes}")
+        noise = [float(proprio_noise)] * int(proprio_dim) if np.isscalar(proprio_noise) else [float(v) for v in proprio_noise]
+        if len(noise) != int(proprio_dim) or min(noise) < 0:
+            raise ConfigError(
+                f"proprio_noise {proprio_noise!r}: expected one std >= 0 or {int(proprio_dim)} of them (env units)"
+            )
         readout = check_readout(readout)
         output = "grid" if readout in TRAINED_READOUTS else readout
         self_encoder = PolicyEncoder(encoder, output=output)
@@ -159,6 +170,7 @@ class BCGMMPolicy(Policy):
             "relative_dims": relative_dims,
             "use_ema": bool(use_ema),
             "ema_power": float(ema_power),
+            "proprio_noise": noise,
         }
         super().__init__(config)
         self.encoder = self_encoder
@@ -199,6 +211,7 @@ class BCGMMPolicy(Policy):
             self.ema = nn.ModuleDict({"readout": copy.deepcopy(self.readout), "head": copy.deepcopy(self.head)})
             self.ema.requires_grad_(False)
             self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
+        self.register_buffer("proprio_noise", torch.tensor(noise), persistent=False)
         self._generator = torch.Generator().manual_seed(0)
 
     def set_normalizer(self, normalizer) -> None:
@@ -314,8 +327,12 @@ class BCGMMPolicy(Policy):
         action = batch["action"][:, 0].to(self.head.mean.weight.device, torch.float32)
         if action.shape[-1] != self.action_dim:
             raise DataError(f"actions have size {action.shape[-1]}; expected {self.action_dim}")
-        proprio = torch.as_tensor(batch["obs"]["proprio"])[:, -1].to(action)
-        means, stds, logits = self.mixture(batch["obs"])
+        obs = batch["obs"]
+        if self.training and bool(self.proprio_noise.any()):
+            history = torch.as_tensor(obs["proprio"]).to(action)
+            obs = {**obs, "proprio": history + torch.randn_like(history) * self.proprio_noise}
+        proprio = torch.as_tensor(obs["proprio"])[:, -1].to(action)
+        means, stds, logits = self.mixture(obs)
         field = self._target_field()
         nll = gmm_nll(means, stds, logits, field.normalize(self.action_to_target(action, proprio))).mean()
         with torch.no_grad():

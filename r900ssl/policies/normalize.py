@@ -18,16 +18,26 @@ from torch import nn
 from r900ssl.errors import ConfigError, DataError
 
 MODES = ("minmax", "gaussian", "identity")
-# A dimension whose range (or std) is below this is constant in the data: it is only centred, never
-# divided by ~0 (e.g. yaw is always 0 in a scripted demonstration set).
+#: What a dimension that is constant in the data becomes: ``centre`` (inputs) is only shifted, never
+#: divided by ~0; ``hold`` (what a head predicts) is mapped back to the constant whatever the head outputs.
+CONSTANT_DIMS = ("centre", "hold")
+# A dimension whose range (or std) is below this is constant in the data (e.g. yaw is always 0 in a
+# scripted demonstration set).
 _DEGENERATE = 1e-6
+#: The fields a head predicts: their constant dimensions are held (``constant="hold"``).
+PREDICTED_FIELDS = ("action", "action_relative")
 
 
 class FieldNormalizer(nn.Module):
     """``y = (x - offset) * scale`` per dimension.
 
     Modes: ``minmax`` maps the training range to [-1, 1]; ``gaussian`` to zero mean, unit std;
-    ``identity`` leaves values unchanged. Constant dimensions get scale 1 (they are only shifted).
+    ``identity`` leaves values unchanged. Constant dimensions get scale 1 (they are only shifted), or,
+    fitted with ``constant="hold"``, scale ``1 / 1e-6``: what a head predicts in normalised units then
+    maps back to the constant within a micro-unit. Every demonstration kept that dimension fixed (yaw
+    in a scripted set), so the policy does too, instead of passing its regression error through
+    unscaled: a yaw error of 0.01 rad fed back through a nearly constant proprio yaw reaches the head
+    as an input hundreds of ranges away from anything it was trained on.
     """
 
     def __init__(self, dim: int, mode: str = "minmax"):
@@ -41,23 +51,29 @@ class FieldNormalizer(nn.Module):
         self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
 
     @classmethod
-    def fit(cls, data: torch.Tensor, mode: str = "minmax", min_std: float = 0.0) -> FieldNormalizer:
+    def fit(
+        cls, data: torch.Tensor, mode: str = "minmax", min_std: float = 0.0, constant: str = "centre"
+    ) -> FieldNormalizer:
         """Fit on ``(..., dim)`` samples. ``min_std`` (gaussian mode) floors each dimension's std so that
-        a nearly constant dimension is not blown up into noise."""
+        a nearly constant dimension is not blown up into noise; ``constant`` (``centre`` | ``hold``) is
+        what a constant dimension becomes (see the class)."""
+        if constant not in CONSTANT_DIMS:
+            raise ConfigError(f"unknown constant {constant!r}; choices: {', '.join(CONSTANT_DIMS)}")
         data = torch.as_tensor(data, dtype=torch.float32).reshape(-1, data.shape[-1])
         if data.shape[0] == 0:
             raise DataError("cannot fit a normalizer on 0 samples; expected at least 1")
         norm = cls(data.shape[-1], mode)
+        constant_scale = 1.0 if constant == "centre" else 1.0 / _DEGENERATE
         if mode == "minmax":
             lo, hi = data.min(0).values, data.max(0).values
             half = (hi - lo) / 2
             offset = (hi + lo) / 2
-            scale = torch.where(half > _DEGENERATE, 1.0 / half.clamp_min(_DEGENERATE), torch.ones_like(half))
+            scale = torch.where(half > _DEGENERATE, 1.0 / half.clamp_min(_DEGENERATE), torch.full_like(half, constant_scale))
         elif mode == "gaussian":
             offset = data.mean(0)
             std = data.std(0, unbiased=False)
             std = torch.where(std > _DEGENERATE, std.clamp_min(float(min_std)), std)
-            scale = torch.where(std > _DEGENERATE, 1.0 / std.clamp_min(_DEGENERATE), torch.ones_like(std))
+            scale = torch.where(std > _DEGENERATE, 1.0 / std.clamp_min(_DEGENERATE), torch.full_like(std, constant_scale))
         else:
             offset, scale = torch.zeros(data.shape[-1]), torch.ones(data.shape[-1])
         norm.offset.copy_(offset)
@@ -78,7 +94,8 @@ class FieldNormalizer(nn.Module):
 class Normalizer(nn.Module):
     """One :class:`FieldNormalizer` per field (``action``, ``proprio``), as a module of the policy.
 
-    ``Normalizer.fit({"action": A, "proprio": P}, mode)``; ``norm["action"].unnormalize(y)``.
+    ``Normalizer.fit({"action": A, "proprio": P}, mode)``; ``norm["action"].unnormalize(y)``. The
+    :data:`PREDICTED_FIELDS` hold their constant dimensions, the others centre them.
     """
 
     FIELDS = ("action", "proprio")
@@ -92,7 +109,7 @@ class Normalizer(nn.Module):
     def fit(cls, data: dict[str, torch.Tensor], mode: str = "minmax") -> Normalizer:
         norm = cls({k: int(v.shape[-1]) for k, v in data.items()}, mode)
         for k, v in data.items():
-            norm.fields[k] = FieldNormalizer.fit(v, mode)
+            norm.fields[k] = FieldNormalizer.fit(v, mode, constant="hold" if k in PREDICTED_FIELDS else "centre")
         return norm
 
     def __getitem__(self, field: str) -> FieldNormalizer:

@@ -154,3 +154,29 @@ def test_ema_tracks_the_trained_head_and_the_rollout_acts_with_it(tmp_path):
     assert not hasattr(_policy(), "ema")  # off by default: the paper's (and robomimic's) BC has none
     with pytest.raises(ConfigError, match=r"^ema_power=0, expected a number in \(0, 1\]$"):
         _policy(use_ema=True, ema_power=0)
+
+
+def test_proprio_noise_disturbs_the_proprio_the_head_trains_on_and_only_while_training():
+    """The head sees the demonstrated proprio plus N(0, proprio_noise) per dimension in training; a rollout
+    (eval mode) and a policy without noise see it as it is."""
+    seen = []
+    policy = _policy(proprio_noise=[0.01, 0.0, 0.0, 0.0, 0.5], feature_norm=False)
+    original = policy.mixture
+    policy.mixture = lambda obs, inference=False: (seen.append(torch.as_tensor(obs["proprio"]).clone()), original(obs, inference))[1]
+    batch = {"obs": {"top_rgb": torch.zeros(256, 1, 32, 32, 3, dtype=torch.uint8), "proprio": torch.zeros(256, 1, 5)},
+             "action": torch.zeros(256, 1, 5)}
+    torch.manual_seed(0)
+    policy.train().training_step(batch, 0)
+    std = seen[-1][:, 0].std(0)
+    assert std[0] == pytest.approx(0.01, rel=0.2) and std[4] == pytest.approx(0.5, rel=0.2)
+    assert torch.equal(std[1:4], torch.zeros(3))
+    policy.eval().training_step(batch, 0)
+    assert torch.equal(seen[-1], batch["obs"]["proprio"])
+    assert policy.config["proprio_noise"] == [0.01, 0.0, 0.0, 0.0, 0.5]
+    assert _policy(proprio_noise=0.002).config["proprio_noise"] == [0.002] * 5
+
+
+@pytest.mark.parametrize("noise", [-0.001, [0.001, 0.001]])
+def test_a_bad_proprio_noise_is_one_line(noise):
+    with pytest.raises(ConfigError, match=r"proprio_noise .*: expected one std >= 0 or 5 of them \(env units\)"):
+        _policy(proprio_noise=noise)

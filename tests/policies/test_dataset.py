@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from r900ssl.errors import DataError
+from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies.dataset import DemoDataset, DemoEpisode
 from r900ssl.policies.normalize import FieldNormalizer, Normalizer
 
@@ -101,6 +101,17 @@ def test_gaussian_normalizer_and_constant_dimension():
     assert torch.allclose(g.normalize(data), torch.tensor([[-1.0, 0.0], [1.0, 0.0]]))
     m = FieldNormalizer.fit(data, "minmax")  # the constant column is centred, not divided by 0
     assert torch.isfinite(m.normalize(data)).all()
+
+
+def test_a_predicted_constant_dimension_is_held_and_an_input_one_centred():
+    data = torch.tensor([[1.0, 0.0], [3.0, 0.0]])  # column 1: yaw of a scripted demonstration set
+    norm = Normalizer.fit({"action": data, "proprio": data}, "minmax")
+    off_by = torch.tensor([[0.2, 0.05]])  # a head's error in normalised units
+    out = norm["action"].unnormalize(norm["action"].normalize(data[:1]) + off_by)
+    assert out[0, 0] == pytest.approx(1.2) and abs(float(out[0, 1])) < 1e-7  # held at the constant 0
+    assert torch.allclose(norm["proprio"].normalize(torch.tensor([[2.0, 0.05]])), torch.tensor([[0.0, 0.05]]))
+    with pytest.raises(ConfigError, match="unknown constant 'drop'; choices: centre, hold"):
+        FieldNormalizer.fit(data, constant="drop")
 
 
 def test_normalizer_state_round_trips():
