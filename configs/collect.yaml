@@ -70,6 +70,7 @@ policy:  # the data-collection policy pi_i (BC-GMM, paper Sec. V-A)
     schedule: constant  # robomimic BC-GMM keeps the learning rate constant
     ckpt_every: 1000  # steps between checkpoints (training resumes from the last)
     log_every: 100  # steps between log lines
+    seed: 0  # training seed: initial weights, a random-init encoder's weights and the batch order
     device: auto  # auto | cpu | cuda
     progress: true  # tqdm bar while training
   val_fraction: 0.0  # held-out fraction of the training episodes (0: train on all)

@@ -27,7 +27,7 @@ encoders:
     stands_for: vit_small
     data: untrained  # ... at random init, frozen: the row pre-training has to beat
 demos:
-  episodes: 400  # scripted-expert demonstrations for BC (BC from varied starts needs them: docs/resolving_power.md)
+  episodes: 400  # scripted-expert demonstrations for BC (BC from varied starts needs them)
   heldout: 5  # held-out demonstrations for PE
   overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm (fits the cube at any yaw), one pace, disturbed execution
     - expert.grasp_yaw=keep
@@ -36,7 +36,7 @@ demos:
     - expert.execution_noise=0.002  # DART: the executed (x, y) drifts 2 mm off the plan (AR(1), corr 0.9); the demonstration records the expert's command
 policy_train:
   overrides:  # every BC-GMM row below
-    - policy.action_frame=relative  # the move from the current pose (beyond the paper; measured in docs/resolving_power.md)
+    - policy.action_frame=relative  # the move from the current pose (beyond the paper)
     - policy.mean_activation=none  # unbounded mixture means (measured better than tanh here)
     - policy.eval_sampling=mode  # deterministic mixture mode
     - policy.feature_norm=true  # standardised frozen features (the token grid per channel under spatial_softmax)
@@ -59,23 +59,11 @@ eval:
   rollouts: 20  # the paper's number of trials
 saliency:
   frames: 4  # frames in the saliency grid
-collect:  # Paradigm I at test scale (tests/collect/test_bootstrap.py): S1 random grasps, then pi_2 collects
+collect:  # Paradigm I at test scale (configs/scale/test.yaml, as tests/collect/test_bootstrap.py): S1 random grasps, then pi_2 collects
   enabled: true  # run the collection step (Tab. II rows S1 and S2)
-  overrides:  # the collector's smallest honest setting (docs/collect.md, "Measured")
-    - sim.image_size=48  # px
-    - sim.green_region=[0,0,0.003]  # green starts within 3 mm of the plate centre
-    - sim.red_start=[-0.04,-0.04]  # red fixed
-    - sim.random_sample_half=0.02  # random pick-ups over the central 4 cm x 4 cm
-    - budget.random_successes=12  # S1 stops after 12 successes
-    - budget.take=12  # pi_2 trains on those 12
-    - budget.successes=1000  # S2 stops on its episode cap instead
-    - policy.kwargs.encoder.freeze=true  # frozen random ResNet-tiny, cached features
-    - policy.kwargs.hidden_dims=[128,128]  # small GMM head
-    - policy.trainer.max_steps=3000  # BC iterations
-    - +policy.kwargs.eval_sampling=mode  # deterministic mixture mode
-    - +policy.kwargs.mean_activation=none  # unbounded GMM means: this setting was tuned with them (tanh: 0/20 in the test)
-    - policy.trainer.lr=1e-3  # learning rate
+  overrides:
+    - +scale=test  # narrowed start region, 30 random successes, a frozen random-init ResNet-tiny under BC-GMM
     - policy.trainer.progress=false  # no bar inside the study's output
   stages:
-    - {stage: s1, overrides: []}  # S1: random grasps until 12 successes
+    - {stage: s1, overrides: []}  # S1: random grasps until 30 successes
     - {stage: s2, overrides: [stage.max_episodes=20]}  # S2: 20 episodes of pi_2

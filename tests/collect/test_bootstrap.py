@@ -1,46 +1,38 @@
 """End-to-end bootstrap in the simulator: S1 random grasps, then S2 with pi_2 trained on S1's successes.
 
-The smallest honest setting that runs in about a minute on one CPU core (docs/collect.md, "Measured"):
-48-px cameras, the green cube starting within 3 mm of the plate centre (red fixed at (-4, -4) cm),
-random pick-ups over the central 4 cm x 4 cm, 12 S1 successes, BC-GMM on a frozen random-init
-ResNet-tiny (cached, standardised features) trained 3000 steps at lr 1e-3, mode evaluation. With so
-few demonstrations a policy cannot learn to find a cube anywhere in the workspace; what this checks is
-the bootstrapping loop itself. Everything is seeded, so the run is deterministic.
+At test scale (``+scale=test``, ``configs/scale/test.yaml``, the quickstart's collect step too): 48-px
+cameras, the green cube starting within 1 mm of the plate centre (red fixed at (-4, -4) cm), random
+pick-ups over the central 4 cm x 4 cm, 30 S1 successes, BC-GMM on a frozen random-init ResNet-tiny
+(cached, standardised features, 1 mm of proprio noise in training), 6000 steps at lr 1e-3, mode
+evaluation. What this checks is the bootstrapping loop itself, not finding a cube anywhere.
 Labels come from the cameras (services); the simulator's truth is only compared against.
+
+What is asserted, for each training the module runs (seed 0 on this machine's float path, and seed 0
+again with the float path perturbed as another CPU would, ``tests/_helpers/float_path.py``): the Wilson
+95 % lower bound of S2's success rate exceeds S1's random rate, so pi_2 is not luck. Over 8 training
+seeds on each path S2 succeeded at least 11 of 20 (docs/findings.md, "Closed-loop tests over
+training seeds"; ``scripts/bootstrap_seeds.py`` reproduces it); the bar needs 7 of 20.
 """
 
 import json
+import os
+import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 
 from r900ssl.cli import CONFIG_DIR
 from r900ssl.collect.run import run_collection
 from r900ssl.collect.store import StageStore
-from r900ssl.data.episodes import EpisodeReader
 from r900ssl.eval.metrics import wilson_interval
-from r900ssl.spec import GRASP_TOLERANCE
+from tests._helpers.float_path import PERTURBED_FLOAT_ENV
 
-SMALL = [
-    "sim.image_size=48",
-    "sim.green_region=[0,0,0.003]",
-    "sim.red_start=[-0.04,-0.04]",
-    "sim.random_sample_half=0.02",
-    "budget.random_successes=12",
-    "budget.take=12",
-    "budget.successes=1000",
-    "policy.kwargs.encoder.freeze=true",
-    "policy.kwargs.hidden_dims=[128,128]",
-    "policy.trainer.max_steps=3000",
-    "+policy.kwargs.eval_sampling=mode",
-    # tuned with unbounded mixture means; with robomimic's tanh means (the default) this 3000-step,
-    # 12-episode setting measured 0/20 closes on the cube
-    "+policy.kwargs.mean_activation=none",
-    "policy.trainer.lr=1e-3",
-    "policy.trainer.progress=false",
-    "report=false",
-]
+SCALE = ["+scale=test", "report=false", "policy.trainer.progress=false"]
+S2 = ["+stage=s2", "stage.max_episodes=20", "policy.trainer.seed=0"]
 
 
 def _cfg(overrides):
@@ -48,46 +40,67 @@ def _cfg(overrides):
         return compose("collect", overrides=overrides)
 
 
-def _closes_on_cube(summaries):
-    """Episodes whose gripper first closed within the grasp tolerance (x and y) of the green start."""
-    hits = 0
-    for e in summaries:
-        reader = EpisodeReader(e["path"])
-        grasp = reader.attrs(reader.names()[0])["meta"]["grasp_xy"]
-        if grasp is not None:
-            d = np.abs(np.asarray(grasp) - np.asarray(e["green_start"][:2]))
-            hits += bool(d[0] <= GRASP_TOLERANCE[0] and d[1] <= GRASP_TOLERANCE[1])
-    return hits
+def _rates(run):
+    s1, s2 = StageStore(run, "S1").summaries(), StageStore(run, "S2").summaries()
+    return (sum(e["success"] for e in s1), len(s1)), (sum(e["success"] for e in s2), len(s2))
+
+
+def _assert_s2_beats_random(run):
+    (k1, n1), (k2, n2) = _rates(run)
+    assert k1 == 30 and n2 == 20
+    assert wilson_interval(k2, n2)[0] > k1 / n1, (k1, n1, k2, n2)
+
+
+@pytest.fixture(scope="module")
+def s1_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("boot") / "s1"
+    run_collection(_cfg(["+stage=s1", f"output={run}", *SCALE]))
+    return run
+
+
+@pytest.fixture(scope="module")
+def s2_run(s1_run):
+    run = s1_run.with_name("plain")
+    shutil.copytree(s1_run, run)
+    run_collection(_cfg([*S2, f"output={run}", *SCALE]))
+    return run
+
+
+def _weights(run):
+    return torch.load(StageStore(run, "S2").root / "policy.pt", weights_only=True)["state_dict"]
 
 
 @pytest.mark.slow
-def test_s2_policy_beats_random_actions(tmp_path):
-    run_collection(_cfg(["+stage=s1", f"output={tmp_path}", *SMALL]))
-    run_collection(_cfg(["+stage=s2", f"output={tmp_path}", "stage.max_episodes=20", *SMALL]))
-    s1 = StageStore(tmp_path, "S1").summaries()
-    s2 = StageStore(tmp_path, "S2").summaries()
-    k1, n1 = sum(e["success"] for e in s1), len(s1)
-    k2, n2 = sum(e["success"] for e in s2), len(s2)
-    assert k1 == 12 and n2 == 20
-    # pi_2 learned where the random successes grasped: it closes the gripper on the cube (within the
-    # grasp tolerance) far more often than random pick-ups do, beyond the random rate's 95 % bound.
-    c1, c2 = _closes_on_cube(s1), _closes_on_cube(s2)
-    assert c2 / n2 > wilson_interval(c1, n1)[1], (c1, n1, c2, n2)
-    # ... and its episodes succeed more often than random actions (at this scale not significantly:
-    # 20 episodes; docs/collect.md lists the measured rates).
-    assert k2 / n2 > k1 / n1, (k1, n1, k2, n2)
+@pytest.mark.timeout(600)  # S1 (~170 episodes) and one S2: about a minute alone, three beside the suite
+def test_s2_policy_beats_random_actions(s1_run, s2_run):
+    _assert_s2_beats_random(s2_run)
+    s1, s2 = StageStore(s2_run, "S1").summaries(), StageStore(s2_run, "S2").summaries()
     # The camera labels agree with the simulator's ground truth on (nearly) every episode.
     agree = [e["success"] == bool(e["truth_success"]) for e in s1 + s2]
     assert np.mean(agree) >= 0.9
     # Every S2 episode, failed ones too, is in the store in order; pi_2 trained on D_1 = S1's successes.
     assert [e["k"] for e in s2] == list(range(20))
-    train = json.loads((StageStore(tmp_path, "S2").root / "train_set.json").read_text())
+    train = json.loads((StageStore(s2_run, "S2").root / "train_set.json").read_text())
     assert sorted(e["k"] for e in train["episodes"]) == sorted(e["k"] for e in s1 if e["success"])
-    assert StageStore(tmp_path, "S2").dataset_path.exists()
+    assert StageStore(s2_run, "S2").dataset_path.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)  # one S2 in a child process: about 40 s alone
+def test_s2_policy_beats_random_actions_retrained_on_a_perturbed_float_path(s1_run, s2_run):
+    run = s1_run.with_name("perturbed")
+    shutil.copytree(s1_run, run)
+    cmd = [sys.executable, "-m", "r900ssl.collect", *S2, f"output={run}", *SCALE]
+    subprocess.run(cmd, check=True, env={**os.environ, **PERTURBED_FLOAT_ENV}, capture_output=True)
+    plain, perturbed = _weights(s2_run), _weights(run)
+    # The perturbation reached the training: the same seed gave other weights ...
+    assert any(not torch.equal(plain[k], perturbed[k]) for k in plain)
+    # ... and the trained policy still beats random actions.
+    _assert_s2_beats_random(run)
 
 
 def test_an_unknown_policy_camera_fails_before_anything_is_collected(tmp_path):
     run = tmp_path / "run"
     with pytest.raises(ValueError, match="unknown policy.camera 'side'; choices: bottom, top"):
-        run_collection(_cfg(["+stage=s1", f"output={run}", "policy.camera=side", *SMALL]))
+        run_collection(_cfg(["+stage=s1", f"output={run}", "policy.camera=side", *SCALE]))
     assert not run.exists()
