@@ -9,7 +9,7 @@ export PYOPENGL_PLATFORM ?= egl
 # Keep each test process on one BLAS thread: the suite runs two processes on two cores.
 TEST_ENV := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 LP_NUM_THREADS=1 WANDB_MODE=offline
 
-.PHONY: quickstart test test-fast setup sysdeps bench gpu-check lint clean
+.PHONY: quickstart test test-fast test-stress setup sysdeps bench gpu-check lint clean
 
 setup: sysdeps $(STAMP)
 
@@ -33,6 +33,10 @@ quickstart: setup
 # scheduler's time limit, and a third worker keeps both cores busy meanwhile.
 test: setup
 	$(TEST_ENV) $(BIN)/python -m pytest -n 3 --dist loadfile --no-loadscope-reorder -q
+
+# The suite under stress: a cold inductor cache and a CPU-burning process beside it (scripts/test_stress.sh).
+test-stress: setup
+	$(TEST_ENV) bash scripts/test_stress.sh
 
 # The fast lane while editing: everything but the tests marked slow (long end-to-end, DDP, kill -9).
 test-fast: setup

@@ -64,3 +64,40 @@ def compose_as_run():
         return cfg
 
     return _compose
+
+
+
+# Time margin: each test should finish in at most a third of its timeout, measured as CI runs the suite
+# (setup and call; the summary lists the tests that did not: wall-clock is reported, never asserted).
+# The figures ride on the reports' user_properties, so that under xdist the controller sees them.
+_MARGIN = 3
+_over_margin: list[tuple[str, float, float]] = []
+
+
+def _timeout_of(item) -> float:
+    marker = item.get_closest_marker("timeout")
+    if marker is not None and marker.args:
+        return float(marker.args[0])
+    return float(item.config.getini("timeout") or 0)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    if call.when in ("setup", "call"):
+        item._r900_seconds = getattr(item, "_r900_seconds", 0.0) + call.duration
+    if call.when == "call":
+        outcome.get_result().user_properties.append(("r900_margin", (item._r900_seconds, _timeout_of(item))))
+
+
+def pytest_runtest_logreport(report):
+    for key, value in report.user_properties:
+        if key == "r900_margin" and value[1] and value[0] > value[1] / _MARGIN:
+            _over_margin.append((report.nodeid, *value))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _over_margin:
+        terminalreporter.section(f"tests over 1/{_MARGIN} of their timeout")
+        for nodeid, seconds, limit in sorted(_over_margin, key=lambda r: -r[1] / r[2]):
+            terminalreporter.write_line(f"{seconds:7.1f} s of {limit:.0f} s  {nodeid}")

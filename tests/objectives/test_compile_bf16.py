@@ -1,5 +1,10 @@
 """What a CPU can prove of the GPU recipe: a compiled training step equals the eager one, and bf16
-autocast training stays finite, for every objective."""
+autocast training stays finite, for every objective.
+
+One objective compiles through inductor, the backend a GPU run uses: with a cold inductor cache it builds
+C++ kernels for minutes, so it carries its own timeout. The others trace through ``aot_eager``: the same
+dynamo graph capture and AOT autograd split, run by eager kernels, in seconds.
+"""
 
 import pytest
 import torch
@@ -9,6 +14,13 @@ from r900ssl.objectives import build_objective
 from tests._helpers.objtools import SMALL, images, tiny_encoder
 
 CASES = [("mae", "vit_tiny"), ("moco_v3", "vit_tiny"), ("dino", "vit_tiny")]
+# (objective, encoder, backend): the one inductor build is MAE's, whose random masks also check
+# inductor's fallback_random; a cold cache took 4-5 minutes of one core beside the suite.
+COMPILE_CASES = [
+    pytest.param("mae", "vit_tiny", "inductor", marks=pytest.mark.timeout(1200)),
+    ("moco_v3", "vit_tiny", "aot_eager"),
+    ("dino", "vit_tiny", "aot_eager"),
+]
 
 
 def _batch(name, b=4, seed=0):
@@ -33,8 +45,8 @@ def _step(caller, objective, batch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "encoder"), CASES)
-def test_compiled_training_step_gives_the_eager_loss_and_gradients(name, encoder):
+@pytest.mark.parametrize(("name", "encoder", "backend"), COMPILE_CASES)
+def test_compiled_training_step_gives_the_eager_loss_and_gradients(name, encoder, backend):
     import torch._inductor.config as inductor_config
 
     torch._dynamo.reset()
@@ -42,7 +54,7 @@ def test_compiled_training_step_gives_the_eager_loss_and_gradients(name, encoder
     batch = _batch(name)
     loss_e, grads_e = _step(_StepCaller(eager), eager, batch)
     with inductor_config.patch(fallback_random=True):  # MAE's masks: the eager RNG in both runs
-        loss_c, grads_c = _step(torch.compile(_StepCaller(compiled)), compiled, batch)
+        loss_c, grads_c = _step(torch.compile(_StepCaller(compiled), backend=backend), compiled, batch)
     torch.testing.assert_close(loss_c, loss_e, atol=1e-5, rtol=1e-4)
     assert grads_c.keys() == grads_e.keys() and len(grads_e) > 10
     for key, g in grads_e.items():

@@ -3,11 +3,14 @@
 Ten expert demonstrations of stack_two_layer from one fixed start (the expert's pace and waypoint
 noise differ per demonstration: the spread around the path is what teaches the policy to get back on
 it), a frozen *random* resnet_tiny at 64 px, BC-GMM tiny for 6000 steps (lr 3e-3, cosine),
-standardised features, the mixture's mode at evaluation, idle steps skipped (the default for one-step
-policies: docs/policies.md, "Why it failed and what fixed it").
+standardised features, 2 mm of proprio noise in training, the mixture's mode at evaluation, idle steps
+skipped (the default for one-step policies: docs/findings.md, "Why it failed and what fixed it").
 What is asserted: the head fits the demonstrations (PE in env units), in the simulator the policy,
 started where the demonstrations started, tracks them closely in closed loop, and it grasps the green
-cube and stacks it on the red one (the simulator's latched `grasp` and `stack` flags).
+cube (the simulator's latched `grasp` flag). Whether it then stacks is printed, not asserted: over 16
+training seeds every policy grasped and stacked, but on a perturbed float path 2 of 8 grasped without
+stacking (docs/findings.md, "Closed-loop tests over training seeds"), so a stack from one training
+is not a fact about the code.
 """
 
 import numpy as np
@@ -22,8 +25,11 @@ pytestmark = pytest.mark.slow
 preload_triton()  # triton must load before any MuJoCo EGL context (r900ssl.sim.gl)
 
 ENV_SEED = 0  # every demonstration and rollout starts from env.reset(seed=0): same cubes, same yaws
-N_DEMOS = 10  # 3 grasp but do not stack; 10 stack (docs/policies.md, "Why it failed and what fixed it")
-STEPS = 6000  # 3000 stacked for 3 of 5 training seeds, 6000 for 9 of 10 (seed 0, used here, stacks)
+N_DEMOS = 10  # 3 grasp but do not stack; 10 stack (docs/findings.md, "Why it failed and what fixed it")
+STEPS = 6000
+# Training seed 0. With this noise every one of 16 training seeds grasped, and 8 of 8 on a perturbed float
+# path; without it 7 of 8 (docs/findings.md, "Closed-loop tests over training seeds").
+PROPRIO_NOISE = "[0.002,0.002,0.002,0.0,0.02]"
 
 
 @pytest.fixture(scope="module")
@@ -68,8 +74,8 @@ def trained(tmp_path_factory):
             "trainer.schedule=cosine", "trainer.log_every=250", "trainer.progress=false", "trainer.device=cpu",
             "policy.eval_sampling=mode", "policy.feature_norm=true",
             # The 10-demo / 6000-step stack was measured with unbounded means; with robomimic's tanh means
-            # (the default) training seed 0 grasps but does not stack (RESEARCH.md, one seed measured).
-            "policy.mean_activation=none",
+            # (the default) training seed 0 grasps but does not stack (one seed measured).
+            "policy.mean_activation=none", f"policy.proprio_noise={PROPRIO_NOISE}",
         ])
     summary = train(cfg)
     return summary, demos
@@ -114,4 +120,3 @@ def test_policy_tracks_the_demonstrations_in_closed_loop_and_is_evaluated_from_t
     assert rollout["green_start"] == pytest.approx(list(demos[0].attrs["green_start"][:2]))
     print("overfit rollout from the demonstrations' start:", {k: rollout[k] for k in ("grasp", "stack", "steps")})
     assert rollout["grasp"], rollout  # the simulator's latched grasp flag: cube between the fingers, lifted
-    assert rollout["stack"], rollout  # green settled on red, released
