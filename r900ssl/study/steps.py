@@ -396,6 +396,8 @@ def collect(ctx: StepContext, rt) -> dict:
 
 # ---- report ---------------------------------------------------------------------------------------
 PARADIGM_I_TABLES = ("I", "II", "VI")  # the collection's tables (a study without policies shows only these)
+RANDOM_STAGES = ("S1", "S4")  # random actions: nothing is trained
+SPREAD_DOC = "docs/findings.md, \"Closed-loop tests over training seeds\""
 
 
 def paradigm_i_section(collection: dict) -> str:
@@ -615,8 +617,12 @@ def report(ctx: StepContext, rt) -> dict:
     for r in results:
         rates = ", ".join(f"{k} {format_rate(*v)}{seed_counts(r, k)}" for k, v in r.success.items()) or "no rollouts"
         pe = "PE not run" if r.pe is None else f"PE {r.pe:.4f}"
-        headline.append(f"{r.name}: {pe}; {rates}")
+        seeds = r.training_seeds
+        headline.append(f"{r.name} ({seeds} training seed{'s' if seeds > 1 else ''}): {pe}; {rates}")
     for stage, (k, n) in ((collection or {}).get("table_ii") or {}).items():
-        headline.append(f"Paradigm I {stage}: {format_rate(int(k), int(n))}")
+        trained = "" if stage in RANDOM_STAGES else " (1 training seed)"
+        headline.append(f"Paradigm I {stage}{trained}: {format_rate(int(k), int(n))}")
+    if any(r.training_seeds == 1 for r in results) or (collection or {}).get("table_ii"):
+        headline.append(f"A row from one training seed spreads from run to run: {SPREAD_DOC}.")
     return {"report_md": "report.md", "report_html": "report.html", "headline": headline,
             "tables": {t.number: t.measured_count() for t in rep.tables}}  # fmt: skip

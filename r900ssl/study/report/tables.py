@@ -81,6 +81,11 @@ class PolicyResult:
     encoder_kwargs: dict[str, Any] = field(default_factory=dict)  # a random-init encoder's build arguments
 
     @property
+    def training_seeds(self) -> int:
+        """How many trainings (one per training seed) this row's rollouts pool: 1 unless trained per seed."""
+        return max([len(v) for v in self.seed_success.values()] or [1])
+
+    @property
     def untrained(self) -> bool:
         """A frozen encoder at random initialisation: the baseline a pre-trained encoder must beat."""
         return self.data == "untrained" and not self.end_to_end
