@@ -3,7 +3,7 @@
 Prints, every ``--every`` steps, the hand's position and gripper opening, the move the policy commands
 from there (its target minus the current pose, mm), the gripper command, both cubes' positions and the
 simulator's grasped / stacked flags. It shows where in a task a policy goes wrong, which a success rate
-cannot: docs/resolving_power.md ("DART") traces a policy that carries the cube and then stalls.
+cannot: docs/findings.md ("DART") traces a policy that carries the cube and then stalls.
 
     python scripts/trace_rollout.py --policy runs/cpu_dart/steps/policy_untrained_vit_tiny_spatial_bc_gmm_seed0/train/policy.pt --seed 1995565018
 """

@@ -6,7 +6,7 @@
 # embedding (`pos_embed: sincos`), which separates the recipe's embedding from what pre-training learned.
 # cpu_seeds' frames, MoCo encoder, 400 demonstrations, recipe, spatial rows and four training seeds a row
 # are kept (their steps are reused); 50 rollouts per seed from the full start distribution
-# (docs/resolving_power.md, "Attention pooling").
+# (docs/findings.md, "Attention pooling").
 defaults:
   - cpu_seeds
   - _self_

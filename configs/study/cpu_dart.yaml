@@ -1,7 +1,7 @@
 # @package _global_
 # cpu_seeds with DART-style demonstrations: the expert's executed (x, y) is disturbed by 2 mm (AR(1), step
 # correlation 0.9) while each demonstration records the expert's own command, so the demonstrations show
-# the way back from where a policy's errors put the arm (docs/resolving_power.md, "DART"). Everything else
+# the way back from where a policy's errors put the arm (docs/findings.md, "DART"). Everything else
 # is cpu_seeds': frames, MoCo encoder, 400 demonstrations, recipe, four training seeds a row, 50 rollouts
 # per seed from the full start distribution.
 defaults:

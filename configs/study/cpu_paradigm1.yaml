@@ -1,10 +1,10 @@
 # @package _global_
 # Paradigm I (paper Sec. IV-A, Tab. II) at CPU scale in the full workspace: S1's random grasps until 100
 # successes, then pi_2 trained on all of them collects 200 episodes (measured on 2 cores from an empty run
-# folder: docs/study.md, "cpu_paradigm1"). Nothing about the starts is narrowed:
+# folder: docs/findings.md, "cpu_paradigm1"). Nothing about the starts is narrowed:
 # the cubes start anywhere the environment puts them and S1 picks anywhere in the cube start square.
 # The report says where episodes started, and whether S2's interval lies above S1's random-grasp rate.
-# Settings beyond the paper, each declared in the report (docs/collect.md, "Measured"): pi_2 trains on
+# Settings beyond the paper, each declared in the report (docs/findings.md, "Paradigm I collection, measured"): pi_2 trains on
 # 100 random successes (the paper's D_1 holds 50; with 50 here S2 measured 13/200 and 19/200), sees the
 # bottom camera (the cube stays in view between the fingers) through a frozen random-init ViT-tiny read
 # by a spatial softmax, and predicts the move from the current pose; 64 px cameras.

@@ -1,7 +1,7 @@
 # @package _global_
 # cpu_table4's spatial-softmax rows, MoCo v3 against the random-init encoder, each trained with four seeds
 # and rolled out 50 times per seed from the full (varied) start distribution: does pre-training beat random
-# init over training seeds, not only over the rollouts of one training? (docs/resolving_power.md, "One
+# init over training seeds, not only over the rollouts of one training? (docs/findings.md, "One
 # training run per row"). The frames, encoder, demonstrations and recipe are cpu_table4's; only the rows
 # and the seeds differ. 38 min on 2 cores (measured: docs/study.md).
 name: cpu_seeds
@@ -20,12 +20,12 @@ encoders:
 demos:
   episodes: 400  # scripted-expert demonstrations (the paper: 200 human ones)
   heldout: 10  # held-out demonstrations for PE
-  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm, one pace (docs/resolving_power.md)
+  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm, one pace
     - expert.grasp_yaw=keep
     - expert.hold_gap=0.026
     - expert.pace=[1.0,1.0]  # every demonstration at the same speed (a one-step policy cannot see a demonstration's pace)
 policy_train:
-  overrides:  # the one BC-GMM recipe of every frozen row (docs/resolving_power.md)
+  overrides:  # the one BC-GMM recipe of every frozen row
     - policy.action_frame=relative  # the move from the current pose, not the absolute target
     - policy.mean_activation=none  # unbounded means (measured better than tanh here)
     - policy.eval_sampling=mode  # deterministic mixture mode

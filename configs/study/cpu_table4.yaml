@@ -4,7 +4,7 @@
 # frames, a random-init frozen encoder of the same architecture, and the end-to-end BC row; every row
 # gets the same BC-GMM recipe, the same demonstrations and 50 rollouts from the full (varied) start
 # distribution. The report ranks the rows and says which differences are significant.
-# Settings beyond the paper, each declared in the report and measured in docs/resolving_power.md:
+# Settings beyond the paper, each declared in the report and measured in docs/findings.md:
 # the two-layer task (the extended one does not fit the hour), the bottom camera (the cube stays in view
 # between the fingers), the relative action frame, 400 demonstrations, and a second readout of every
 # frozen encoder (a spatial softmax over its tokens), ranked apart from the paper's pooled rows.
@@ -26,12 +26,12 @@ encoders:
 demos:
   episodes: 400  # scripted-expert demonstrations (the paper: 200 human ones)
   heldout: 10  # held-out demonstrations for PE
-  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm, one pace (docs/resolving_power.md)
+  overrides:  # the demonstrator (beyond the paper's): grasps at its current yaw, opened to 26 mm, one pace
     - expert.grasp_yaw=keep
     - expert.hold_gap=0.026
     - expert.pace=[1.0,1.0]  # every demonstration at the same speed (a one-step policy cannot see a demonstration's pace)
 policy_train:
-  overrides:  # the one BC-GMM recipe of every frozen row (docs/resolving_power.md)
+  overrides:  # the one BC-GMM recipe of every frozen row
     - policy.action_frame=relative  # the move from the current pose, not the absolute target
     - policy.mean_activation=none  # unbounded means (measured better than tanh here)
     - policy.eval_sampling=mode  # deterministic mixture mode

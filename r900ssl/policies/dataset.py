@@ -274,7 +274,7 @@ class DemoDataset(Dataset):
         step that completed the task, recorded by the simulator's generator). The generator records on
         through the release and the retreat so that the camera detector can judge, while a rollout ends
         at success: those steps teach a one-step policy to go back to the start pose from states that
-        look like the start (measured: docs/resolving_power.md). Episodes without the attribute are
+        look like the start. Episodes without the attribute are
         kept whole."""
         rows = []
         for e, ep in enumerate(self.episodes):

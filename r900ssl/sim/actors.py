@@ -128,11 +128,11 @@ class ScriptedExpert(_WaypointActor):
     ``grasp_yaw="keep"`` (beyond the paper's demonstrations) never turns the hand to grasp: it keeps its
     current yaw, and the closing fingers square the cube up; with ``hold_gap`` wide enough for the cube's
     diagonal (14 mm) plus the fingers' error (0.026 m) it grasps at any cube yaw. A policy that learns from
-    such demonstrations need not read the cube's yaw from a few pixels (docs/resolving_power.md measures it).
+    such demonstrations need not read the cube's yaw from a few pixels.
     ``hold_gap`` (m) is how far the hand opens before a grasp and to release. ``pace`` is the range of
     each demonstration's speed factor (uniform); ``(1, 1)`` gives every demonstration the same speed, so
     that a one-step policy, which cannot see a demonstration's pace, is not taught several step lengths
-    for one image (docs/resolving_power.md measures it).
+    for one image.
 
     ``execution_noise`` (m, beyond the paper's demonstrations) disturbs the executed command, DART-style
     (Laskey et al., "DART: Noise Injection for Robust Imitation Learning", CoRL 2017): ``execute`` adds

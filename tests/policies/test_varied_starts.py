@@ -4,7 +4,7 @@ The whole toolkit path at a size the test suite can afford: N_DEMOS grasp-only s
 (``expert.stop_after_grasp``: the same demonstrations as the full task's up to the grasp) from the
 environment's full start distribution, rendered at 64 px, the policy seeing the bottom camera; the
 demonstrator grasps at its own yaw, opened to 26 mm, at one pace (``expert.grasp_yaw=keep``,
-``expert.hold_gap=0.026``, ``expert.pace=[1,1]``: docs/resolving_power.md, "The demonstrator's yaw").
+``expert.hold_gap=0.026``, ``expert.pace=[1,1]``: docs/findings.md, "The demonstrator's yaw").
 A frozen random-init ``vit_tiny`` is read by a spatial softmax trained with the BC-GMM head
 (``policy.readout=spatial_softmax``), relative actions, up to each demonstration's grasp
 (``data.until_success``); then N_ROLLOUTS rollouts from unseen varied starts of the grasp subtask
@@ -17,7 +17,7 @@ Measured at this size (about 4.5 minutes beside a second job): 11/30 [0.22, 0.54
 test's) and 12/30 [0.25, 0.58] with ``seed=1``, later 10/30 [0.19, 0.51] with ``seed=0`` alone in 274 s (CPU
 training differs between processes); it passed in every clean-clone ``make test`` since. Smaller sizes did not clear the bar reliably: 300
 grasp-only demonstrations and 8,000 steps grasped 2/30 and 6/30, 150 full demonstrations 2/30
-(docs/policies.md, "Resolving power from varied starts").
+(docs/findings.md, "Resolving power from varied starts").
 """
 
 import pytest

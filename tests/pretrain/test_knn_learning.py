@@ -7,7 +7,7 @@ so only learned weights count.
 Only MoCo v3 is here. Measured at this scale (docs/pretrain.md): DINO with its smoke head (K = 64) learns for
 ~50 steps and then collapses to the uniform output (loss -> log K, teacher entropy -> log K) on both tiny
 encoders, so its k-NN stays at the random level after 150-300 steps; MAE's features stay at chance after 150
-steps (class token and mean-pooled tokens alike). A second round (docs/pretrain.md, "Why DINO and MAE are
+steps (class token and mean-pooled tokens alike). A second round (docs/findings.md, "Why DINO and MAE are
 not in the k-NN test") tried 23 DINO settings (centre and teacher momentum, temperatures, lr, crops, head
 size, BN in the head, norm_last_layer, student vs teacher) and 4 MAE settings (norm-pix loss, decoder, lr,
 class token vs mean-pooled patch tokens) for 150-300 steps: the best DINO run reached 0.163 vs 0.126 random

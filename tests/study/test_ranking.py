@@ -174,7 +174,7 @@ def _seeded(name, counts, **kw):
 
 
 def test_rows_trained_with_several_seeds_are_compared_over_their_seeds():
-    # cpu_table4's two spatial rows over three training seeds (docs/resolving_power.md): the pooled
+    # cpu_table4's two spatial rows over three training seeds (docs/findings.md): the pooled
     # rollouts call the gap significant, the seeds do not.
     random_init = _seeded("untrained_spatial", [18, 16, 3], objective=None, data="untrained")
     moco = _seeded("moco_spatial", [5, 11, 0])

@@ -173,7 +173,7 @@ INTRO = (
     f"study has one. Significant: two-sided Fisher exact test, p < {ALPHA}. Intervals disjoint: the higher "
     "row's 95 % Wilson interval lies above the lower row's, the stricter criterion. Both count the rollouts "
     "of one training run per row: they do not include the spread between training seeds, which at CPU scale "
-    "was measured as large as the differences between rows (docs/resolving_power.md). A study run with "
+    "was measured as large as the differences between rows (docs/findings.md). A study run with "
     "`training_seeds=[0,1,2,3,4]` trains every row once per seed and tests the rows over their seeds."
 )
 SEEDS_INTRO = (
