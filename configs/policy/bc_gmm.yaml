@@ -23,7 +23,7 @@ action_frame: absolute  # absolute: the commanded target (R900, robomimic) | rel
 relative_dims: [0, 1, 2, 3]  # action dimensions read relative to the proprio with action_frame=relative (x, y, z, yaw; the gripper stays absolute)
 use_ema: false  # true: act with a power-law EMA of the trained readout and head (Diffusion Policy's EMAModel; beyond the paper and robomimic's BC)
 ema_power: 0.75  # EMA power: decay = 1 - (1 + n) ** -power, capped at 0.9999
-proprio_noise: 0.0  # std of Gaussian noise added to the proprio while training, env units: one number or one per dimension (x, y, z m, yaw rad, gripper); robomimic's GaussianNoiseRandomizer (beyond the paper)
+proprio_noise: [0.0, 0.0, 0.0, 0.0, 0.0]  # std of Gaussian noise added to the proprio while training, env units, per dimension (x, y, z m, yaw rad, gripper; one number sets all); robomimic's GaussianNoiseRandomizer (beyond the paper)
 use_proprio: true  # concatenate the normalised 5-D proprio to the image feature (R900: "visual and proprioceptive")
 n_obs_steps: 1  # observation steps (BC-GMM: the current step only)
 n_action_steps: 1  # actions executed per prediction (BC-GMM: one)

@@ -11,20 +11,22 @@ A frozen random-init ``vit_tiny`` is read by a spatial softmax trained with the 
 (subtask i, as the random grasp actor is measured).
 
 What is asserted: the Wilson 95 % lower bound of the grasp rate exceeds the random grasp actor's rate
-over the same start square (3.9 %, 117/3000: docs/sim.md), so the policy's grasps are not luck.
+over the same start square (3.9 %, 117/3000: docs/sim.md), so the policy's grasps are not luck; that
+needs 4 of 30. Over training seeds 0-7 the policies grasped 6 to 13 of 30, on this machine's float path
+and on a perturbed one (docs/findings.md, "Closed-loop tests over training seeds"). Smaller sizes did
+not clear the bar reliably: 300 grasp-only demonstrations and 8,000 steps grasped 2/30 and 6/30, 150 full
+demonstrations 2/30 (docs/findings.md, "Resolving power from varied starts").
 
-Measured at this size (about 4.5 minutes beside a second job): 11/30 [0.22, 0.54] with ``seed=0`` (the
-test's) and 12/30 [0.25, 0.58] with ``seed=1``, later 10/30 [0.19, 0.51] with ``seed=0`` alone in 274 s (CPU
-training differs between processes); it passed in every clean-clone ``make test`` since. Smaller sizes did not clear the bar reliably: 300
-grasp-only demonstrations and 8,000 steps grasped 2/30 and 6/30, 150 full demonstrations 2/30
-(docs/findings.md, "Resolving power from varied starts").
+It costs about 2 minutes of demonstrations (two workers), 3 minutes of training and half a minute of
+rollouts alone, and up to twice that beside the rest of the suite: hence its own timeout, three times
+the longest it took inside ``make test``.
 """
 
 import pytest
 
 from r900ssl.sim.gl import preload_triton
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # about 4.5 minutes of both cores
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]  # 5-6 minutes alone, up to 10 inside make test
 
 preload_triton()  # triton must load before any MuJoCo EGL context (r900ssl.sim.gl)
 
