@@ -3,8 +3,8 @@
 ``bench_diffusion() -> list[dict]`` rows are printed by ``bench/bench_policy.py``; run this file alone
 for just these rows (``python bench/_diffusion.py [--sizes tiny default] [--device cpu|cuda]``).
 
-Sizes: ``tiny`` = configs/policy/diffusion_tiny.yaml (resnet_tiny, 64 px, down_dims [32, 64, 128]);
-``default`` = configs/policy/diffusion.yaml (ResNet18-GN, 128 px, down_dims [512, 1024, 2048], the
+Sizes: ``tiny`` = r900ssl/configs/policy/diffusion_tiny.yaml (resnet_tiny, 64 px, down_dims [32, 64, 128]);
+``default`` = r900ssl/configs/policy/diffusion.yaml (ResNet18-GN, 128 px, down_dims [512, 1024, 2048], the
 original hybrid's ~250M-parameter UNet). Latency is one ``predict_action`` call (encode 2 frames +
 the reverse process + unnormalise), batch 1, EMA nets; DDPM runs all 100 steps, DDIM 10.
 """
@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 import torch
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "policy"
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "r900ssl" / "configs" / "policy"
 
 
 def policy_config(size: str) -> dict[str, Any]:
-    """The policy kwargs of configs/policy/diffusion[_tiny].yaml (what train_policy builds)."""
+    """The policy kwargs of r900ssl/configs/policy/diffusion[_tiny].yaml (what train_policy builds)."""
     from omegaconf import OmegaConf
 
     cfg = OmegaConf.load(CONFIG_DIR / "diffusion.yaml")

@@ -36,7 +36,7 @@ from torch import nn
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_pretrain as bp
 
-# (objective, encoder, encoder options, DINO crops): the paper cells, as configs/experiment/*.yaml build them
+# (objective, encoder, encoder options, DINO crops): the paper cells, as r900ssl/configs/experiment/*.yaml build them
 CELLS = [
     ("moco_v3", "vit_small", {"num_heads": 12}),
     ("dino", "vit_small", {"num_heads": 6}),

@@ -21,11 +21,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import r900ssl.configs  # noqa: F401  (registers the configs' OmegaConf resolvers)
+import r900ssl.resolvers  # noqa: F401  (registers the configs' OmegaConf resolvers)
 from r900ssl.errors import ConfigError, R900Error
 
-# The Hydra config tree lives at the repository root (the package is installed editable).
-CONFIG_DIR = str(Path(__file__).resolve().parents[1] / "configs")
+# The Hydra config tree ships inside the package (package data), so an installed wheel composes as a checkout does.
+CONFIG_DIR = str(Path(__file__).resolve().parent / "configs")
 
 
 def load_plugins(names: Any) -> list[str]:
@@ -512,7 +512,7 @@ def _entry_docstring(name: str) -> str:
 
 def config_keys(name: str) -> list[tuple[str, str, str]]:
     """``(key, default, comment)`` of the primary config's groups, top-level keys and their children
-    (one level down), in file order, from ``configs/<name>.yaml``'s one-line comments."""
+    (one level down), in file order, from ``r900ssl/configs/<name>.yaml``'s one-line comments."""
     path = Path(CONFIG_DIR) / f"{name}.yaml"
     rows: list[tuple[str, str, str]] = []
     parent: str | None = None
@@ -565,7 +565,7 @@ def entry_help(name: str) -> str:
         "",
         f"Example: {example}",
         "",
-        f"Every key: python -m r900ssl.{name} --cfg job (the composed config); configs/{name}.yaml has the rest.",
+        f"Every key: python -m r900ssl.{name} --cfg job (the composed config); r900ssl/configs/{name}.yaml has the rest.",
     ]
     return "\n".join(lines)
 

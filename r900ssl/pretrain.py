@@ -28,7 +28,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import CONFIG_DIR, check_run_folder, friendly_errors, record_hydra_files
-from r900ssl.configs import run_dir_of
+from r900ssl.resolvers import run_dir_of
 from r900ssl.engine import dist
 from r900ssl.engine.logging import RunLogger, WandbConfig
 from r900ssl.engine.trainer import Trainer, TrainerConfig, TrainingPreempted, resolve_device, seed_everything

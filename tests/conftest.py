@@ -25,6 +25,7 @@ LONGEST_FILES = (
     "tests/pretrain/test_shard_runs.py",
     "tests/test_cli.py",
     "tests/test_extending.py",
+    "tests/test_wheel.py",
     "tests/study/test_training_seeds_study.py",
 )
 

@@ -1,4 +1,4 @@
-"""Every ``python -m r900ssl.<name>`` is a Hydra main whose primary config is ``configs/<name>.yaml``."""
+"""Every ``python -m r900ssl.<name>`` is a Hydra main whose primary config is ``r900ssl/configs/<name>.yaml``."""
 
 import ast
 from pathlib import Path

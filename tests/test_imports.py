@@ -15,7 +15,7 @@ import r900ssl
 ROOT = Path(r900ssl.__file__).resolve().parent
 PACKAGE = "r900ssl"
 # Top-level modules that hold shared facts and helpers: every package may import them.
-LEAVES = {"r900ssl.cli", "r900ssl.configs", "r900ssl.errors", "r900ssl.registry", "r900ssl.spec", "r900ssl.io"}
+LEAVES = {"r900ssl.cli", "r900ssl.resolvers", "r900ssl.errors", "r900ssl.registry", "r900ssl.spec", "r900ssl.io"}
 
 
 def module_name(path: Path) -> str:

@@ -11,7 +11,7 @@ UR10e's pace for 1 cm cubes. ``reset_s = 50 s``: the automated reset (the arm pl
 random start, the trackers confirm it) and episode hand-over, calibrated so that a complete-task
 episode of about 45 steps costs the ~55 s that Tab. I implies for every policy (pi_4: 101.8 h for the
 6663 episodes of S4 per 100 successes = 55.0 s; pi_5: 10.7 h / 705 = 54.6 s; pi_6: 5.3 h / 353 = 54 s).
-Both are configurable (``clock.step_s``, ``clock.reset_s`` in configs/collect.yaml).
+Both are configurable (``clock.step_s``, ``clock.reset_s`` in r900ssl/configs/collect.yaml).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Tab. I prices robot time per 100 successful episodes::
     cost    = hours * (hardware $/h  +  inference $/h [policy-driven collection only]
                        +  labour $/h [human demonstrations only])
 
-with the paper's rates as defaults (``configs/cost/default.yaml``): hardware (UR10e electricity)
+with the paper's rates as defaults (``r900ssl/configs/cost/default.yaml``): hardware (UR10e electricity)
 $0.06/h, GPU inference (RTX 3070) $0.04/h, labour $25/h. Components are kept unrounded and the total
 is their exact sum; only the printed table rounds to cents.
 

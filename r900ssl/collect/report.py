@@ -199,7 +199,7 @@ def markdown(numbers: dict[str, Any], figures: list[str]) -> str:
         "## Tab. I: robot time and cost per 100 successful episodes",
         "",
         (
-            "Robot time from the collection's own clock (configs/collect.yaml `clock`: seconds per 10 Hz "
+            "Robot time from the collection's own clock (r900ssl/configs/collect.yaml `clock`: seconds per 10 Hz "
             "step + reset per episode), not wall-clock simulation time. Rates: "
             f"hardware ${rates.hardware_usd_per_h}/h, inference ${rates.inference_usd_per_h}/h (policy "
             f"stages), labour ${rates.labour_usd_per_h}/h."

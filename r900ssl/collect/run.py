@@ -1,6 +1,6 @@
 """Run a collection: the configured stage(s) in order into one run folder, then its report.
 
-``run_collection(cfg)`` is what ``python -m r900ssl.collect`` does; ``cfg`` is ``configs/collect.yaml``
+``run_collection(cfg)`` is what ``python -m r900ssl.collect`` does; ``cfg`` is ``r900ssl/configs/collect.yaml``
 with either ``+stage=<name>`` (one stage) or ``sequence`` (every named stage, in order).
 """
 
@@ -24,7 +24,7 @@ def stage_names() -> list[str]:
 
 
 def stage_configs(cfg: DictConfig) -> list[DictConfig]:
-    """The stage(s) to run: ``+stage=<name>``, or every name of ``sequence`` (configs/stage/<name>.yaml)."""
+    """The stage(s) to run: ``+stage=<name>``, or every name of ``sequence`` (r900ssl/configs/stage/<name>.yaml)."""
     if "stage" in cfg and cfg.stage is not None:
         return [cfg.stage]
     out = []

@@ -173,7 +173,7 @@ class TrainerConfig:
 
 
 #: The Hydra schema of the ``trainer`` config group: TrainerConfig's keys and types, without ``extra`` (free-form,
-#: set from code). ``configs/trainer/default.yaml`` starts from it, so a misspelt ``trainer.*`` key fails at compose
+#: set from code). ``r900ssl/configs/trainer/default.yaml`` starts from it, so a misspelt ``trainer.*`` key fails at compose
 #: time and a value of the wrong type is converted or refused there.
 TRAINER_SCHEMA = dataclasses.make_dataclass(
     "TrainerSchema",

@@ -9,7 +9,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.configs import run_dir_of
+from r900ssl.resolvers import run_dir_of
 from r900ssl.errors import ConfigError
 
 log = logging.getLogger("r900ssl.evaluate")

@@ -29,7 +29,7 @@ def load_all() -> Registry:
 
 
 def build_objective(name: str, /, encoder, **cfg):
-    """Build objective ``name`` around ``encoder`` with the options of ``configs/objective/<name>.yaml``.
+    """Build objective ``name`` around ``encoder`` with the options of ``r900ssl/configs/objective/<name>.yaml``.
 
     A key ``name`` in ``cfg`` (the config's own) is ignored; any other unknown option fails with the
     list of the objective's options, so a typo in a config is an error, not a silent default.

@@ -95,7 +95,7 @@ def _vision_encoder(spec: dict[str, Any], image_size: int, crop_ratio: float) ->
 class DiffusionPolicy(Policy):
     """Diffusion Policy with the CNN-hybrid observation encoder (see the module docstring).
 
-    Every constructor argument is a key of ``configs/policy/diffusion.yaml`` (commented there).
+    Every constructor argument is a key of ``r900ssl/configs/policy/diffusion.yaml`` (commented there).
     """
 
     name = "diffusion"

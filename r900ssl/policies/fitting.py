@@ -31,7 +31,7 @@ log = logging.getLogger("r900ssl.policies.fitting")
 
 @dataclass(frozen=True)
 class DemoOptions:
-    """How demonstrations become training windows; the defaults are ``configs/train_policy.yaml``'s.
+    """How demonstrations become training windows; the defaults are ``r900ssl/configs/train_policy.yaml``'s.
 
     ``skip_idle=None`` decides from the head: on for a one-step policy (BC-GMM), which cannot tell a
     pause from the moment it ends, off for a head with a history. ``feature_cache_dir=None`` keeps

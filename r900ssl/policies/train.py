@@ -15,19 +15,19 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import check_run_folder, record_hydra_files
-from r900ssl.configs import run_dir_of
+from r900ssl.resolvers import run_dir_of
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
 
 log = logging.getLogger("r900ssl.train_policy")
 
-# Keys of configs/encoder/<name>.yaml that are not build_encoder keyword arguments.
+# Keys of r900ssl/configs/encoder/<name>.yaml that are not build_encoder keyword arguments.
 _ENCODER_META_KEYS = ("name", "pretrained", "smoke", "checkpoint", "freeze")
 
 
 def merge_encoder_spec(policy_encoder: dict[str, Any] | None, override: dict[str, Any] | None) -> dict[str, Any]:
     """The policy's own encoder node, with the top-level ``encoder`` group / overrides applied.
 
-    ``encoder=<name>`` (a configs/encoder file) replaces name and build arguments; ``encoder.checkpoint``
+    ``encoder=<name>`` (a r900ssl/configs/encoder file) replaces name and build arguments; ``encoder.checkpoint``
     (or the file's ``pretrained``) and ``encoder.freeze`` replace those when not null.
     """
     spec = dict(policy_encoder or {})

@@ -1,4 +1,4 @@
-"""Turn a study config (``configs/study.yaml`` + ``configs/study/<name>.yaml``) into a step graph.
+"""Turn a study config (``r900ssl/configs/study.yaml`` + ``r900ssl/configs/study/<name>.yaml``) into a step graph.
 
 The steps, in order (each one's fingerprint covers only the config it reads, so changing, say,
 ``eval.rollouts`` reruns the evaluations and the report, nothing else)::

@@ -1,5 +1,5 @@
 """Run a whole study: build its step graph, run it resumably, publish the report at the top of the run
-folder (``run_study(cfg)`` is what ``python -m r900ssl.study`` does; ``cfg`` is ``configs/study.yaml``
+folder (``run_study(cfg)`` is what ``python -m r900ssl.study`` does; ``cfg`` is ``r900ssl/configs/study.yaml``
 with ``+study=<name>``)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import CONFIG_DIR
-from r900ssl.configs import run_dir_of
+from r900ssl.resolvers import run_dir_of
 from r900ssl.errors import ConfigError
 from r900ssl.study.plan import build_plan
 

@@ -312,7 +312,7 @@ def evaluate(ctx: StepContext, rt) -> dict:
         f"workers={c['workers']}", f"seed={c['seed'] + 2_000_000}", f"run_dir={_q(ctx.out)}",
         f"pe.episodes={_q(ctx.input('demos') / 'heldout')}",
     ]  # fmt: skip
-    # evaluate.yaml's `task` key shares its name with the configs/task/ group, so Hydra refuses `task=...`
+    # evaluate.yaml's `task` key shares its name with the r900ssl/configs/task/ group, so Hydra refuses `task=...`
     # on the command line; stack_two_layer is its default, so pass the task only when it differs.
     if c["task"] != "stack_two_layer":
         overrides.append(f"task={c['task']}")

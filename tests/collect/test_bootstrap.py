@@ -1,6 +1,6 @@
 """End-to-end bootstrap in the simulator: S1 random grasps, then S2 with pi_2 trained on S1's successes.
 
-At test scale (``+scale=test``, ``configs/scale/test.yaml``, the quickstart's collect step too): 48-px
+At test scale (``+scale=test``, ``r900ssl/configs/scale/test.yaml``, the quickstart's collect step too): 48-px
 cameras, the green cube starting within 1 mm of the plate centre (red fixed at (-4, -4) cm), random
 pick-ups over the central 4 cm x 4 cm, 30 S1 successes, BC-GMM on a frozen random-init ResNet-tiny
 (cached, standardised features, 1 mm of proprio noise in training), 6000 steps at lr 1e-3, mode

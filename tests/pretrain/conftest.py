@@ -1,7 +1,7 @@
 import pytest
 from hydra import compose, initialize_config_dir
 
-import r900ssl.engine.trainer  # noqa: F401  (stores trainer/schema, which configs/trainer/*.yaml start from)
+import r900ssl.engine.trainer  # noqa: F401  (stores trainer/schema, which r900ssl/configs/trainer/*.yaml start from)
 from r900ssl.cli import CONFIG_DIR
 
 

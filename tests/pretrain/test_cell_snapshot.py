@@ -5,7 +5,7 @@ config is composed as the entry point composes it (``compose`` then ``effective_
 and compared value for value on every key the code reads (``run_dir`` and ``export`` relative to the
 working directory). Not compared, because they only fed the hand-made
 smoke merge or the values above and the code never reads them: ``smoke``, ``smoke_overrides``, ``encoder.smoke``
-(the stand-in is now chosen by configs/smoke/) and ``recipe`` (read by the trainer config; its composed values are
+(the stand-in is now chosen by r900ssl/configs/smoke/) and ``recipe`` (read by the trainer config; its composed values are
 compared under ``trainer``; the node gained ``warmup_epochs``).
 """
 

@@ -52,7 +52,7 @@ def test_cpu_smoke_swaps_in_tiny_parts_and_command_line_wins(compose_pretrain, t
         compose_pretrain("+experiment=dino_vitb", "trainer=cpu_smoke", f"run_dir={tmp_path}")
     )
     assert cfg.encoder.name == "vit_tiny" and cfg.encoder.image_size == 64
-    assert cfg.objective.out_dim == 64  # configs/smoke/objective/dino.yaml
+    assert cfg.objective.out_dim == 64  # r900ssl/configs/smoke/objective/dino.yaml
     assert cfg.views.local_size == 32 and cfg.views.n_local == 2  # DINO's smoke crops, same file
     assert cfg.frames.synthetic and cfg.trainer.max_steps == 40 and cfg.trainer.precision == "fp32"
     assert cfg.trainer.optimizer == "adamw" and cfg.trainer.weight_decay_end == 0.4  # the cell's optimiser

@@ -1,4 +1,4 @@
-"""A stage's configuration (``configs/stage/<name>.yaml``) and its part lists, checked on load."""
+"""A stage's configuration (``r900ssl/configs/stage/<name>.yaml``) and its part lists, checked on load."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ POSITION_SOURCES = ("estimated", "true")
 
 @dataclass
 class StageSpec:
-    """One stage, from ``configs/stage/<name>.yaml``."""
+    """One stage, from ``r900ssl/configs/stage/<name>.yaml``."""
 
     name: str
     subtask: str

@@ -1,0 +1,10 @@
+# @package _global_
+# MAE ViT-B/16 on 1,280,000 random-exploration frames (R900 Sec. IV-C); recipe: r900ssl/configs/recipe/mae.yaml.
+defaults:
+  - override /recipe: mae
+  - override /encoder: vit_base
+  - override /objective: mae
+
+name: mae_vitb  # run name (run_dir, wandb)
+frames:
+  num_frames: 1280000  # R900 Sec. IV-C: frames for ViT-B/16
