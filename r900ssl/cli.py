@@ -232,14 +232,10 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     of :data:`HYDRA_RECORD` get their ``.hydra/`` record from :func:`record_hydra_files`, not from Hydra,
     so a run refused by these checks leaves an existing run folder as it was.
     """
-    _install_one_line_compose_errors(fn)
-    _install_entry_help()
-
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         from omegaconf.errors import OmegaConfBaseException
 
-        _TASK_STARTED[0] = True
         try:
             cfg = args[0] if args else kwargs.get("cfg")
             _snapshot_hydra_record(cfg)
@@ -266,9 +262,6 @@ def friendly_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             sys.exit(130)
 
     return wrapper
-
-
-_TASK_STARTED = [False]  # set once an entry point's task function runs (Hydra's set-up is over)
 
 
 # ------------------------------------------------------------------------------------- .hydra/ record
@@ -337,98 +330,110 @@ def _compose_error_types() -> tuple[type[BaseException], ...]:
     return (ConfigCompositionException, MissingConfigException, OverrideParseException, OmegaConfBaseException)
 
 
-def _compose_error_line(err: BaseException) -> str | None:
-    """The ``error:`` line of an error Hydra raises before the task runs, or ``None`` for any other."""
-    if isinstance(err, _compose_error_types()):
-        return f"error: {one_line(err)}"
-    if isinstance(err, OSError) and not _TASK_STARTED[0]:  # Hydra creates its output folder before the task
-        return f"error: cannot create the output folder {err.filename!r}: {err.strerror}"
-    return None
+def compose_error_line(err: BaseException) -> str:
+    """One line for an error Hydra raises while composing: an unknown group choice lists the choices."""
+    from hydra.errors import MissingConfigException
+
+    if isinstance(err, MissingConfigException) and err.options and err.missing_cfg_file:
+        group, _, choice = str(err.missing_cfg_file).rpartition("/")
+        return f"unknown {group.replace('/', '.') or 'config'} {choice!r}; choices: {', '.join(err.options)}"
+    return one_line(err)
 
 
-def _hydra_reporter() -> tuple[Any, Callable[..., Any]] | None:
-    """Hydra's private error reporter ``hydra._internal.utils.run_and_report`` and its module, when it is
-    there and still takes the one callable it ran in Hydra 1.1-1.3; ``None`` otherwise."""
-    import inspect
+#: Command-line flags of a Hydra app that take a value, and those that are flags alone.
+_HYDRA_VALUE_FLAGS = ("--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
+                      "--config-dir", "-cd", "--experimental-rerun", "--shell-completion", "-sc")  # fmt: skip
+_HYDRA_FLAGS = ("--resolve", "--multirun", "-m", "--run", "-r", "--info", "-i", "--hydra-help", "--version")
+#: Flags after which the command line is not one job of this config (another config or folder, a rerun, a
+#: shell completion): Hydra alone reads those.
+_NOT_A_JOB = ("--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--experimental-rerun",
+              "--shell-completion", "-sc", "--hydra-help", "--version", "--info", "-i")  # fmt: skip
+
+
+def _command_line_overrides(argv: list[str]) -> tuple[list[str], bool]:
+    """(the overrides of a command line, whether it asks for a multirun), Hydra's flags left out."""
+    overrides, multirun, skip = [], False, False
+    for word in argv:
+        if skip:
+            skip = False
+        elif word in _HYDRA_VALUE_FLAGS:
+            skip = True
+        elif word.startswith("--") and "=" in word and word.split("=", 1)[0] in _HYDRA_VALUE_FLAGS:
+            continue
+        elif word in _HYDRA_FLAGS or word.startswith("-"):
+            multirun = multirun or word in ("-m", "--multirun")
+        else:
+            overrides.append(word)
+    return overrides, multirun
+
+
+def _first_of_each_sweep(overrides: list[str]) -> list[str]:
+    """A multirun's overrides with every sweep replaced by its first value (one job's composition)."""
+    out = []
+    for o in _parsed_overrides(overrides):
+        if o.is_sweep_override():
+            out.append(f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}")
+        else:
+            out.append(o.input_line)
+    return out
+
+
+def precompose(config_name: str, argv: list[str]) -> None:
+    """Compose ``config_name`` with a command line's overrides through Hydra's public compose API; a
+    mistake there (an unknown group choice, a key the config lacks, a value of the wrong type for a typed
+    key, an override Hydra cannot parse) becomes one :class:`ConfigError` line before Hydra starts the
+    app, which would print the same error on several lines with exit status 1; so does an output that
+    cannot be a folder, which Hydra would meet creating its output folder. A multirun composes its
+    first job."""
+    from hydra import compose, initialize_config_dir
 
     try:
-        from hydra._internal import utils as hydra_utils
-    except ImportError:
-        return None
-    original = getattr(hydra_utils, "run_and_report", None)
-    if not callable(original):
-        return None
-    try:
-        inspect.signature(original).bind(lambda: None)
-    except (TypeError, ValueError):
-        return None
-    return hydra_utils, original
+        overrides, multirun = _command_line_overrides(argv)
+        if multirun:
+            overrides = _first_of_each_sweep(overrides)
+        with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+            cfg = compose(config_name=config_name, overrides=overrides)
+    except _compose_error_types() as err:
+        raise ConfigError(compose_error_line(err)) from err
+    for key, kind in OUTPUT_KEYS.get(config_name, {}).items():  # Hydra creates its output folder first
+        exists, value = _select(cfg, key)
+        if exists and isinstance(value, str) and value:
+            check_writable(value, key, kind)
 
 
-def _install_one_line_compose_errors(entry: Callable[..., Any] | None = None) -> str:
-    """Make Hydra's composition errors (a value of the wrong type for a typed key, an unknown key, a bad
-    override) one ``error:`` line with exit status 2, like every other user mistake; returns how.
+def entry_point(config_name: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """The decorator of every ``python -m r900ssl.<name>``: ``@entry_point("<name>")`` on the task function.
 
-    Hydra reports them itself, on several lines with exit status 1, before the task function runs. Where
-    its reporter (``hydra._internal.utils.run_and_report``, private) is as known, it is wrapped once so
-    that these errors are printed here instead (``"reporter"``). Where a Hydra version has no such
-    function, or one with another signature, the public way is taken (``"excepthook"``, only for the
-    entry point being run as the program, ``entry``'s module ``__main__``): Hydra's documented
-    ``HYDRA_FULL_ERROR=1`` makes it raise the error, and :data:`sys.excepthook` prints its line and ends
-    the process with status 2; other errors then show their full traceback. ``HYDRA_FULL_ERROR=1`` or
-    ``R900_TRACEBACK=1`` set by the user keep the full traceback either way (``"none"``)."""
-    found = _hydra_reporter()
-    if found is None:
-        return _install_compose_excepthook(entry)
-    hydra_utils, original = found
-    if getattr(original, "_r900ssl_one_line", False):
-        return "reporter"
+    It is ``hydra.main`` over ``r900ssl/configs/<name>.yaml`` around :func:`friendly_errors`, with two
+    things first on the command line: ``--help`` prints :func:`entry_help` (``--hydra-help`` stays
+    Hydra's), and the overrides are composed once (:func:`precompose`) so that a mistake is one
+    ``error:`` line with exit status 2, as every mistake the task finds. ``HYDRA_FULL_ERROR=1`` or
+    ``R900_TRACEBACK=1`` let Hydra report it in full. Called with a config, it runs the task on it."""
+    import hydra
 
-    def run_and_report(func: Callable[[], Any]) -> Any:
-        def guarded() -> Any:
-            try:
-                return func()
-            except Exception as err:
-                line = _compose_error_line(err)
-                if line is None or os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
-                    raise
-                print(line, file=sys.stderr)
-                sys.exit(2)
+    def decorate(task: Callable[..., Any]) -> Callable[..., Any]:
+        app = hydra.main(config_path=CONFIG_DIR, config_name=config_name, version_base=None)(friendly_errors(task))
 
-        return original(guarded)
+        @functools.wraps(task)
+        def main(cfg: Any = None) -> Any:
+            if cfg is not None:
+                return app(cfg)
+            argv = sys.argv[1:]
+            if "--help" in argv or "-h" in argv:
+                print(entry_help(config_name))
+                return None
+            flags = {word.split("=", 1)[0] for word in argv if word.startswith("-")}
+            if not (os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK") or flags & set(_NOT_A_JOB)):
+                try:
+                    precompose(config_name, argv)
+                except ConfigError as err:
+                    print(f"error: {err}", file=sys.stderr)
+                    sys.exit(2)
+            return app()
 
-    run_and_report._r900ssl_one_line = True  # type: ignore[attr-defined]
-    hydra_utils.run_and_report = run_and_report
-    return "reporter"
+        return main
 
-
-_EXCEPTHOOK_INSTALLED = [False]
-
-
-def _install_compose_excepthook(entry: Callable[..., Any] | None) -> str:
-    """The public-API way of :func:`_install_one_line_compose_errors`."""
-    if _EXCEPTHOOK_INSTALLED[0]:
-        return "excepthook"
-    if entry is None or getattr(entry, "__module__", None) != "__main__":
-        return "none"  # imported, not run: the program that imported it decides how errors look
-    if os.environ.get("HYDRA_FULL_ERROR") or os.environ.get("R900_TRACEBACK"):
-        return "none"
-    os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra raises instead of printing its report and exiting 1
-    previous = sys.excepthook
-
-    def excepthook(kind: type[BaseException], err: BaseException, tb: Any) -> None:
-        line = _compose_error_line(err)
-        if line is None:
-            previous(kind, err, tb)
-            return
-        print(line, file=sys.stderr)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(2)  # an excepthook cannot set the exit status; nothing has run yet that needs cleaning up
-
-    sys.excepthook = excepthook
-    _EXCEPTHOOK_INSTALLED[0] = True
-    return "excepthook"
+    return decorate
 
 
 #: Keys a rerun in an existing run folder may change: how long and how visibly it runs, not what it trains.
@@ -568,22 +573,3 @@ def entry_help(name: str) -> str:
         f"Every key: python -m r900ssl.{name} --cfg job (the composed config); r900ssl/configs/{name}.yaml has the rest.",
     ]
     return "\n".join(lines)
-
-
-def _install_entry_help() -> None:
-    """``--help`` of every entry point is :func:`entry_help` of its primary config (Hydra's app help is
-    replaced for the configs that belong to an entry point; ``--hydra-help`` stays Hydra's)."""
-    from hydra._internal.hydra import Hydra
-
-    original = Hydra.app_help
-    if getattr(original, "_r900ssl_help", False):
-        return
-
-    def app_help(self, config_name, args_parser, args):
-        if config_name and (Path(CONFIG_DIR) / f"{config_name}.yaml").is_file() and _entry_docstring(config_name):
-            print(entry_help(config_name))
-            return None
-        return original(self, config_name, args_parser, args)
-
-    app_help._r900ssl_help = True  # type: ignore[attr-defined]
-    Hydra.app_help = app_help

@@ -7,14 +7,12 @@ Writes ``run_dir/report/collect.md`` (paper Tab. I, II, VI), ``fig5_<stage>.png`
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="collect_report", version_base=None)
-@friendly_errors
+@entry_point("collect_report")
 def main(cfg: DictConfig) -> None:
     from r900ssl.collect.report import report_run
 

@@ -14,14 +14,12 @@ The work is :func:`r900ssl.eval.evaluate.evaluate`.
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="evaluate", version_base=None)
-@friendly_errors
+@entry_point("evaluate")
 def main(cfg: DictConfig) -> None:
     from r900ssl.eval.evaluate import evaluate
 

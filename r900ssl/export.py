@@ -8,14 +8,12 @@
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="export", version_base=None)
-@friendly_errors
+@entry_point("export")
 def main(cfg: DictConfig) -> None:
     from r900ssl.data.export import export_from_config
 

@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import json
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="generate", version_base=None)
-@friendly_errors
+@entry_point("generate")
 def main(cfg: DictConfig) -> None:
     from r900ssl.sim.generate import generate
 

@@ -23,17 +23,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR, check_run_folder, friendly_errors, record_hydra_files
-from r900ssl.resolvers import run_dir_of
+from r900ssl.cli import check_run_folder, entry_point, record_hydra_files
 from r900ssl.engine import dist
 from r900ssl.engine.logging import RunLogger, WandbConfig
 from r900ssl.engine.trainer import Trainer, TrainerConfig, TrainingPreempted, resolve_device, seed_everything
 from r900ssl.errors import ConfigError
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
+from r900ssl.resolvers import run_dir_of
 
 log = logging.getLogger("r900ssl.pretrain")
 
@@ -263,8 +262,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return result
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="pretrain", version_base=None)
-@friendly_errors
+@entry_point("pretrain")
 def main(cfg: DictConfig) -> dict[str, Any]:
     return run(cfg)
 

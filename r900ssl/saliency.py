@@ -8,14 +8,12 @@ the replayed episode). See docs/saliency.md.
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="saliency", version_base=None)
-@friendly_errors
+@entry_point("saliency")
 def main(cfg: DictConfig) -> None:
     from r900ssl.eval.saliency.run import run_saliency
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import logging
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 from r900ssl.data.sharding import ShardingRun, ShardSettings, merge_indexes, parse_part
 from r900ssl.errors import DataError
 
@@ -45,8 +44,7 @@ def run_from_config(cfg: DictConfig) -> dict:
     return run.run()
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="shard", version_base=None)
-@friendly_errors
+@entry_point("shard")
 def main(cfg: DictConfig) -> None:
     logging.getLogger("r900ssl").setLevel(logging.INFO)
     index = run_from_config(cfg)

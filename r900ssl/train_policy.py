@@ -19,16 +19,14 @@ from __future__ import annotations
 import logging
 import sys
 
-import hydra
 from omegaconf import DictConfig
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 
 log = logging.getLogger("r900ssl.train_policy")
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="train_policy", version_base=None)
-@friendly_errors
+@entry_point("train_policy")
 def main(cfg: DictConfig) -> None:
     from r900ssl.engine.trainer import TrainingPreempted
     from r900ssl.policies.train import train

@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -186,64 +187,37 @@ def test_the_hydra_record_is_what_hydra_writes(tmp_path):
     assert a == b
 
 
-# Runs an entry point with Hydra's private reporter hidden from r900ssl (as if a Hydra upgrade had
-# renamed it, "missing", or changed what it takes, "signature"); Hydra's own code keeps its module.
-HIDDEN_REPORTER = """
-import runpy, sys, types
-import hydra._internal
-from hydra._internal import utils as real
-proxy = types.ModuleType(real.__name__)
-proxy.__dict__.update({k: v for k, v in vars(real).items() if k != "run_and_report"})
-if sys.argv[1] == "signature":
-    proxy.run_and_report = lambda func, where: real.run_and_report(func)
-hydra._internal.utils = sys.modules[real.__name__] = proxy
-module = sys.argv[2]
-sys.argv = [module, *sys.argv[3:]]
-runpy.run_module(module, run_name="__main__", alter_sys=True)
-"""
-
-
-def _run_with_hidden_reporter(tmp_path, mode, name, *overrides):
-    env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="disabled")
-    env.pop("R900_TRACEBACK", None)
-    env.pop("HYDRA_FULL_ERROR", None)
-    return subprocess.run(
-        [sys.executable, "-c", HIDDEN_REPORTER, mode, f"r900ssl.{name}", *overrides],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300, check=False,
-    )
-
-
-def test_without_hydras_private_reporter_the_public_way_is_taken(monkeypatch):
-    import hydra._internal.utils as hydra_utils
-
-    from r900ssl import cli
-
-    assert cli._hydra_reporter() is not None  # this Hydra has it
-    monkeypatch.delattr(hydra_utils, "run_and_report")
-    assert cli._hydra_reporter() is None
-    monkeypatch.setattr(hydra_utils, "run_and_report", lambda func, where: func(), raising=False)
-    assert cli._hydra_reporter() is None
-    assert cli._install_one_line_compose_errors(lambda cfg: None) == "none"  # not the program being run
-
-
-@pytest.mark.parametrize("mode", ["missing", "signature"])
 @pytest.mark.parametrize(
     ("override", "words"),
     [
-        ("trainer.lr=abc", ("trainer.lr", "'abc'", "Float")),  # a typed key: Hydra's composition fails
-        ("frames.shard=somewhere", ("frames.shard",)),  # a key the config does not have
-        ("frames.shards={0..3}", ("no viable alternative at input '{0..3}'",)),  # Hydra cannot parse it
-        ("+frames.shard=somewhere", ("unknown key 'frames.shard'",)),  # our own check, in the task
+        ("+experiment=nosuch_cell", ("unknown experiment 'nosuch_cell'; choices: ", "moco_vits", "dino_r18")),
+        ("objective=byol", ("unknown objective 'byol'; choices: dino, mae, moco_v3",)),
     ],
 )
-def test_a_bad_override_is_one_line_without_hydras_private_reporter(tmp_path, mode, override, words):
-    line = _one_error_line(_run_with_hidden_reporter(tmp_path, mode, "pretrain", *SMOKE, override,
-                                                     f"run_dir={tmp_path / 'run'}"))  # fmt: skip
-    assert all(w in line for w in words) and "None" not in line, line
-    assert not (tmp_path / "run").exists() or not list((tmp_path / "run").iterdir())
+def test_an_unknown_group_choice_is_one_line_that_lists_the_choices(tmp_path, override, words):
+    line = _one_error_line(_run(tmp_path, "pretrain", override, "trainer=cpu_smoke", f"run_dir={tmp_path / 'run'}"))
+    assert all(w in line for w in words), line
+    assert not (tmp_path / "run").exists()
 
 
-def test_hydra_still_composes_without_its_private_reporter(tmp_path):
-    proc = _run_with_hidden_reporter(tmp_path, "missing", "shard", "input=in", "output=out", "--cfg", "job")
-    assert proc.returncode == 0, proc.stderr
-    assert "frames_per_shard: 10000" in proc.stdout
+def test_a_bad_override_of_a_multirun_is_one_line_too(tmp_path):
+    line = _one_error_line(_run(tmp_path, "pretrain", "-m", "+experiment=moco_vits,nosuch_cell", "trainer=cpu_smoke",
+                                "trainer.lr=abc"))  # fmt: skip
+    assert "trainer.lr" in line and "'abc'" in line, line
+
+
+def test_the_entry_points_use_hydra_through_its_public_api_only():
+    """Nothing in the package names Hydra's ``_internal`` modules, and the command-line plumbing ends no
+    process with ``os._exit``: one Hydra minor release must not be able to break every entry point."""
+    import r900ssl
+
+    package = Path(r900ssl.__file__).parent
+    assert [str(p.relative_to(package)) for p in sorted(package.rglob("*.py")) if "_internal" in p.read_text()] == []
+    assert "os._exit" not in (package / "cli.py").read_text()
+
+
+def test_a_simulator_command_prints_no_library_chatter(tmp_path):
+    proc = _run(tmp_path, "generate", "episodes=1", "workers=1", "progress=false", f"out={tmp_path / 'demos'}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "OpenGL_accelerate" not in proc.stdout + proc.stderr
+    assert proc.stdout.strip().startswith("{") and not proc.stderr.strip(), proc.stdout + proc.stderr

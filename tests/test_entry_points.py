@@ -12,12 +12,13 @@ PACKAGE = Path(r900ssl.__file__).parent
 
 
 def _hydra_config_names(path: Path) -> list[str]:
+    """The config names of the ``@entry_point("<name>")`` functions of a module."""
     names = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.FunctionDef):
             for dec in node.decorator_list:
-                if isinstance(dec, ast.Call) and getattr(dec.func, "attr", None) == "main":
-                    names += [k.value.value for k in dec.keywords if k.arg == "config_name"]
+                if isinstance(dec, ast.Call) and getattr(dec.func, "id", None) == "entry_point":
+                    names += [a.value for a in dec.args if isinstance(a, ast.Constant)]
     return names
 
 

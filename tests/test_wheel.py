@@ -50,7 +50,7 @@ def installed(tmp_path_factory):
 
 def _run(python, work, *args, timeout=600):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
-    return subprocess.run([str(python), *args], capture_output=True, text=True, timeout=timeout, cwd=work,
+    return subprocess.run([str(python), *args], capture_output=True, text=True, timeout=timeout, cwd=work, check=False,
                           env={**env, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"})  # fmt: skip
 
 

@@ -11,14 +11,12 @@ from __future__ import annotations
 
 import logging
 
-import hydra
 from omegaconf import DictConfig
 
-from r900ssl.cli import CONFIG_DIR, friendly_errors
+from r900ssl.cli import entry_point
 
 
-@hydra.main(config_path=CONFIG_DIR, config_name="collect", version_base=None)
-@friendly_errors
+@entry_point("collect")
 def main(cfg: DictConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     from r900ssl.collect.run import run_collection

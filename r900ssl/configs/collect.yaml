@@ -5,6 +5,7 @@
 defaults:
   - cost: default  # Tab. I / Tab. VII hourly rates
   - _self_
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 
 output: outputs/collect  # the run folder (episodes, policies, state.json, report/)
 run_dir: ${output}  # alias of output (the report entry point takes run_dir=)

@@ -3,7 +3,7 @@
 defaults:
   - _self_
   - task: stack_two_layer  # r900ssl/configs/task/<name>.yaml: stack_two_layer (grasp, stack) | stack_extended (S_grasping, S_one, S_two)
-  - override hydra/job_logging: stdout  # log to the console; results go to run_dir
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 
 policy_checkpoint: ???  # a policy.pt written by python -m r900ssl.train_policy
 n_rollouts: 20  # rollouts from varied starts (R900: 20 per policy)

@@ -1,7 +1,7 @@
 # python -m r900ssl.export format=lerobot|robomimic input=<episode files|dir> output=<dir or .hdf5>
 defaults:
   - _self_
-  - override hydra/job_logging: stdout  # log to the terminal only
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 
 format: ???  # lerobot (v3.0 folder: parquet + mp4 + meta) | robomimic (one HDF5 file)
 input: ???  # r900ssl episode files: an .hdf5, a directory of them, or a list (demos, Paradigm-I collections)

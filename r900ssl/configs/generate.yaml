@@ -2,6 +2,7 @@
 defaults:
   - task: stack_two_layer  # the cell's task (r900ssl/configs/task/*.yaml)
   - _self_
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 
 actor: expert  # expert (demos) | random_grasp (subtask i, S1) | random_stack (subtask ii, S4) | pusher (task=push)
 episodes: 10  # episodes to make (episode k uses seed `seed + k`)

@@ -10,7 +10,7 @@ defaults:
   - recipe: moco_vit  # r900ssl/configs/recipe/<name>.yaml: the optimisation recipe (the `recipe` node) trainers read
   - trainer: default  # r900ssl/configs/trainer/<name>.yaml: default (the cell's paper recipe) | cpu_smoke
   - optional smoke: ${trainer}  # r900ssl/configs/smoke/<trainer>.yaml: cpu_smoke's tiny encoder, heads, crops, frames
-  - override hydra/job_logging: stdout  # log to the console (SLURM captures it); run_dir keeps metrics
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 
 name: pretrain_${objective.name}_${encoder.name}  # run name; each experiment sets its own (e.g. moco_vits)
 run_dir: ${hydra:runtime.output_dir}  # checkpoints + logs = Hydra's output dir (hydra.run.dir below); rerunning the same command resumes here

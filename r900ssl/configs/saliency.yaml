@@ -1,4 +1,7 @@
 # python -m r900ssl.saliency policy_path=<policy.pt> demos=<episodes>   (docs/saliency.md)
+defaults:
+  - _self_
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 policy_path: null  # policy checkpoint (r900ssl.train_policy output) whose encoder + head are explained
 encoder_only: null  # instead of a policy: an encoder name (random init) or an exported encoder file (explains its feature norm)
 demos: ???  # episode file or folder of .hdf5 episodes whose frames are explained

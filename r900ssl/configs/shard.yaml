@@ -1,7 +1,7 @@
 # python -m r900ssl.shard input=<videos|image folders|episode files|dirs> output=<dir> [options]
 defaults:
   - _self_
-  - override hydra/job_logging: stdout  # log to the terminal only, no shard.log file
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 
 input: ???  # a path or a list of paths: videos (mp4/avi/mov/mkv/webm), image folders, episode files (.hdf5/.h5), or directories holding them
 output: ???  # directory that receives frames-%06d.tar shards and index.json

@@ -3,7 +3,7 @@
 # Every key below is a default that a study file or a command-line override may change.
 defaults:
   - cost: default  # $/h rates of paper Tab. I and Tab. VII (r900ssl/configs/cost/default.yaml)
-  - override hydra/job_logging: stdout  # log to the console; the run folder keeps config.yaml itself
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
   - _self_
 
 name: null  # the study's name; set by the study file (r900ssl/configs/study/<name>.yaml)

@@ -5,7 +5,7 @@ defaults:
   - _self_
   - policy: bc_gmm  # r900ssl/configs/policy/<name>.yaml: bc_gmm | bc_gmm_tiny | bc_gmm_e2e | diffusion | diffusion_tiny
   - encoder: null  # r900ssl/configs/encoder/<name>.yaml; null = the policy's own encoder node (policy.encoder)
-  - override hydra/job_logging: stdout  # log to the console; the run folder keeps metrics and config
+  - override hydra/job_logging: r900  # r900ssl/configs/hydra/job_logging/r900.yaml: the console, no library chatter
 
 encoder:  # merged into policy.encoder; with `encoder=<name>` its name and build arguments replace the policy's
   checkpoint: null  # pre-trained encoder weights (local file, any format build_encoder reads); null = the policy's

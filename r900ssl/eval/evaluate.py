@@ -9,8 +9,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from r900ssl.resolvers import run_dir_of
 from r900ssl.errors import ConfigError
+from r900ssl.resolvers import run_dir_of
 
 log = logging.getLogger("r900ssl.evaluate")
 

@@ -15,8 +15,8 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import check_run_folder, record_hydra_files
-from r900ssl.resolvers import run_dir_of
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
+from r900ssl.resolvers import run_dir_of
 
 log = logging.getLogger("r900ssl.train_policy")
 

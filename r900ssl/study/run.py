@@ -10,8 +10,8 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from r900ssl.cli import CONFIG_DIR
-from r900ssl.resolvers import run_dir_of
 from r900ssl.errors import ConfigError
+from r900ssl.resolvers import run_dir_of
 from r900ssl.study.plan import build_plan
 
 
