@@ -1,8 +1,9 @@
 """The package has no import cycles: neither between modules nor between top-level subpackages.
 
-Only imports that run when a module is imported count: module-level statements (including those under
-``try``/``if`` at module level), not imports inside function or method bodies and not those under
-``if TYPE_CHECKING:``. Relative imports are resolved against the importing module.
+Every import counts, those inside function and method bodies too (a lazy import is still an arrow of the
+architecture), except those under ``if TYPE_CHECKING:`` (types only) and under
+``if __name__ == "__main__":`` (a module that runs another entry point as an alias). Relative imports are
+resolved against the importing module.
 """
 
 from __future__ import annotations
@@ -31,34 +32,36 @@ def _is_type_checking(test: ast.expr) -> bool:
     )
 
 
-def _import_time_nodes(body: list[ast.stmt]):
-    """Import statements executed when the module runs: descends into module-level blocks, not defs."""
+def _is_main_guard(test: ast.expr) -> bool:
+    return (
+        isinstance(test, ast.Compare)
+        and isinstance(test.left, ast.Name)
+        and test.left.id == "__name__"
+        and any(isinstance(c, ast.Constant) and c.value == "__main__" for c in test.comparators)
+    )
+
+
+def _import_nodes(body: list[ast.stmt]):
+    """Every import statement of a module, function bodies included, but for the two exempt blocks."""
     for node in body:
         if isinstance(node, (ast.Import, ast.ImportFrom)):
             yield node
-        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-            continue
-        elif isinstance(node, ast.ClassDef):
-            yield from _import_time_nodes(node.body)
         elif isinstance(node, ast.If):
-            if not _is_type_checking(node.test):
-                yield from _import_time_nodes(node.body)
-            yield from _import_time_nodes(node.orelse)
-        elif isinstance(node, ast.Try):
-            for block in (node.body, node.orelse, node.finalbody):
-                yield from _import_time_nodes(block)
-            for handler in node.handlers:
-                yield from _import_time_nodes(handler.body)
-        elif isinstance(node, (ast.With, ast.For, ast.While)):
-            yield from _import_time_nodes(node.body)
-            yield from _import_time_nodes(getattr(node, "orelse", []))
+            if not (_is_type_checking(node.test) or _is_main_guard(node.test)):
+                yield from _import_nodes(node.body)
+            yield from _import_nodes(node.orelse)
+        else:
+            for field in ("body", "orelse", "finalbody", "handlers"):
+                block = getattr(node, field, None)
+                if isinstance(block, list):
+                    yield from _import_nodes([n for n in block if isinstance(n, ast.AST)])
 
 
 def imported_modules(name: str, is_package: bool, tree: ast.Module, known: set[str]) -> set[str]:
     """Modules of the package that ``name`` imports at import time (``from a import b`` names ``a.b``
     when that is a module, else ``a``)."""
     out: set[str] = set()
-    for node in _import_time_nodes(tree.body):
+    for node in _import_nodes(tree.body):
         if isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
         else:
@@ -141,7 +144,7 @@ def test_find_cycle_on_small_graphs():
     assert find_cycle({"a": {"b", "c"}, "b": {"d"}, "c": {"d"}, "d": set()}) is None
 
 
-def test_imports_are_resolved_at_module_level_only():
+def test_imports_are_counted_everywhere_but_type_checking_and_main_blocks():
     src = (
         "from typing import TYPE_CHECKING\n"
         "from . import sibling\n"
@@ -150,6 +153,7 @@ def test_imports_are_resolved_at_module_level_only():
         "if TYPE_CHECKING:\n    import r900ssl.typed\n"
         "try:\n    import r900ssl.optional\nexcept ImportError:\n    pass\n"
         "def f():\n    import r900ssl.lazy\n"
+        "if __name__ == '__main__':\n    import r900ssl.alias\n"
     )
     known = {
         "r900ssl",
@@ -162,9 +166,10 @@ def test_imports_are_resolved_at_module_level_only():
         "r900ssl.typed",
         "r900ssl.optional",
         "r900ssl.lazy",
+        "r900ssl.alias",
     }
     edges = imported_modules("r900ssl.pkg.mod", False, ast.parse(src), known)
-    assert edges == {"r900ssl.pkg.sibling", "r900ssl.other", "r900ssl.deep.mod", "r900ssl.optional"}
+    assert edges == {"r900ssl.pkg.sibling", "r900ssl.other", "r900ssl.deep.mod", "r900ssl.optional", "r900ssl.lazy"}
 
 
 def test_no_module_import_cycle():

@@ -17,7 +17,7 @@ log = logging.getLogger("r900ssl.evaluate")
 
 def held_out_episodes(policy, cfg: DictConfig):
     """The PE dataset: ``pe.episodes`` if given, else the training run's validation split."""
-    from r900ssl.eval.pe import pe_dataset
+    from r900ssl.policies.pe import pe_dataset
 
     meta = getattr(policy, "checkpoint_meta", {}) or {}
     camera = meta.get("camera", "top")
@@ -46,10 +46,10 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     Each finished rollout is appended to ``<run_dir>/rollouts.jsonl`` as it ends; rerunning the same
     command after a kill or a failed write runs only the rollouts that are missing."""
     from r900ssl.cli import check_writable, record_hydra_files
-    from r900ssl.eval.pe import evaluate_pe
     from r900ssl.eval.results import write_results
     from r900ssl.eval.runner import SimRunner
     from r900ssl.policies.base import load_policy
+    from r900ssl.policies.pe import evaluate_pe
 
     task = cfg.task.name
     # null (a Python caller's choice): the folder hydra.run.dir defaults to

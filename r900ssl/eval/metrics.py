@@ -1,10 +1,7 @@
 """Evaluation metrics of R900 Sec. IV-C, as pure functions.
 
-- PE, the prediction error: "the mean absolute difference between predicted actions and ground truth"
-  (paper Sec. IV-C). Here in env units: metres for x, y, z, radians for yaw and the gripper opening
-  (1 open, 0 closed), averaged over every step and all five dimensions; per-dimension values too.
-  The paper does not state its units; :func:`prediction_error` also reports PE in the policy's
-  normalised units (each dimension's training range mapped to [-1, 1]) when given the normaliser.
+- PE, the prediction error, is computed where policies are: :mod:`r900ssl.policies.pe` (a policy is
+  validated on held-out demonstrations while it trains).
 - Success rates with the 95 % Wilson score interval (Wilson 1927): with 20 trials a rate of 0.8 has
   the interval [0.58, 0.92], which is why rates are never reported bare.
 - Two success rates compared with the two-sided Fisher exact test (:func:`fisher_exact_p`): with 20
@@ -25,10 +22,7 @@ from fractions import Fraction
 from itertools import combinations
 from statistics import NormalDist
 
-import numpy as np
-
 from r900ssl.errors import R900Error
-from r900ssl.spec import ACTION_DIM, ACTION_NAMES
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -133,29 +127,3 @@ def success_rate(successes: int, trials: int) -> dict[str, float | int]:
         "successes": int(successes),
         "trials": int(trials),
     }
-
-
-def prediction_error(predicted: np.ndarray, target: np.ndarray, scale: np.ndarray | None = None) -> dict:
-    """PE = mean |predicted - target| over all rows and the 5 action dimensions (env units).
-
-    Returns ``{"pe": float, "per_dim": {"x": .., "y": .., "z": .., "yaw": .., "gripper": ..}, "n": rows}``
-    and, when ``scale`` (the normaliser's per-dimension scale, env -> normalised) is given, ``"pe_normalized"``.
-    2-D arrays of another width (another robot's actions) name their dimensions ``a0``, ``a1``, ...
-    """
-    width = np.shape(target)[-1] if np.ndim(target) == 2 else ACTION_DIM
-    predicted = np.asarray(predicted, dtype=np.float64).reshape(-1, width)
-    target = np.asarray(target, dtype=np.float64).reshape(-1, width)
-    names = ACTION_NAMES if width == ACTION_DIM else tuple(f"a{i}" for i in range(width))
-    if predicted.shape != target.shape or predicted.shape[0] == 0:
-        raise R900Error(f"PE needs equal, non-empty (n, {width}) arrays; found {predicted.shape} and {target.shape}")
-    err = np.abs(predicted - target)
-    out = {
-        "pe": float(err.mean()),
-        "per_dim": {name: float(v) for name, v in zip(names, err.mean(0))},
-        "n": int(err.shape[0]),
-        "units": "env units: metres (x, y, z), radians (yaw), opening 0..1 (gripper)"
-        if width == ACTION_DIM else "the dataset's action units",
-    }
-    if scale is not None:
-        out["pe_normalized"] = float((err * np.asarray(scale, dtype=np.float64).reshape(1, -1)).mean())
-    return out

@@ -47,7 +47,7 @@ from r900ssl.policies.normalize import Normalizer
 from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 if TYPE_CHECKING:
-    from r900ssl.eval.saliency.targets import SaliencySetup
+    from r900ssl.policies.saliency_target import SaliencySetup
 
 CHECKPOINT_FORMAT = "r900ssl.policy/1"
 

@@ -381,7 +381,7 @@ class BCGMMPolicy(Policy):
         units, component ``component``, as a function of the current frame's encoder pixels; the head
         path (feature and proprio normalisation) is :meth:`mixture`. ``kw`` (sampler options of other
         heads) is ignored: the mode is deterministic."""
-        from r900ssl.eval.saliency.targets import SaliencySetup, Select, resize_to
+        from r900ssl.policies.saliency_target import SaliencySetup, Select, resize_to
 
         self.check_obs(obs)
         enc = self.encoder

@@ -371,7 +371,7 @@ class DiffusionPolicy(Policy):
         normalised action units, component ``component``, as a function of the current frame's centre
         crop; earlier frames are held fixed. Conditioning and reverse process are
         :meth:`global_condition` and :meth:`sample_normalized`."""
-        from r900ssl.eval.saliency.targets import SaliencySetup, Select, paste_centre
+        from r900ssl.policies.saliency_target import SaliencySetup, Select, paste_centre
 
         self.check_obs(obs)
         encoder, unet = self.inference_modules()

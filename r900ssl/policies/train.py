@@ -92,8 +92,8 @@ def data_format(cfg: DictConfig) -> tuple[str, dict[str, Any] | None]:
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Train as configured; returns the summary written to ``<run_dir>/train_summary.json``."""
     from r900ssl.engine.trainer import TrainerConfig, seed_everything
-    from r900ssl.eval.pe import evaluate_pe
     from r900ssl.policies.fitting import fit_policy
+    from r900ssl.policies.pe import evaluate_pe
 
     seed_everything(int(cfg.seed))
     run_dir = run_dir_of(cfg)

@@ -7,13 +7,8 @@ import numpy as np
 import pytest
 
 from r900ssl.errors import R900Error
-from r900ssl.eval.metrics import (
-    fisher_exact_p,
-    prediction_error,
-    seed_permutation_p,
-    success_rate,
-    wilson_interval,
-)
+from r900ssl.eval.metrics import fisher_exact_p, seed_permutation_p, success_rate, wilson_interval
+from r900ssl.policies.pe import prediction_error
 
 
 def _wilson_by_hand(k, n, z=1.959963984540054):

@@ -82,8 +82,8 @@ def trained(tmp_path_factory):
 
 
 def test_head_fits_the_demonstrations(trained):
-    from r900ssl.eval.pe import evaluate_pe, pe_dataset
     from r900ssl.policies.base import load_policy
+    from r900ssl.policies.pe import evaluate_pe, pe_dataset
 
     summary, _ = trained
     assert summary["steps"] == STEPS and summary["data"]["cached_features"] and summary["data"]["skip_idle_steps"]

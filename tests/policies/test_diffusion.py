@@ -240,8 +240,8 @@ def test_bad_configuration_names_the_value():
 
 
 def test_pe_evaluation_uses_the_batched_chunks():
-    from r900ssl.eval.pe import evaluate_pe, pe_dataset
     from r900ssl.policies.dataset import DemoEpisode
+    from r900ssl.policies.pe import evaluate_pe, pe_dataset
 
     g = np.random.default_rng(0)
     n = 12

@@ -138,7 +138,7 @@ class MyMLPPolicy(Policy):
     def saliency_target(self, obs: dict[str, np.ndarray], component: int | None, **kw: Any):
         """FullGrad explains the normalised action (component ``component``, or its L2 norm) as a
         function of the current frame's pixels, through this head's own forward pass."""
-        from r900ssl.eval.saliency.targets import SaliencySetup, Select, resize_to
+        from r900ssl.policies.saliency_target import SaliencySetup, Select, resize_to
 
         self.check_obs(obs)
         frame = obs["top_rgb"][-1]

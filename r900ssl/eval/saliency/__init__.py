@@ -22,7 +22,7 @@ from r900ssl.eval.saliency.fullgrad import (
 from r900ssl.eval.saliency.render import grid, mask_image, overlay, write_mp4, write_png
 from r900ssl.eval.saliency.replay import Replay, replay_masks
 from r900ssl.eval.saliency.run import Explainer, load_model, pick_steps, read_episode, run_saliency
-from r900ssl.eval.saliency.targets import (
+from r900ssl.policies.saliency_target import (
     COMPONENTS,
     SaliencySetup,
     Select,

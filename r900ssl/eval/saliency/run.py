@@ -18,8 +18,8 @@ from r900ssl.errors import ConfigError, DataError
 from r900ssl.eval.saliency.fullgrad import FullGrad, area_fraction, task_area_share
 from r900ssl.eval.saliency.render import grid, overlay, write_mp4, write_png
 from r900ssl.eval.saliency.replay import replay_masks
-from r900ssl.eval.saliency.targets import component_indices, encoder_setup
 from r900ssl.io import atomic_write_json, to_plain
+from r900ssl.policies.saliency_target import component_indices, encoder_setup
 
 
 def load_model(policy_path: str | None, encoder: str | None, device: str):

@@ -1,5 +1,12 @@
 """PE on held-out demonstrations: predict each step's action and compare with the demonstrated one.
 
+PE, the prediction error, is "the mean absolute difference between predicted actions and ground truth"
+(R900 Sec. IV-C). Here in env units: metres for x, y, z, radians for yaw and the gripper opening (1 open,
+0 closed), averaged over every step and all five dimensions; per-dimension values too. The paper does not
+state its units; :func:`prediction_error` also reports PE in the policy's normalised units (each
+dimension's training range mapped to [-1, 1]) when given the normaliser. Training validates a policy
+with it, and ``r900ssl.evaluate`` reports it.
+
 For a policy with ``n_obs_steps = o`` and ``n_action_steps = a`` every step ``t`` of every held-out
 episode is the current observation once (history ``t-o+1 .. t``, edge-padded); the ``a`` predicted
 actions are compared with the demonstrated actions ``t .. t+a-1`` (the last one repeated past the end,
@@ -15,8 +22,35 @@ import torch
 from torch.utils.data import DataLoader
 from tqdm.auto import tqdm
 
-from r900ssl.eval.metrics import prediction_error
+from r900ssl.errors import R900Error
 from r900ssl.policies.dataset import DemoDataset
+from r900ssl.spec import ACTION_DIM, ACTION_NAMES
+
+
+def prediction_error(predicted: np.ndarray, target: np.ndarray, scale: np.ndarray | None = None) -> dict:
+    """PE = mean |predicted - target| over all rows and the 5 action dimensions (env units).
+
+    Returns ``{"pe": float, "per_dim": {"x": .., "y": .., "z": .., "yaw": .., "gripper": ..}, "n": rows}``
+    and, when ``scale`` (the normaliser's per-dimension scale, env -> normalised) is given, ``"pe_normalized"``.
+    2-D arrays of another width (another robot's actions) name their dimensions ``a0``, ``a1``, ...
+    """
+    width = np.shape(target)[-1] if np.ndim(target) == 2 else ACTION_DIM
+    predicted = np.asarray(predicted, dtype=np.float64).reshape(-1, width)
+    target = np.asarray(target, dtype=np.float64).reshape(-1, width)
+    names = ACTION_NAMES if width == ACTION_DIM else tuple(f"a{i}" for i in range(width))
+    if predicted.shape != target.shape or predicted.shape[0] == 0:
+        raise R900Error(f"PE needs equal, non-empty (n, {width}) arrays; found {predicted.shape} and {target.shape}")
+    err = np.abs(predicted - target)
+    out = {
+        "pe": float(err.mean()),
+        "per_dim": {name: float(v) for name, v in zip(names, err.mean(0))},
+        "n": int(err.shape[0]),
+        "units": "env units: metres (x, y, z), radians (yaw), opening 0..1 (gripper)"
+        if width == ACTION_DIM else "the dataset's action units",
+    }
+    if scale is not None:
+        out["pe_normalized"] = float((err * np.asarray(scale, dtype=np.float64).reshape(1, -1)).mean())
+    return out
 
 
 def pe_dataset(policy, episodes, camera: str = "top", image_size: int | None = None, fmt: str = "auto",
