@@ -14,12 +14,13 @@ TEST_ENV := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 LP_NUM_THREADS=1 WANDB_MODE=offl
 setup: sysdeps $(STAMP)
 
 # Reinstall only when the dependency list changed (the package itself is installed editable).
-# robomimic 0.3.0 without its requirements: tests/data checks that robomimic's own dataset and file utilities
-# open our export; what those modules import is ours (numpy, h5py, tqdm, matplotlib, torch) plus termcolor, six.
-$(STAMP): pyproject.toml
+# robomimic 0.3.0 without its requirements: tests/data checks that robomimic's own dataset utilities open our
+# export and its own BC training runs on it; what those modules import is ours (numpy, h5py, tqdm, matplotlib,
+# torch) plus termcolor, six and imageio.
+$(STAMP): pyproject.toml Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q -e '.[dev]'
-	$(BIN)/pip install -q --no-deps robomimic==0.3.0 termcolor six
+	$(BIN)/pip install -q --no-deps robomimic==0.3.0 termcolor six imageio
 	@touch $(STAMP)
 
 # Debian packages for off-screen OpenGL (EGL + Mesa llvmpipe); installed only when missing.

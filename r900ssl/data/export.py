@@ -19,6 +19,8 @@ robomimic (what ``robomimic/utils/dataset.py`` ``SequenceDataset`` and
     data/                  attrs: total, env_args (JSON: env_name, type, env_kwargs)
     data/demo_<i>/         attrs: num_samples, r900ssl_name and the episode labels
     data/demo_<i>/obs/     top_rgb, bottom_rgb (if stored), proprio, flags (if stored)
+    data/demo_<i>/next_obs/ the same keys one step later (the last step repeats the last observation), as
+                           robomimic's own datasets hold them: its training reads them by default
     data/demo_<i>/actions, rewards (1.0 at the last step of a successful episode), dones (1 at the last step)
     mask/train, mask/valid demo names of a seeded split by episode
 
@@ -301,15 +303,18 @@ def write_robomimic(source: str | os.PathLike | Iterable[str | os.PathLike], out
                 ep = reader.load(name)
                 n = len(ep)
                 g = data.create_group(demo)
-                obs = g.create_group("obs")
-                for field in ("top_rgb", "bottom_rgb"):
-                    arr = getattr(ep, field)
-                    if arr is not None:
-                        obs.create_dataset(field, data=arr, chunks=(1, *arr.shape[1:]), compression="lzf")
-                        image_size = image_size or int(arr.shape[1])
-                obs.create_dataset("proprio", data=np.asarray(ep.proprio, np.float32))
+                fields = {f: getattr(ep, f) for f in ("top_rgb", "bottom_rgb") if getattr(ep, f) is not None}
+                image_size = image_size or next((int(a.shape[1]) for a in fields.values()), None)
+                fields["proprio"] = np.asarray(ep.proprio, np.float32)
                 if ep.flags is not None:
-                    obs.create_dataset("flags", data=np.asarray(ep.flags))
+                    fields["flags"] = np.asarray(ep.flags)
+                for group, shift in (("obs", 0), ("next_obs", 1)):
+                    obs = g.create_group(group)
+                    for field, arr in fields.items():
+                        arr = np.concatenate([arr[shift:], arr[len(arr) - shift:]]) if shift else arr
+                        image = arr.ndim == 4
+                        obs.create_dataset(field, data=arr, chunks=(1, *arr.shape[1:]) if image else None,
+                                           compression="lzf" if image else None)
                 g.create_dataset("actions", data=np.asarray(ep.actions, np.float32))
                 success = bool(ep.attrs.get("success", False))
                 rewards = np.zeros(n, np.float32)

@@ -134,3 +134,52 @@ def test_demo_dataset_takes_the_widths_from_the_data_and_rejects_mixed_widths(tm
     b = write_robomimic(tmp_path / "b.hdf5", action_dim=6)
     with pytest.raises(DataError, match="actions have size 6 per step; expected 7"):
         DemoDataset([a, b])
+
+
+ROBOMIMIC_BC = """
+import sys
+from robomimic.config import config_factory
+import robomimic.scripts.train as train_script
+
+out, data = sys.argv[1], sys.argv[2]
+config = config_factory("bc")  # robomimic's default BC config: hdf5_load_next_obs=True among them
+with config.values_unlocked():
+    config.train.data, config.train.output_dir, config.experiment.name = data, out, "r900ssl_export"
+    config.experiment.rollout.enabled = False  # no robosuite environment here
+    config.experiment.logging.log_tb = False
+    config.experiment.logging.terminal_output_to_txt = False
+    config.experiment.save.enabled = False
+    config.experiment.epoch_every_n_steps = 3  # one short epoch
+    config.experiment.validation_epoch_every_n_steps = 2
+    config.train.num_epochs, config.train.batch_size, config.train.cuda = 1, 4, False
+    config.observation.modalities.obs.low_dim = ["proprio"]  # our keys
+    config.observation.modalities.obs.rgb = ["top_rgb"]
+    config.observation.encoder.rgb.obs_randomizer_class = None  # its 76-px crop is larger than these frames
+train_script.train(config, device="cpu")
+print("r900ssl: robomimic trained")
+"""
+
+
+@pytest.mark.slow
+def test_robomimics_own_bc_training_runs_an_epoch_on_the_export(tmp_path):
+    """robomimic 0.3.0's ``scripts/train.py`` ``train`` with its default BC config (rollouts off, our obs
+    keys): it reads ``next_obs`` by default, so the export writes them as robomimic's datasets do."""
+    pytest.importorskip("robomimic", reason="robomimic is not importable (make setup installs it)")
+    pytest.importorskip("imageio", reason="robomimic's train utilities import imageio (make setup installs it)")
+    import subprocess
+    import sys
+
+    from r900ssl.data.export import write_robomimic as export
+
+    src = make_episode_file(tmp_path / "eps.hdf5", lengths=(6, 4, 5))
+    out = export(src, tmp_path / "rm.hdf5", val_fraction=0.34)
+    with h5py.File(out) as f:
+        obs, nxt = f["data/demo_0/obs"], f["data/demo_0/next_obs"]
+        assert sorted(nxt) == sorted(obs)
+        for key in obs:
+            np.testing.assert_array_equal(nxt[key][:-1], obs[key][1:])
+            np.testing.assert_array_equal(nxt[key][-1], obs[key][-1])
+    proc = subprocess.run([sys.executable, "-c", ROBOMIMIC_BC, str(tmp_path / "train"), str(out)],
+                          capture_output=True, text=True, timeout=600, check=False, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+    assert "Train Epoch 1" in proc.stdout and "r900ssl: robomimic trained" in proc.stdout
