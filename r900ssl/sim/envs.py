@@ -198,15 +198,24 @@ class CellEnv(gym.Env):
         """(H, W) bool mask of the task area: the objects and the gripper, seen from ``camera``."""
         if camera not in CAMERAS:
             raise ConfigError(f"unknown camera {camera!r}; choices: {', '.join(CAMERAS)}")
+        task_geoms = np.array(sorted(self._task_geom_ids()))
+        # Segmentation shows the nearest geom of a pixel whatever its alpha: the bottom camera would see
+        # only the transparent plate it looks through. See-through geoms are hidden while it renders.
+        m = self.model
+        rgba = m.geom_rgba  # a geom whose own alpha is 0 is not drawn, whatever its material
+        shown_alpha = np.where(m.geom_matid >= 0, m.mat_rgba[np.maximum(m.geom_matid, 0), 3], rgba[:, 3])
+        see_through = [g for g in range(m.ngeom) if shown_alpha[g] < 1.0 and g not in set(task_geoms)]
+        alpha = rgba[see_through, 3].copy()
         r = self._renderer_for_use()
         r.enable_segmentation_rendering()
         try:
+            rgba[see_through, 3] = 0.0
             r.update_scene(self.data, camera=camera)
             seg = r.render()
         finally:
+            rgba[see_through, 3] = alpha
             r.disable_segmentation_rendering()
         ids, types = seg[..., 0], seg[..., 1]
-        task_geoms = np.array(sorted(self._task_geom_ids()))
         return (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(ids, task_geoms)
 
     def _task_geom_ids(self) -> set[int]:

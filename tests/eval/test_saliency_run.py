@@ -153,3 +153,38 @@ def test_saliency_target_of_a_head_without_one_is_a_one_line_error():
 
     with pytest.raises(ConfigError, match=r"^policy 'plain' defines no saliency target"):
         Plain({}).saliency_target({}, 0)
+
+
+def test_the_bottom_cameras_task_area_share_is_not_zero_while_the_gripper_holds_a_cube(tmp_path):
+    """The bottom camera looks up through the transparent plate; the task-area mask must see through it
+    too, so a bottom-camera saliency map gets a share of its mass on the cube and the gripper."""
+    from r900ssl.data.episodes import Episode, EpisodeWriter
+    from r900ssl.eval.saliency.run import run_saliency
+    from r900ssl.sim import make_env
+    from r900ssl.sim.actors import ScriptedExpert
+
+    env = make_env("stack_two_layer", image_size=SIZE, cameras=("bottom",))
+    obs, info = env.reset(seed=5)
+    expert = ScriptedExpert(rng=np.random.default_rng(5))
+    expert.reset(env)
+    frames, proprio, actions, held = [], [], [], None
+    for _ in range(env.unwrapped.max_steps):
+        a = expert.act(obs, info)
+        frames.append(obs["bottom_rgb"]), proprio.append(obs["proprio"]), actions.append(a)
+        if info["holding"] and obs["proprio"][2] > 0.012:  # the cube between the fingers, lifted
+            held = len(frames) - 1
+            break
+        obs, _, _, _, info = env.step(a)
+    assert held is not None, "the scripted expert should lift the cube"
+    env.close()
+    attrs = {"success": False, "task": "stack_two_layer", "subtask": "full", "stage": "demo", "seed": 5,
+             "green_start": info["green_start"], "red_start": info["red_start"]}  # fmt: skip
+    path = tmp_path / "bottom.hdf5"
+    with EpisodeWriter(path) as w:
+        w.write(Episode(name="demo_5", top_rgb=np.stack(frames), bottom_rgb=np.stack(frames), proprio=np.stack(proprio),
+                        actions=np.stack(actions), attrs=attrs))  # fmt: skip
+    out = run_saliency({"encoder_only": "resnet_tiny", "demos": str(path), "camera": "bottom", "steps": [0, held],
+                        "output": str(tmp_path / "sal.png")})  # fmt: skip
+    assert out["replay"]["reason"] is None, out["replay"]
+    shares = {r["step"]: r for r in out["frames"]}
+    assert shares[held]["area_fraction"] > 0 and shares[held]["task_area_share"] > 0, shares
