@@ -1,4 +1,8 @@
-"""Drawing saliency: heat-map overlays, PNG grids (frame / overlay / task mask per column), mp4 videos."""
+"""Drawing saliency: heat-map overlays, PNG grids (frame / overlay / task mask per column), mp4 videos.
+
+The colour map is cividis (dark blue to yellow): perceptually uniform and free of the red and green of
+the cubes, so a hot spot is never mistaken for a cube.
+"""
 
 from __future__ import annotations
 
@@ -12,11 +16,14 @@ import numpy as np
 from r900ssl.errors import DataError
 
 
+COLORMAP = "cividis"
+
+
 def overlay(frame: np.ndarray, saliency: np.ndarray, alpha: float = 0.5) -> np.ndarray:
-    """RGB uint8 frame (H, W, 3) blended with the JET colour map of a [0, 1] saliency map (H, W)."""
+    """RGB uint8 frame (H, W, 3) blended with the cividis colour map of a [0, 1] saliency map (H, W)."""
     if frame.shape[:2] != saliency.shape:
         raise DataError(f"frame {frame.shape[:2]} and saliency {saliency.shape} differ in size")
-    heat = cv2.applyColorMap(np.uint8(255 * np.clip(saliency, 0, 1)), cv2.COLORMAP_JET)
+    heat = cv2.applyColorMap(np.uint8(255 * np.clip(saliency, 0, 1)), cv2.COLORMAP_CIVIDIS)
     heat = cv2.cvtColor(heat, cv2.COLOR_BGR2RGB)
     return np.uint8(np.clip((1 - alpha) * frame.astype(np.float32) + alpha * heat, 0, 255))
 
@@ -28,17 +35,7 @@ def mask_image(frame: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.uint8(out)
 
 
-def _label(img: np.ndarray, text: str) -> np.ndarray:
-    scale = max(0.3, img.shape[1] / 400)
-    out = img.copy()
-    cv2.putText(
-        out, text, (3, int(16 * scale) + 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA
-    )
-    return out
-
-
-def _upscale(img: np.ndarray, scale: int) -> np.ndarray:
-    return cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+ROW_TITLES = ("frame", "saliency over the frame", "task area: cubes + gripper")
 
 
 def grid(
@@ -49,28 +46,44 @@ def grid(
     min_side: int = 160,
     alpha: float = 0.5,
 ) -> np.ndarray:
-    """One column per frame: the frame, its saliency overlay, and (when known) the task mask."""
-    cols = []
-    for frame, sal, mask, label in zip(frames, maps, masks, labels):
-        scale = max(1, int(np.ceil(min_side / frame.shape[0])))
-        rows = [_label(_upscale(frame, scale), label), _upscale(overlay(frame, sal, alpha), scale)]
-        if mask is not None:
-            rows.append(_upscale(mask_image(frame, mask), scale))
-        cols.append(rows)
-    depth = max(len(c) for c in cols)
-    side = cols[0][0].shape[0]
-    for c in cols:  # a column without a mask gets a black cell so the grid stays rectangular
-        c += [np.zeros_like(c[0])] * (depth - len(c))
-    sep = 2
-    h = depth * side + (depth - 1) * sep
-    w = sum(c[0].shape[1] for c in cols) + (len(cols) - 1) * sep
-    canvas = np.full((h, w, 3), 255, np.uint8)
-    x = 0
-    for c in cols:
-        for r, cell in enumerate(c):
-            canvas[r * (side + sep) : r * (side + sep) + side, x : x + cell.shape[1]] = cell
-        x += c[0].shape[1] + sep
-    return canvas
+    """RGB uint8 image: one column per frame (titled by ``labels``), rows for the frame, its saliency
+    overlay and (when known) the frame darkened outside the task mask, each row named on the left, and a
+    colour bar of the normalised saliency. ``min_side`` is a cell's side in pixels, at least."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    if not (len(frames) == len(maps) == len(masks) == len(labels)) or not frames:
+        raise DataError(f"saliency grid needs as many frames, maps, masks and labels, at least one; found "
+                        f"{len(frames)}, {len(maps)}, {len(masks)}, {len(labels)}")
+    depth = 3 if any(m is not None for m in masks) else 2
+    dpi = 100
+    cell = max(min_side, 64) / dpi
+    fig, axes = plt.subplots(depth, len(frames), figsize=(cell * len(frames) + 1.6, cell * depth + 0.5),
+                             dpi=dpi, squeeze=False, layout="constrained")  # fmt: skip
+    for j, (frame, sal, mask, label) in enumerate(zip(frames, maps, masks, labels, strict=True)):
+        cells = [frame, overlay(frame, sal, alpha), mask_image(frame, mask) if mask is not None else None]
+        for i in range(depth):
+            ax = axes[i, j]
+            ax.set_xticks([]), ax.set_yticks([])
+            if cells[i] is None:
+                ax.text(0.5, 0.5, "no mask", ha="center", va="center", fontsize=8, transform=ax.transAxes)
+            else:
+                ax.imshow(cells[i], interpolation="nearest")
+            if i == 0:
+                ax.set_title(label, fontsize=8)
+            if j == 0:
+                ax.set_ylabel(ROW_TITLES[i], fontsize=8)
+    bar = fig.colorbar(ScalarMappable(Normalize(0, 1), cmap=COLORMAP), ax=axes[1, :].tolist(), shrink=0.9)
+    bar.set_label("saliency (normalised)", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return image
 
 
 def write_png(path: str | os.PathLike, rgb: np.ndarray) -> Path:
