@@ -15,7 +15,6 @@ import numpy as np
 
 from r900ssl.errors import DataError
 
-
 COLORMAP = "cividis"
 
 
