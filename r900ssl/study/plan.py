@@ -62,6 +62,9 @@ class Runtime:
     searchpath: list[str] = field(default_factory=list)  # the study's ``hydra.searchpath``, passed on likewise
     device_kind: str = "cpu"
     devices: int = 1
+    #: When a list, a step's entry-point runs are appended to it as ``(module, overrides)`` and not
+    #: started: how ``dry_run=true`` learns each step's command.
+    record: list | None = None
 
 
 @dataclass

@@ -40,6 +40,9 @@ def _run(ctx: StepContext, rt, module: str, overrides: list[str], nproc: int = 1
         extension.append("hydra.searchpath=[" + ",".join(_q(p) for p in rt.searchpath) + "]")
     # Hydra's own output of the child goes inside the step folder, never into ./outputs.
     overrides = [*extension, *overrides, f"hydra.run.dir={_q(ctx.out / 'hydra' / module.rsplit('.', 1)[-1])}"]
+    if getattr(rt, "record", None) is not None:
+        rt.record.append((module, overrides))
+        return
     run_module(
         module, overrides, _log(ctx, module), python=rt.python, echo=rt.echo, step=ctx.name, nproc=nproc
     )
@@ -395,6 +398,17 @@ def collect(ctx: StepContext, rt) -> dict:
 
 
 # ---- report ---------------------------------------------------------------------------------------
+def _headline(rankings, collection: dict | None) -> str:
+    """The report's first sentence: from the ranking, or for a Paradigm-I-only study from S2 against S1."""
+    from r900ssl.study.report.ranking import headline
+
+    stages = (collection or {}).get("table_ii") or {}
+    if not rankings and "S1" in stages and "S2" in stages:
+        (k1, n1), (k2, n2) = stages["S1"], stages["S2"]
+        return f"Paradigm I: the S2 policy succeeded {k2}/{n2} ({k2 / n2:.2f}) against S1's random {k1}/{n1} ({k1 / n1:.2f})."
+    return headline(rankings)
+
+
 PARADIGM_I_TABLES = ("I", "II", "VI")  # the collection's tables (a study without policies shows only these)
 RANDOM_STAGES = ("S1", "S4")  # random actions: nothing is trained
 SPREAD_DOC = "docs/findings.md, \"Closed-loop tests over training seeds\""
@@ -610,10 +624,11 @@ def report(ctx: StepContext, rt) -> dict:
     tables = study_tables(results, collection)
     if not paradigm_ii:  # Tables IV, V and VII would only say "not run"
         tables = [t for t in tables if t.number in PARADIGM_I_TABLES]
-    rep = Report(c["title"], summary, tables, compute=compute, figures=figures,
-                 sections=sections, rankings=rank_results(results))  # fmt: skip
+    rankings = rank_results(results)
+    rep = Report(c["title"], summary, tables, compute=compute, figures=figures, sections=sections,
+                 rankings=rankings, headline=_headline(rankings, collection))  # fmt: skip
     write_report(rep, ctx.out)
-    headline = []
+    headline = [rep.headline]
     for r in results:
         rates = ", ".join(f"{k} {format_rate(*v)}{seed_counts(r, k)}" for k, v in r.success.items()) or "no rollouts"
         pe = "PE not run" if r.pe is None else f"PE {r.pe:.4f}"

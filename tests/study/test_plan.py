@@ -95,7 +95,16 @@ def test_bad_study_configs_fail_with_one_line(tmp_path):
 def test_dry_run_lists_steps_without_running_them(tmp_path, capsys):
     run_study(_cfg("micro", f"run_dir={tmp_path}", "dry_run=true"))
     out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert lines[0].startswith("study micro: ") and "to run, 0 done" in lines[0]
+    assert lines[1] == f"run_dir: {tmp_path}"
     assert "pretrain_moco_vit_tiny" in out and "todo" in out
+    # A step that needs nothing earlier shows its command, with the paths the real run writes to.
+    frames = lines.index(next(line for line in lines if line.startswith("frames ")))
+    assert lines[frames + 1].startswith("    $ python -m r900ssl.generate task=push actor=pusher ")
+    assert f"out={tmp_path / 'steps' / 'frames' / 'shards'}" in lines[frames + 1]
+    assert "(reads what frames wrote: its command is known once they have run)" in out
+    assert "(runs in the study's own process" in out
     assert not (tmp_path / "steps").exists()
 
 

@@ -121,7 +121,7 @@ def test_random_init_and_spatial_rows_go_to_other_measured_policies_not_the_pape
     untrained, dino_spatial = results[0], results[3]
     assert table_iv([untrained]).measured_count() == 0
     assert table_iv([dino_spatial]).measured_count() == 0  # the paper's cells are read the paper's way: pooled
-    assert table_iv([_result("dino", 12, 2, objective="dino", stands_for="vit_small")]).measured_count() == 3
+    assert table_iv([_result("dino", 12, 2, objective="dino", stands_for="vit_small")]).measured_count() == 2  # S_one: n/a for task
     other = table_other(results)
     rows = dict(other.rows)
     assert set(rows) == {"untrained_vit_tiny_bc_gmm: random init (frozen) ViT-tiny + bc_gmm",
@@ -232,3 +232,20 @@ def test_a_random_init_encoder_with_the_sincos_embedding_is_labelled_apart():
     assert result_label(plain) == "random init (frozen) ViT-tiny + bc_gmm"
     assert result_label(control) == "random init (frozen, sin-cos position embedding) ViT-tiny + bc_gmm"
     assert PolicyResult.from_dict(vars(control)).encoder_kwargs == {"pos_embed": "sincos"}  # the report's record
+
+
+def test_the_headline_says_what_each_ranking_showed():
+    from r900ssl.study.report.ranking import headline
+
+    def untrained(name, k):
+        return _result(name, k, objective=None, data="untrained")
+
+    random_ahead = rank_results([untrained("rnd", 18), _result("moco", 5)])
+    moco_ahead = rank_results([untrained("rnd", 2), _result("moco", 19)])
+    a, b = headline(random_ahead), headline(moco_ahead)
+    assert a != b
+    assert a.startswith("random init (frozen)") and "no pre-trained encoder beat the random init (frozen) encoder" in a
+    assert "(moco) led on S_grasping with 19/50 (0.38), ahead of the random init (frozen) encoder significantly" in b
+    assert headline(rank_results([_result("a", 0), _result("b", 0)])) == (
+        "No policy succeeded at S_grasping: 0 of 100 rollouts across every row.")
+    assert headline([]) == "No policy was rolled out, so nothing is ranked."

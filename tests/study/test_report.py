@@ -108,21 +108,23 @@ def test_report_lists_every_promised_row_with_paper_numbers_and_no_invented_valu
         "IV": ["PE ↓", "S_grasping ↑", "S_one ↑", "S_two ↑"],
         "V": ["Params (M)", "PE ↓", "S_grasping ↑", "S_one ↑", "S_two ↑"],
         "VII": ["MoCo ViT-S", "BC (end-to-end ResNet18)", "Diffusion Policy"],
-        "I": ["π4 (random)", "π5 (autonomous)", "π6^{4} (composed)", "Human"],
-        "II": ["S1", "S2", "S3_12", "S3_12E", "S3_1", "S4", "S5", "S6_45", "S6_45E", "S6_4"],
-        "VI": ["L1_avg", "Success rate"],
     }
     for number, rows in expected_rows.items():
         section = md.split(f"### Table {number}:")[1].split("### Table")[0]
         for row in rows:
             assert f"| **{row}** (here) |" in section, (number, row)
             assert f"| {row} (paper) |" in section, (number, row)
-    # Every measured cell in the Markdown is either "not run", "n/a", the one result we gave, or a cost.
+    # A table nothing of which was measured is one line naming what fills it (no collection here).
+    for number, study in (("I", "python -m r900ssl.collect"), ("II", "+study=cpu_paradigm1"), ("VI", "r900ssl.collect")):
+        section = md.split(f"### Table {number}:")[1].split("###")[0].split("## ")[0]
+        assert "(here)" not in section and "Not measured by this study;" in section and study in section, section
+    # Every measured cell is a grey dash (not attempted), "n/a", the one result we gave, or a cost.
     here_rows = [line for line in md.splitlines() if "(here) |" in line]
     values = [v.strip() for line in here_rows for v in line.split("|")[2:-1]]
     given = {"0.041", "5.5", format_rate(9, 20), format_rate(6, 20), format_rate(2, 20),
-             "$0.0025 (0.05 CPU-core-h)", "$0.0005 (0.01 CPU-core-h)", "$0 (none)"}  # fmt: skip
-    assert set(values) - {NOT_RUN} <= given, set(values) - {NOT_RUN} - given
+             "$0.0025 (0.05 CPU-core-h)", "$0.0005 (0.01 CPU-core-h)", "$0 (none)", "n/a for task"}  # fmt: skip
+    assert set(values) - {"–"} <= given, set(values) - {"–"} - given
+    assert NOT_RUN not in md
     assert "0.032" in md.split("### Table IV:")[1].split("### Table V:")[0]  # the paper's MoCo PE beside ours
 
 
@@ -157,7 +159,7 @@ def test_html_embeds_the_figures_and_markdown_links_them(tmp_path):
     assert len(blobs) == 2
     assert base64.b64decode(blobs[0]) == curve.read_bytes()
     assert "<td>pretrain_moco</td><td>0.5000 GPU-h</td><td>$1.50</td><td>42 s</td>" in page
-    assert 'class="notrun"' in page
+    assert "Not measured by this study; python -m r900ssl.study +study=cpu_table4" in page  # no table measured
 
 
 def test_training_curves_skip_missing_or_empty_logs(tmp_path):

@@ -191,3 +191,33 @@ def ranking_intro(rankings: list[Ranking]) -> str:
     """The ranking section's first paragraph: what its tests count."""
     seeded = any(len(row.seed_counts) > 1 for r in rankings for row in r.rows)
     return SEEDS_INTRO if seeded else INTRO
+
+
+def headline(rankings: list[Ranking]) -> str:
+    """One sentence of what the run showed, from the first metric's rankings: which row led, and whether
+    its lead is established (over the random-init encoder when the study has one, else over the next
+    row); every row at zero says so instead."""
+    if not rankings:
+        return "No policy was rolled out, so nothing is ranked."
+    metric = rankings[0].metric
+    name = METRIC_NAMES.get(metric, metric)
+    candidates = [r for r in rankings if r.metric == metric]
+    best = max(candidates, key=lambda r: (_rate(r.rows[0]), -candidates.index(r)))
+    top = best.rows[0]
+    if top.successes == 0:
+        trials = sum(row.trials for r in candidates for row in r.rows)
+        return f"No policy succeeded at {name}: 0 of {trials} rollouts across every row."
+    where = f" under the {best.readout} readout" if best.readout else ""
+    lead = f"{top.label} ({top.name}) led on {name}{where} with {top.successes}/{top.trials} ({top.rate:.2f})"
+    if top.untrained:
+        return f"{lead}: no pre-trained encoder beat the {UNTRAINED_LABEL} encoder here."
+    versus = next((c for c in best.against_random if top.name in (c.higher.name, c.lower.name)), None)
+    if versus is not None:
+        test = f"permutation p {format_p(versus.seed_p)}" if versus.seed_p is not None else f"Fisher p {format_p(versus.p)}"
+        verdict = "significantly" if versus.significant else "but not significantly"
+        return f"{lead}, ahead of the {UNTRAINED_LABEL} encoder {verdict} ({test})."
+    if len(best.rows) == 1:
+        return f"{lead}; it is the only row, so nothing is compared."
+    nxt = best.adjacent[0]
+    verdict = "a significant lead" if nxt.significant else "a lead that is not significant"
+    return f"{lead}, {verdict} over {nxt.lower.name} ({nxt.lower.successes}/{nxt.lower.trials})."

@@ -1,7 +1,8 @@
 """Write a study's ``report.md`` and a self-contained ``report.html`` (figures embedded as base64 PNG).
 
 Each table prints, for every row, the value measured here and, on the line below, the paper's value,
-so the two can be read side by side. A value the study did not produce says "not run".
+so the two can be read side by side. A value the study did not attempt is a grey "–"; a table it measured
+nothing of is one line that names the studies that fill it.
 """
 
 from __future__ import annotations
@@ -14,7 +15,9 @@ from pathlib import Path
 
 from r900ssl.io import atomic_write_text
 from r900ssl.study.report.ranking import Ranking, ranking_intro
-from r900ssl.study.report.tables import Compute, Table, usd
+from r900ssl.study.report.tables import FILLED_BY, NOT_RUN, Compute, Table, usd
+
+NOT_ATTEMPTED = "–"  # how a cell the study did not attempt is drawn
 
 
 @dataclass
@@ -33,19 +36,32 @@ class Report:
     figures: list[Figure] = field(default_factory=list)
     sections: list[tuple[str, str]] = field(default_factory=list)  # (heading, markdown body)
     rankings: list[Ranking] = field(default_factory=list)  # one per success metric measured
+    headline: str = ""  # one sentence: what the run showed (ranking.headline)
 
 
 def _md_escape(text: str) -> str:
     return text.replace("|", "\\|")
 
 
+def _shown(text: str) -> str:
+    return NOT_ATTEMPTED if text == NOT_RUN else text
+
+
+def empty_table_line(table: Table) -> str:
+    """The one line of a table the study measured nothing of."""
+    where = FILLED_BY.get(table.number)
+    return f"Not measured by this study{'; ' + where + ' fills it' if where else ''}."
+
+
 def table_markdown(table: Table) -> str:
     lines = [f"### Table {table.number}: {table.title}", ""]
+    if not table.measured_count():
+        return "\n".join([*lines, empty_table_line(table)]) + "\n"
     lines.append("| | " + " | ".join(_md_escape(c) for c in table.columns) + " |")
     lines.append("|---|" + "---|" * len(table.columns))
     for label, cells in table.rows:
         lines.append(
-            f"| **{_md_escape(label)}** (here) | " + " | ".join(_md_escape(c.measured) for c in cells) + " |"
+            f"| **{_md_escape(label)}** (here) | " + " | ".join(_md_escape(_shown(c.measured)) for c in cells) + " |"
         )
         lines.append(
             f"| {_md_escape(label)} (paper) | " + " | ".join(_md_escape(c.paper or "-") for c in cells) + " |"
@@ -122,11 +138,13 @@ def compute_markdown(compute: list[Compute]) -> str:
 def render_markdown(report: Report, figure_links: dict[str, str]) -> str:
     """``figure_links`` maps each figure's title to the relative path the Markdown links to."""
     out = [f"# {report.title}", ""]
+    if report.headline:
+        out += [f"**{report.headline}**", ""]
     out.extend(f"- {line}" for line in report.summary)
     out.append("")
     out.append(
         "Success rates: measured rate, 95 % Wilson interval, (successes/trials). Each row shows the value "
-        "measured here and, below it, the paper's value. 'not run' = this study did not produce it."
+        f"measured here and, below it, the paper's value. {NOT_ATTEMPTED} = this study did not attempt it."
     )
     out.append("")
     for table in report.tables:
@@ -154,16 +172,18 @@ def render_markdown(report: Report, figure_links: dict[str, str]) -> str:
 _CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:.5em 0 1em}td,th{border:1px solid #ccc;padding:3px 8px;font-size:13px}
 tr.paper td{color:#777;background:#fafafa}th{background:#f0f0f0}img{max-width:100%;border:1px solid #ddd}
-.notrun{color:#b00}"""
+.none{color:#aaa;text-align:center}.headline{font-size:15px}"""
 
 
 def _cell_html(text: str) -> str:
-    esc = html.escape(text)
-    return f'<td class="notrun">{esc}</td>' if text == "not run" else f"<td>{esc}</td>"
+    return f'<td class="none">{NOT_ATTEMPTED}</td>' if text == NOT_RUN else f"<td>{html.escape(text)}</td>"
 
 
 def table_html(table: Table) -> str:
-    h = [f"<h3>Table {table.number}: {html.escape(table.title)}</h3>", "<table>"]
+    h = [f"<h3>Table {table.number}: {html.escape(table.title)}</h3>"]
+    if not table.measured_count():
+        return h[0] + f"<p>{html.escape(empty_table_line(table)).replace('`', '')}</p>"
+    h.append("<table>")
     h.append("<tr><th></th>" + "".join(f"<th>{html.escape(c)}</th>" for c in table.columns) + "</tr>")
     for label, cells in table.rows:
         h.append(
@@ -185,7 +205,10 @@ def table_html(table: Table) -> str:
 def render_html(report: Report) -> str:
     """One self-contained page: every figure is inlined as a base64 PNG."""
     h = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{html.escape(report.title)}</title>"]
-    h.append(f"<style>{_CSS}</style></head><body><h1>{html.escape(report.title)}</h1><ul>")
+    h.append(f"<style>{_CSS}</style></head><body><h1>{html.escape(report.title)}</h1>")
+    if report.headline:
+        h.append(f"<p class='headline'><b>{html.escape(report.headline)}</b></p>")
+    h.append("<ul>")
     h.extend(f"<li>{html.escape(line)}</li>" for line in report.summary)
     h.append(
         "</ul><p>Success rates: measured rate, 95 % Wilson interval, (successes/trials). Grey rows: the paper.</p>"

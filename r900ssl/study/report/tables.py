@@ -3,8 +3,9 @@
 A :class:`PolicyResult` is what one evaluated policy produced (PE, success counts, measured compute).
 The table builders (:func:`table_iv`, :func:`table_v`, :func:`table_vii`, and :func:`table_i`,
 :func:`table_ii`, :func:`table_vi` for Paradigm I) pick, for every row and column the paper prints,
-the result that measures it, or leave the cell empty, which renders as "not run". Every cell
-carries the paper's own number from :mod:`r900ssl.study.report.paper_numbers`.
+the result that measures it, or leave the cell empty (:data:`NOT_RUN`, drawn as a grey "–"). Every cell
+carries the paper's own number from :mod:`r900ssl.study.report.paper_numbers`; a table the study measured
+nothing of is one line naming the studies that fill it (:data:`FILLED_BY`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,16 @@ from r900ssl.study.report.paper_numbers import paper_number
 from r900ssl.study.report.stats import wilson_interval
 
 NOT_RUN = "not run"
+NOT_APPLICABLE = "n/a for task"
+#: The studies (and commands) whose runs fill each of the paper's tables.
+FILLED_BY = {
+    "IV": "`python -m r900ssl.study +study=cpu_table4` (2 CPU cores) or `+study=paper_table4` (a GPU cluster)",
+    "V": "`python -m r900ssl.study +study=paper_table5` (a GPU cluster)",
+    "VII": "`python -m r900ssl.study +study=cpu_table7` (2 CPU cores) or `+study=paper_table7` (a GPU cluster)",
+    "I": "the collector's whole sequence, `python -m r900ssl.collect output=runs/boot`",
+    "II": "`python -m r900ssl.study +study=cpu_paradigm1` (S1, S2) or `python -m r900ssl.collect output=runs/boot` (every stage)",
+    "VI": "the collector's whole sequence, `python -m r900ssl.collect output=runs/boot`",
+}
 SUCCESS_ROWS = ("s_grasping", "s_one", "s_two")
 ROW_LABELS = {
     "pe": "PE ↓",
@@ -119,7 +130,8 @@ class Table:
     notes: list[str] = field(default_factory=list)
 
     def measured_count(self) -> int:
-        return sum(c.measured != NOT_RUN for _, cells in self.rows for c in cells)
+        """Cells the study measured (neither not run nor inapplicable to its task)."""
+        return sum(c.measured not in (NOT_RUN, NOT_APPLICABLE) for _, cells in self.rows for c in cells)
 
 
 def usd(x: float) -> str:
@@ -150,7 +162,7 @@ def _measured(result: PolicyResult | None, row: str) -> str:
         return NOT_RUN if result.pe is None else f"{result.pe:.3f}"
     if row in SUCCESS_ROWS:
         if row not in result.success:
-            return "n/a for task" if result.success else NOT_RUN
+            return NOT_APPLICABLE if result.success else NOT_RUN
         return format_rate(*result.success[row]) + seed_counts(result, row)
     if row == "params_m":
         return NOT_RUN if result.params_m is None else f"{result.params_m:.2g}"
@@ -226,7 +238,7 @@ def table_iv(results: list[PolicyResult]) -> Table:
     if any(r is None for (o, d), r in zip(keys, picked, strict=True) if d == "imagenet"):
         notes.append(
             "ImageNet columns need local weight files (`imagenet_weights.<objective>=/path`); nothing is "
-            "downloaded, so without them they say 'not run'."
+            "downloaded, so without them those columns stay empty."
         )
     return Table("IV", "Impact of pre-training objectives (ViT-S, BC-GMM)", columns, rows, notes)
 
