@@ -22,6 +22,9 @@ import sys
 from omegaconf import DictConfig
 
 from r900ssl.cli import entry_point
+from r900ssl.policies import load_all
+
+load_all()  # each head stores its config schema (policy/<name>_schema), which its YAML starts from
 
 log = logging.getLogger("r900ssl.train_policy")
 

@@ -12,7 +12,11 @@ pytest.register_assert_rewrite("tests._helpers")  # plain asserts in helpers rep
 
 import torch
 
+import r900ssl.engine.trainer  # noqa: F401  (stores trainer/schema, which the trainer configs start from)
+from r900ssl.policies import load_all
+
 torch.set_num_threads(1)
+load_all()  # the heads store policy/<name>_schema, which their configs start from
 
 
 # The files that take minutes, longest first. `make test` runs files on three workers in collection order

@@ -57,9 +57,12 @@ class Policy(TrainModule):
     :meth:`predict_action` and ``training_step``.
 
     ``config`` must be the keyword arguments that rebuild this policy with ``build_policy(name, **config)``.
+    A head of the package keeps its options in a :class:`~r900ssl.policies.config.HeadConfig` subclass,
+    ``config_class``, and passes its ``to_dict()`` here.
     """
 
     name: ClassVar[str] = ""
+    config_class: ClassVar[type | None] = None  # the head's HeadConfig subclass, when it has one
     n_obs_steps: int = 1
     n_action_steps: int = 1
 

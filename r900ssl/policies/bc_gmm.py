@@ -36,6 +36,7 @@ the move itself is what the image has to supply.
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -46,10 +47,11 @@ from r900ssl.engine.ema import ema_decay, ema_update_module
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
+from r900ssl.policies.config import HeadConfig, register_schema
 from r900ssl.policies.frozen import PolicyEncoder
 from r900ssl.policies.gmm import MIN_STD, gmm_mode, gmm_nll, gmm_sample, gmm_scales
 from r900ssl.policies.readout import TRAINED_READOUTS, build_readout, check_readout
-from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
+from r900ssl.spec import ACTION_DIM
 
 EVAL_SAMPLING = ("sample", "mode")
 ACTION_FRAMES = ("absolute", "relative")
@@ -79,139 +81,160 @@ class GMMHead(nn.Module):
         return self.mean(h).view(shape), self.scale(h).view(shape), self.logits(h)
 
 
+@dataclass
+class BCGMMConfig(HeadConfig):
+    """BC-GMM's options (``r900ssl/configs/policy/bc_gmm.yaml`` holds the paper's values)."""
+
+    head = "bc_gmm"
+
+    num_modes: int = 5
+    """mixture components (R900: "five kernels")"""
+    hidden_dims: list[int] = field(default_factory=lambda: [1024, 1024])
+    """MLP widths of the head (robomimic's actor_layer_dims)"""
+    min_std: float = MIN_STD
+    """added to the softplus scales (robomimic's min_std)"""
+    low_noise_eval: bool = True
+    """at evaluation every std becomes min_std (robomimic's low_noise_eval)"""
+    eval_sampling: str = "sample"
+    """sample: a component drawn by its weight, its mean (+1e-4 noise), as robomimic | mode: the mean of the
+    most probable component (deterministic)"""
+    feature_dim: int | None = None
+    """the encoder's feature size, to catch a wrong encoder; None takes the encoder's"""
+    normalizer_mode: str = "minmax"
+    """action and proprio normalisation fitted on the training set: minmax ([-1, 1]) | gaussian | identity"""
+    use_proprio: bool = True
+    """concatenate the normalised proprio to the image feature (R900: visual and proprioceptive input)"""
+    feature_norm: bool = False
+    """standardise frozen features per dimension with statistics of the training set's cached features"""
+    n_obs_steps: int = 1
+    """observation steps: BC-GMM sees the current step only"""
+    n_action_steps: int = 1
+    """actions executed per prediction: BC-GMM predicts one"""
+    mean_activation: str = "tanh"
+    """tanh: component means squashed into (-1, 1) as robomimic's GMMActorNetwork does with use_tanh=false |
+    none: unbounded"""
+    readout: str = "pooled"
+    """how the head reads the frozen encoder: pooled (R900: the encoder's vector) | keypoints | spatial_softmax |
+    attention (the last three beyond the paper; docs/policies.md)"""
+    num_kp: int = 32
+    """keypoints of readout=spatial_softmax"""
+    attn_dim: int = 64
+    """readout=attention: channels the tokens are projected to, and the pooled vector's size"""
+    attn_heads: int = 4
+    """readout=attention: attention heads (attn_dim must be a multiple)"""
+    action_frame: str = "absolute"
+    """absolute: the commanded target (R900, robomimic) | relative: on relative_dims, the move from the
+    current proprio to the target (beyond the paper)"""
+    relative_dims: list[int] = field(default_factory=lambda: [0, 1, 2, 3])
+    """action dimensions read relative to the proprio with action_frame=relative (x, y, z, yaw)"""
+    use_ema: bool = False
+    """act with a power-law EMA of the trained readout and head (Diffusion Policy's EMAModel; beyond the paper)"""
+    ema_power: float = 0.75
+    """EMA power: decay = 1 - (1 + n) ** -power, capped at 0.9999"""
+    proprio_noise: float | list[float] = 0.0
+    """std of Gaussian noise added to the proprio while training, env units: one number, or one per proprio
+    dimension (robomimic's GaussianNoiseRandomizer; beyond the paper)"""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if (int(self.n_obs_steps), int(self.n_action_steps)) != (1, 1):
+            raise ConfigError(
+                f"BC-GMM observes 1 step and predicts 1 action; found n_obs_steps={self.n_obs_steps}, "
+                f"n_action_steps={self.n_action_steps} (use policy=diffusion for histories and chunks)"
+            )
+        for name, value, choices in (("eval_sampling", self.eval_sampling, EVAL_SAMPLING),
+                                     ("mean_activation", self.mean_activation, MEAN_ACTIVATIONS),
+                                     ("action_frame", self.action_frame, ACTION_FRAMES)):  # fmt: skip
+            if value not in choices:
+                raise ConfigError(f"unknown {name} {value!r}; choices: {', '.join(choices)}")
+        self.readout = check_readout(self.readout)
+        self.relative_dims = sorted({int(d) for d in self.relative_dims})
+        shared = min(int(self.action_dim), int(self.proprio_dim))
+        if self.action_frame == "relative" and (
+            not self.relative_dims or self.relative_dims[0] < 0 or self.relative_dims[-1] >= shared
+        ):
+            raise ConfigError(
+                f"relative_dims {self.relative_dims} must be action dimensions that the proprio shares: 0..{shared - 1}"
+            )
+        if int(self.num_modes) < 1:
+            raise ConfigError(f"num_modes must be >= 1; found {self.num_modes}")
+        if self.use_ema and not 0.0 < float(self.ema_power) <= 1.0:
+            raise ConfigError(f"ema_power={self.ema_power!r}, expected a number in (0, 1]")
+        noise = self.proprio_noise
+        noise = [float(noise)] * int(self.proprio_dim) if np.isscalar(noise) else [float(v) for v in noise]
+        if not any(noise):  # no noise: whatever the width given, one zero per proprio dimension of the data
+            noise = [0.0] * int(self.proprio_dim)
+        if len(noise) != int(self.proprio_dim) or min(noise) < 0:
+            raise ConfigError(
+                f"proprio_noise {self.proprio_noise!r}: expected one std >= 0 or {int(self.proprio_dim)} of them (env units)"
+            )
+        self.proprio_noise = noise
+        self.hidden_dims = [int(h) for h in self.hidden_dims]
+
+
 @POLICIES.register("bc_gmm")
 class BCGMMPolicy(Policy):
-    """BC-GMM on an encoder (see the module docstring). Build with ``build_policy("bc_gmm", encoder={...})``."""
+    """BC-GMM on an encoder (see the module docstring). Build with ``build_policy("bc_gmm", encoder={...},
+    **options)``; the options are :class:`BCGMMConfig`'s."""
 
     name = "bc_gmm"
+    config_class = BCGMMConfig
     n_obs_steps = 1
     n_action_steps = 1
 
-    def __init__(
-        self,
-        encoder: dict[str, Any],
-        num_modes: int = 5,
-        hidden_dims: list[int] | tuple[int, ...] = (1024, 1024),
-        min_std: float = MIN_STD,
-        low_noise_eval: bool = True,
-        eval_sampling: str = "sample",
-        feature_dim: int | None = None,
-        normalizer_mode: str = "minmax",
-        use_proprio: bool = True,
-        feature_norm: bool = False,
-        n_obs_steps: int = 1,
-        n_action_steps: int = 1,
-        mean_activation: str = "tanh",
-        readout: str = "pooled",
-        num_kp: int = 32,
-        attn_dim: int = 64,
-        attn_heads: int = 4,
-        action_dim: int = ACTION_DIM,
-        proprio_dim: int = PROPRIO_DIM,
-        action_frame: str = "absolute",
-        relative_dims: list[int] | tuple[int, ...] = (0, 1, 2, 3),
-        use_ema: bool = False,
-        ema_power: float = 0.75,
-        proprio_noise: float | list[float] | tuple[float, ...] = 0.0,
-    ):
-        if (int(n_obs_steps), int(n_action_steps)) != (1, 1):
-            raise ConfigError(
-                f"BC-GMM observes 1 step and predicts 1 action; found n_obs_steps={n_obs_steps}, "
-                f"n_action_steps={n_action_steps} (use policy=diffusion for histories and chunks)"
-            )
-        if eval_sampling not in EVAL_SAMPLING:
-            raise ConfigError(f"unknown eval_sampling {eval_sampling!r}; choices: {', '.join(EVAL_SAMPLING)}")
-        if mean_activation not in MEAN_ACTIVATIONS:
-            raise ConfigError(
-                f"unknown mean_activation {mean_activation!r}; choices: {', '.join(MEAN_ACTIVATIONS)}"
-            )
-        if action_frame not in ACTION_FRAMES:
-            raise ConfigError(f"unknown action_frame {action_frame!r}; choices: {', '.join(ACTION_FRAMES)}")
-        relative_dims = sorted({int(d) for d in relative_dims})
-        shared = min(int(action_dim), int(proprio_dim))
-        if action_frame == "relative" and (not relative_dims or relative_dims[0] < 0 or relative_dims[-1] >= shared):
-            raise ConfigError(
-                f"relative_dims {relative_dims} must be action dimensions that the proprio shares: 0..{shared - 1}"
-            )
-        if int(num_modes) < 1:
-            raise ConfigError(f"num_modes must be >= 1; found {num_modes}")
-        noise = [float(proprio_noise)] * int(proprio_dim) if np.isscalar(proprio_noise) else [float(v) for v in proprio_noise]
-        if len(noise) != int(proprio_dim) or min(noise) < 0:
-            raise ConfigError(
-                f"proprio_noise {proprio_noise!r}: expected one std >= 0 or {int(proprio_dim)} of them (env units)"
-            )
-        readout = check_readout(readout)
+    def __init__(self, **options: Any):
+        cfg = BCGMMConfig.from_dict(options)
+        readout = cfg.readout
         output = "grid" if readout in TRAINED_READOUTS else readout
-        self_encoder = PolicyEncoder(encoder, output=output)
-        if feature_dim is not None and int(feature_dim) != self_encoder.feature_dim:
+        self_encoder = PolicyEncoder(cfg.encoder, output=output)
+        if cfg.feature_dim is not None and int(cfg.feature_dim) != self_encoder.feature_dim:
             raise ConfigError(
                 f"encoder {self_encoder.spec['name']!r} gives {self_encoder.feature_dim}-d features; "
-                f"the head expects feature_dim={feature_dim}"
+                f"the head expects feature_dim={cfg.feature_dim}"
             )
-        config = {
-            "encoder": self_encoder.spec,
-            "num_modes": int(num_modes),
-            "hidden_dims": [int(h) for h in hidden_dims],
-            "min_std": float(min_std),
-            "low_noise_eval": bool(low_noise_eval),
-            "eval_sampling": eval_sampling,
-            "feature_dim": self_encoder.feature_dim,
-            "normalizer_mode": normalizer_mode,
-            "use_proprio": bool(use_proprio),
-            "feature_norm": bool(feature_norm),
-            "mean_activation": mean_activation,
-            "readout": readout,
-            "num_kp": int(num_kp),
-            "attn_dim": int(attn_dim),
-            "attn_heads": int(attn_heads),
-            "action_dim": int(action_dim),
-            "proprio_dim": int(proprio_dim),
-            "action_frame": action_frame,
-            "relative_dims": relative_dims,
-            "use_ema": bool(use_ema),
-            "ema_power": float(ema_power),
-            "proprio_noise": noise,
-        }
+        cfg.encoder, cfg.feature_dim = self_encoder.spec, self_encoder.feature_dim
+        config = cfg.to_dict()
+        for key in ("n_obs_steps", "n_action_steps"):  # fixed for BC-GMM: not part of what rebuilds it
+            config.pop(key)
         super().__init__(config)
+        self.cfg = cfg
         self.encoder = self_encoder
         self.feature_dim = self_encoder.feature_dim
         self.image_size = self_encoder.image_size
-        self.min_std = float(min_std)
-        self.low_noise_eval = bool(low_noise_eval)
-        self.eval_sampling = eval_sampling
-        self.use_proprio = bool(use_proprio)
-        self.feature_norm = bool(feature_norm)
-        self.mean_activation = mean_activation
-        # Standardised frozen features (fitted with the cached features; identity until fitted).
+        self.min_std = float(cfg.min_std)
+        self.low_noise_eval = bool(cfg.low_noise_eval)
+        self.eval_sampling = cfg.eval_sampling
+        self.use_proprio = bool(cfg.use_proprio)
+        self.feature_norm = bool(cfg.feature_norm)
+        self.mean_activation = cfg.mean_activation
         self.readout_name = readout
         # spatial_softmax, attention: a trained layer between the frozen token grid and the MLP.
-        self.readout = build_readout(readout, self_encoder.channels, int(num_kp), int(attn_dim), int(attn_heads))
+        self.readout = build_readout(readout, self_encoder.channels, cfg.num_kp, cfg.attn_dim, cfg.attn_heads)
         head_in = self.readout.out_dim if readout in TRAINED_READOUTS else self.feature_dim
+        # Standardised frozen features (fitted with the cached features; identity until fitted).
         self.normalizer.add_field("feature", head_in, "gaussian")
         if readout in TRAINED_READOUTS and self.feature_norm:
             # Each token channel standardised over frames and positions (statistics from the cached grid):
             # a random encoder's tokens differ little between positions next to their channel offsets,
             # and the keypoint projection sees the differences only once the offsets are gone.
             self.normalizer.add_field("token", self_encoder.channels, "gaussian")
-        in_dim = head_in + (self.proprio_dim if use_proprio else 0)
-        self.head = GMMHead(in_dim, config["hidden_dims"], config["num_modes"], action_dim=self.action_dim)
-        self.action_frame = action_frame
-        self.relative_dims = relative_dims
-        if action_frame == "relative":
+        in_dim = head_in + (self.proprio_dim if self.use_proprio else 0)
+        self.head = GMMHead(in_dim, cfg.hidden_dims, cfg.num_modes, action_dim=self.action_dim)
+        self.action_frame = cfg.action_frame
+        self.relative_dims = cfg.relative_dims
+        if self.action_frame == "relative":
             # What the mixture models: the action with relative_dims replaced by (action - proprio),
             # min-max scaled per dimension like the action (statistics from the training set).
-            self.normalizer.add_field("target", self.action_dim, normalizer_mode)
-        self.use_ema = bool(use_ema)
-        self.ema_power = float(ema_power)
+            self.normalizer.add_field("target", self.action_dim, cfg.normalizer_mode)
+        self.use_ema = bool(cfg.use_ema)
+        self.ema_power = float(cfg.ema_power)
         if self.use_ema:
-            if not 0.0 < self.ema_power <= 1.0:
-                raise ConfigError(f"ema_power={ema_power!r}, expected a number in (0, 1]")
             # Power-law EMA of the trained readout and head (Diffusion Policy's EMAModel), used at inference;
             # a sub-module so the checkpoint holds it.
             self.ema = nn.ModuleDict({"readout": copy.deepcopy(self.readout), "head": copy.deepcopy(self.head)})
             self.ema.requires_grad_(False)
             self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
-        self.register_buffer("proprio_noise", torch.tensor(noise), persistent=False)
+        self.register_buffer("proprio_noise", torch.tensor(cfg.proprio_noise), persistent=False)
         self._generator = torch.Generator().manual_seed(0)
 
     def set_normalizer(self, normalizer) -> None:
@@ -418,3 +441,6 @@ class BCGMMPolicy(Policy):
             return self.predict_action_batch(batch)[0].cpu().numpy().astype(np.float32)
         finally:
             self.train(was_training)
+
+
+register_schema(BCGMMConfig)

@@ -23,6 +23,7 @@ power-law EMA of the weights (:func:`ema_decay`) that is used at inference.
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,9 +35,9 @@ from r900ssl.engine.ema import ema_decay, ema_update_module
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
+from r900ssl.policies.config import HeadConfig, register_schema
 from r900ssl.policies.obs_encoder import DiffusionObsEncoder, crop_size
 from r900ssl.policies.unet1d import ConditionalUnet1D
-from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 SAMPLERS = ("ddpm", "ddim")
 
@@ -91,116 +92,147 @@ def _vision_encoder(spec: dict[str, Any], image_size: int, crop_ratio: float) ->
     return build_encoder(spec["name"], pretrained=spec["checkpoint"], **kwargs, image_size=crop)
 
 
-@POLICIES.register("diffusion")
-class DiffusionPolicy(Policy):
-    """Diffusion Policy with the CNN-hybrid observation encoder (see the module docstring).
+@dataclass
+class DiffusionConfig(HeadConfig):
+    """Diffusion Policy's options; ``r900ssl/configs/policy/diffusion.yaml`` holds the original's values
+    (train_diffusion_unet_hybrid_workspace.yaml)."""
 
-    Every constructor argument is a key of ``r900ssl/configs/policy/diffusion.yaml`` (commented there).
-    """
+    head = "diffusion"
 
-    name = "diffusion"
+    encoder: dict[str, Any] = field(default_factory=lambda: {"name": "resnet18"})
+    """the vision net (name, checkpoint, freeze, kwargs), trained end to end from scratch as the original"""
+    image_size: int = 128
+    """the policy's input side; other frame sizes are area-resized"""
+    horizon: int = 16
+    """predicted action steps per chunk (R900: a 16-step prediction horizon)"""
+    n_obs_steps: int = 2
+    """observation history (R900: 2-step observations)"""
+    n_action_steps: int = 8
+    """executed steps per chunk, from the current step on (R900: 8-step execution)"""
+    num_train_timesteps: int = 100
+    """DDPM diffusion steps in training"""
+    beta_schedule: str = "squaredcos_cap_v2"
+    """DDPM noise schedule (fixed_small variance, samples clipped to [-1, 1], epsilon target)"""
+    sampler: str = "ddpm"
+    """ddpm (all num_train_timesteps steps, the original) | ddim (num_inference_steps steps)"""
+    num_inference_steps: int | None = None
+    """reverse steps at inference; None = num_train_timesteps (DDPM must run them all)"""
+    down_dims: list[int] = field(default_factory=lambda: [512, 1024, 2048])
+    """UNet channels per level"""
+    kernel_size: int = 5
+    """temporal conv kernel"""
+    n_groups: int = 8
+    """GroupNorm groups inside the UNet"""
+    step_embed_dim: int = 128
+    """diffusion-step embedding size"""
+    crop_ratio: float = 76 / 84
+    """random-crop side / frame side in training, centre crop at inference"""
+    pool: str = "spatial_softmax"
+    """spatial_softmax (robomimic's VisualCore, the hybrid's choice) | avg (global pool)"""
+    num_kp: int = 32
+    """spatial-softmax keypoints"""
+    feature_dim: int = 64
+    """image feature size after the keypoint projection"""
+    group_norm: bool = True
+    """replace every BatchNorm2d by GroupNorm(C // 16, C) (EMA and BatchNorm do not mix)"""
+    feature_activation: str = "relu"
+    """relu: robomimic's ReLU on the image feature (the reference) | none"""
+    pixel_norm: str = "range"
+    """range: pixels in [-1, 1] (the reference) | encoder: the encoder's mean and std (a frozen pre-trained one)"""
+    use_ema: bool = True
+    """evaluate with the EMA weights"""
+    ema_power: float = 0.75
+    """EMAModel power: decay = 1 - (1 + n / inv_gamma) ** -power"""
+    ema_inv_gamma: float = 1.0
+    """EMAModel inv_gamma"""
+    ema_max_value: float = 0.9999
+    """EMAModel max decay"""
+    ema_min_value: float = 0.0
+    """EMAModel min decay"""
+    ema_update_after_step: int = 0
+    """EMAModel update_after_step"""
+    sample_seed: int | None = None
+    """seed of the sampling noise at each reset(); None = the global torch RNG"""
 
-    def __init__(
-        self,
-        encoder: dict[str, Any] | str = "resnet18",
-        image_size: int = 128,
-        horizon: int = 16,
-        n_obs_steps: int = 2,
-        n_action_steps: int = 8,
-        num_train_timesteps: int = 100,
-        beta_schedule: str = "squaredcos_cap_v2",
-        sampler: str = "ddpm",
-        num_inference_steps: int | None = None,
-        down_dims: tuple[int, ...] | list[int] = (512, 1024, 2048),
-        kernel_size: int = 5,
-        n_groups: int = 8,
-        step_embed_dim: int = 128,
-        crop_ratio: float = 76 / 84,
-        pool: str = "spatial_softmax",
-        num_kp: int = 32,
-        feature_dim: int = 64,
-        group_norm: bool = True,
-        feature_activation: str = "relu",
-        pixel_norm: str = "range",
-        use_ema: bool = True,
-        ema_power: float = 0.75,
-        ema_inv_gamma: float = 1.0,
-        ema_max_value: float = 0.9999,
-        ema_min_value: float = 0.0,
-        ema_update_after_step: int = 0,
-        sample_seed: int | None = None,
-        action_dim: int = ACTION_DIM,
-        proprio_dim: int = PROPRIO_DIM,
-        **unused: Any,
-    ):
-        encoder = diffusion_encoder_spec(encoder)
-        config = {k: v for k, v in locals().items() if k not in ("self", "unused", "__class__")}
-        config.update(unused)
-        super().__init__(config)
-        if not 1 <= n_obs_steps <= horizon:
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.encoder = diffusion_encoder_spec(self.encoder)
+        self.down_dims = [int(d) for d in self.down_dims]
+        horizon, n_obs, n_act = int(self.horizon), int(self.n_obs_steps), int(self.n_action_steps)
+        if not 1 <= n_obs <= horizon:
+            raise ConfigError(f"need 1 <= n_obs_steps <= horizon; found n_obs_steps={n_obs}, horizon={horizon}")
+        if not 1 <= n_act <= horizon - n_obs + 1:
             raise ConfigError(
-                f"need 1 <= n_obs_steps <= horizon; found n_obs_steps={n_obs_steps}, horizon={horizon}"
+                f"n_action_steps={n_act} does not fit: the executed steps start at the current "
+                f"observation (step {n_obs - 1}) of the {horizon}-step horizon; expected 1..{horizon - n_obs + 1}"
             )
-        if not 1 <= n_action_steps <= horizon - n_obs_steps + 1:
-            raise ConfigError(
-                f"n_action_steps={n_action_steps} does not fit: the executed steps start at the current "
-                f"observation (step {n_obs_steps - 1}) of the {horizon}-step horizon; expected 1..{horizon - n_obs_steps + 1}"
-            )
-        num_inference_steps = int(num_inference_steps or num_train_timesteps)
-        if not 1 <= num_inference_steps <= num_train_timesteps:
-            raise ConfigError(
-                f"num_inference_steps must be in 1..{num_train_timesteps}, got {num_inference_steps}"
-            )
-        if sampler == "ddpm" and num_inference_steps != num_train_timesteps:
+        if self.sampler not in SAMPLERS:
+            raise ConfigError(f"unknown sampler {self.sampler!r}; choices: {', '.join(SAMPLERS)}")
+        total = int(self.num_train_timesteps)
+        steps = int(self.num_inference_steps or total)
+        if not 1 <= steps <= total:
+            raise ConfigError(f"num_inference_steps must be in 1..{total}, got {steps}")
+        if self.sampler == "ddpm" and steps != total:
             # DDPM's ancestral sampler skips no steps; fewer steps is what DDIM is for.
             raise ConfigError(
-                f"sampler 'ddpm' runs all {num_train_timesteps} steps, got num_inference_steps={num_inference_steps}; "
+                f"sampler 'ddpm' runs all {total} steps, got num_inference_steps={steps}; "
                 "use sampler=ddim for fewer steps"
             )
-        # Unknown keys fail: a typo must not silently fall back to a default.
-        if unused:
-            raise ConfigError(f"unknown diffusion policy option(s) {sorted(unused)}")
-        self.n_obs_steps = int(n_obs_steps)
-        self.n_action_steps = int(n_action_steps)
-        self.num_inference_steps = num_inference_steps
-        self.sample_seed = sample_seed
+
+
+@POLICIES.register("diffusion")
+class DiffusionPolicy(Policy):
+    """Diffusion Policy with the CNN-hybrid observation encoder (see the module docstring). Build with
+    ``build_policy("diffusion", **options)``; the options are :class:`DiffusionConfig`'s."""
+
+    name = "diffusion"
+    config_class = DiffusionConfig
+
+    def __init__(self, **options: Any):
+        cfg = DiffusionConfig.from_dict(options)
+        super().__init__(cfg.to_dict())
+        self.cfg = cfg
+        self.n_obs_steps = int(cfg.n_obs_steps)
+        self.n_action_steps = int(cfg.n_action_steps)
+        self.num_inference_steps = int(cfg.num_inference_steps or cfg.num_train_timesteps)
+        self.sample_seed = cfg.sample_seed
 
         self.obs_encoder = DiffusionObsEncoder(
-            _vision_encoder(encoder, image_size, crop_ratio),
-            image_size=image_size,
-            crop_ratio=crop_ratio,
-            pool=pool,
-            num_kp=num_kp,
-            feature_dim=feature_dim,
-            group_norm=group_norm,
+            _vision_encoder(cfg.encoder, cfg.image_size, cfg.crop_ratio),
+            image_size=cfg.image_size,
+            crop_ratio=cfg.crop_ratio,
+            pool=cfg.pool,
+            num_kp=cfg.num_kp,
+            feature_dim=cfg.feature_dim,
+            group_norm=cfg.group_norm,
             proprio_dim=self.proprio_dim,
-            freeze=bool(encoder["freeze"]),
-            feature_activation=feature_activation,
-            pixel_norm=pixel_norm,
+            freeze=bool(cfg.encoder["freeze"]),
+            feature_activation=cfg.feature_activation,
+            pixel_norm=cfg.pixel_norm,
         )
         self.unet = ConditionalUnet1D(
             self.action_dim,
             global_cond_dim=self.n_obs_steps * self.obs_encoder.out_dim,
-            step_embed_dim=step_embed_dim,
-            down_dims=down_dims,
-            kernel_size=kernel_size,
-            n_groups=n_groups,
+            step_embed_dim=cfg.step_embed_dim,
+            down_dims=cfg.down_dims,
+            kernel_size=cfg.kernel_size,
+            n_groups=cfg.n_groups,
         )
         if self.horizon % self.unet.horizon_multiple:
             raise ConfigError(
                 f"horizon {self.horizon} must be a multiple of {self.unet.horizon_multiple} "
-                f"for down_dims={list(down_dims)} (the UNet halves the sequence per level)"
+                f"for down_dims={list(cfg.down_dims)} (the UNet halves the sequence per level)"
             )
         self.train_scheduler, self.sample_scheduler = build_schedulers(
-            num_train_timesteps, beta_schedule, sampler
+            cfg.num_train_timesteps, cfg.beta_schedule, cfg.sampler
         )
-        self.use_ema = bool(use_ema)
+        self.use_ema = bool(cfg.use_ema)
         self.ema_kwargs = {
-            "inv_gamma": ema_inv_gamma,
-            "power": ema_power,
-            "min_value": ema_min_value,
-            "max_value": ema_max_value,
-            "update_after_step": ema_update_after_step,
+            "inv_gamma": cfg.ema_inv_gamma,
+            "power": cfg.ema_power,
+            "min_value": cfg.ema_min_value,
+            "max_value": cfg.ema_max_value,
+            "update_after_step": cfg.ema_update_after_step,
         }
         if self.use_ema:
             # A frozen copy of the trained nets; a sub-module so it is saved in the checkpoint.
@@ -473,3 +505,6 @@ class DiffusionPolicy(Policy):
         }
         actions = self.predict_action_batch(batch)[0]
         return actions.cpu().numpy().astype(np.float32)
+
+
+register_schema(DiffusionConfig)

@@ -45,7 +45,7 @@ def merge_encoder_spec(policy_encoder: dict[str, Any] | None, override: dict[str
 
 def build_from_config(cfg: DictConfig | dict):
     """(policy, train set, validation set or None, info) from a composed ``train_policy`` config."""
-    from r900ssl.policies import build_policy
+    from r900ssl.policies import build_policy, load_all
     from r900ssl.policies.dataset import read_demo_episodes
     from r900ssl.policies.fitting import prepare_training_data
 
@@ -55,6 +55,9 @@ def build_from_config(cfg: DictConfig | dict):
     policy_cfg.pop("train", None)
     enc_override = OmegaConf.to_container(cfg.encoder, resolve=True) if cfg.get("encoder") is not None else None
     policy_cfg["encoder"] = merge_encoder_spec(policy_cfg.get("encoder"), enc_override)
+    head = load_all().get(name)
+    if head.config_class is not None:  # a bad option fails in one line before the demonstrations are read
+        head.config_class.from_dict(policy_cfg)
     data = cfg.data
     episodes = OmegaConf.to_container(data.episodes) if OmegaConf.is_list(data.episodes) else str(data.episodes)
     fmt, keys = data_format(cfg)

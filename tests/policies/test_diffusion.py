@@ -233,7 +233,7 @@ def test_bad_configuration_names_the_value():
         tiny_policy(n_action_steps=16)
     with pytest.raises(ConfigError, match="horizon 15 must be a multiple of 2"):
         tiny_policy(horizon=15)
-    with pytest.raises(ConfigError, match=r"unknown diffusion policy option\(s\) \['horizn'\]"):
+    with pytest.raises(ConfigError, match=r"unknown diffusion option 'horizn'; choices: action_dim, .*, horizon, "):
         tiny_policy(horizn=16)
     with pytest.raises(ConfigError, match="unknown sampler 'dpm'"):
         tiny_policy(sampler="dpm")

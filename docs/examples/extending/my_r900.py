@@ -8,6 +8,7 @@ file, added to Hydra's tree with ``hydra.searchpath=[file://configs]``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,8 +23,8 @@ from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
 from r900ssl.objectives.losses import cosine_momentum
 from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
+from r900ssl.policies.config import HeadConfig
 from r900ssl.policies.frozen import PolicyEncoder
-from r900ssl.spec import ACTION_DIM, PROPRIO_DIM
 
 
 # ---- objective: BYOL (Grill et al., "Bootstrap Your Own Latent", NeurIPS 2020) -------------------
@@ -84,23 +85,41 @@ class MyBYOL(Objective):
 
 
 # ---- policy head: a deterministic MLP on the (frozen) encoder's feature and the proprio ------------
+@dataclass
+class MyMLPConfig(HeadConfig):
+    """The head's options: defaults, what each is for, and checks (``encoder``, ``action_dim`` and
+    ``proprio_dim`` come from HeadConfig; train_policy sets the widths from the data)."""
+
+    head = "my_mlp"
+
+    hidden_dim: int = 256
+    """hidden units of the MLP"""
+    normalizer_mode: str = "minmax"
+    """action and proprio normalisation fitted on the training set: minmax | gaussian | identity"""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if int(self.hidden_dim) < 1:
+            raise ConfigError(f"hidden_dim={self.hidden_dim!r}: expected a positive integer")
+
+
 @POLICIES.register("my_mlp")
 class MyMLPPolicy(Policy):
     """Regresses the normalised action from the current frame's feature and proprio (mean squared error)."""
 
     name = "my_mlp"
+    config_class = MyMLPConfig
     n_obs_steps = 1  # observation steps the head sees
     n_action_steps = 1  # actions it predicts per call; horizon = n_obs_steps - 1 + n_action_steps
 
-    def __init__(self, encoder: dict[str, Any], hidden_dim: int = 256, normalizer_mode: str = "minmax",
-                 action_dim: int = ACTION_DIM, proprio_dim: int = PROPRIO_DIM):
-        # train_policy passes the data's action and proprio widths (5 in the simulator)
-        enc = PolicyEncoder(encoder)
-        super().__init__({"encoder": enc.spec, "hidden_dim": int(hidden_dim), "normalizer_mode": normalizer_mode,
-                          "action_dim": int(action_dim), "proprio_dim": int(proprio_dim)})
+    def __init__(self, **options: Any):
+        cfg = MyMLPConfig.from_dict(options)  # an unknown option is a one-line error naming the choices
+        enc = PolicyEncoder(cfg.encoder)
+        cfg.encoder = enc.spec
+        super().__init__(cfg.to_dict())  # the checkpoint stores these values: load_policy rebuilds the head
         self.encoder = enc
         self.head = nn.Sequential(
-            nn.Linear(enc.feature_dim + proprio_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, action_dim)
+            nn.Linear(enc.feature_dim + cfg.proprio_dim, cfg.hidden_dim), nn.ReLU(), nn.Linear(cfg.hidden_dim, cfg.action_dim)
         )
 
     @property

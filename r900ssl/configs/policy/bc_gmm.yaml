@@ -1,5 +1,10 @@
 # BC-GMM (robomimic BC with a Gaussian-mixture head) on a frozen encoder: R900 Sec. IV-B/IV-C, "five kernels,
 # a learning rate of 1e-4, L2 weight decay of 1e-4 and 50,000 iterations" (docs/policies.md#bc-gmm).
+# Keys and types: r900ssl.policies.bc_gmm.BCGMMConfig (stored as policy/bc_gmm_schema; an unknown key fails here).
+defaults:
+  - bc_gmm_schema
+  - _self_
+
 name: bc_gmm  # registry key in r900ssl.policies.POLICIES
 encoder:  # the image encoder under the head; `encoder=<name>` and encoder.* on the command line replace it
   name: resnet18  # r900ssl.encoders name (resnet_tiny / vit_tiny for CPU runs)

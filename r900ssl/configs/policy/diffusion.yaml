@@ -1,5 +1,10 @@
 # Diffusion Policy, CNN hybrid (Chi et al., RSS 2023): the "DP" row of R900's Tab. VII. Defaults are the
 # original train_diffusion_unet_hybrid_workspace.yaml (docs/policies.md#diffusion-policy).
+# Keys and types: r900ssl.policies.diffusion.DiffusionConfig (stored as policy/diffusion_schema; an unknown key fails here).
+defaults:
+  - diffusion_schema
+  - _self_
+
 name: diffusion  # registry key in r900ssl.policies.POLICIES
 encoder:  # the vision net, trained end-to-end from scratch as in the original
   name: resnet18  # r900ssl.encoders name (resnet_tiny for CPU smoke runs; a ViT works too)
