@@ -336,7 +336,8 @@ def compose_error_line(err: BaseException) -> str:
 
     if isinstance(err, MissingConfigException) and err.options and err.missing_cfg_file:
         group, _, choice = str(err.missing_cfg_file).rpartition("/")
-        return f"unknown {group.replace('/', '.') or 'config'} {choice!r}; choices: {', '.join(err.options)}"
+        options = [o for o in err.options if not o.endswith("_schema")]  # the typed configs' schemas are no choice
+        return f"unknown {group.replace('/', '.') or 'config'} {choice!r}; choices: {', '.join(options)}"
     return one_line(err)
 
 

@@ -32,7 +32,10 @@ from r900ssl.engine.logging import RunLogger, WandbConfig
 from r900ssl.engine.trainer import Trainer, TrainerConfig, TrainingPreempted, resolve_device, seed_everything
 from r900ssl.errors import ConfigError
 from r900ssl.io import atomic_write_json, atomic_write_text, to_plain
+from r900ssl.objectives import load_all as load_objectives
 from r900ssl.resolvers import run_dir_of
+
+load_objectives()  # each objective stores its config schema (objective/<name>_schema), which its YAML starts from
 
 log = logging.getLogger("r900ssl.pretrain")
 
@@ -230,6 +233,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
         meta = {
             "objective": cfg.objective.name,
+            "objective_config": objective.config,  # its typed options, as plain values
             "data": data_desc,
             "num_frames": trainer.step * trainer_cfg.batch_size,  # frames seen: steps x global batch
             "schedule_frames": cfg.frames.num_frames,  # the frame count the step schedule was derived from

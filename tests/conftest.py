@@ -13,10 +13,11 @@ pytest.register_assert_rewrite("tests._helpers")  # plain asserts in helpers rep
 import torch
 
 import r900ssl.engine.trainer  # noqa: F401  (stores trainer/schema, which the trainer configs start from)
-from r900ssl.policies import load_all
+from r900ssl.objectives import load_all as load_objectives
+from r900ssl.policies import load_all as load_heads
 
 torch.set_num_threads(1)
-load_all()  # the heads store policy/<name>_schema, which their configs start from
+load_heads(), load_objectives()  # each stores <group>/<name>_schema, which its config starts from
 
 
 # The files that take minutes, longest first. `make test` runs files on three workers in collection order

@@ -16,7 +16,8 @@ import r900ssl
 ROOT = Path(r900ssl.__file__).resolve().parent
 PACKAGE = "r900ssl"
 # Top-level modules that hold shared facts and helpers: every package may import them.
-LEAVES = {"r900ssl.cli", "r900ssl.resolvers", "r900ssl.errors", "r900ssl.registry", "r900ssl.spec", "r900ssl.io"}
+LEAVES = {"r900ssl.cli", "r900ssl.resolvers", "r900ssl.errors", "r900ssl.registry", "r900ssl.spec", "r900ssl.io",
+          "r900ssl.options"}
 
 
 def module_name(path: Path) -> str:

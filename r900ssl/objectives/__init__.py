@@ -31,11 +31,16 @@ def load_all() -> Registry:
 def build_objective(name: str, /, encoder, **cfg):
     """Build objective ``name`` around ``encoder`` with the options of ``r900ssl/configs/objective/<name>.yaml``.
 
-    A key ``name`` in ``cfg`` (the config's own) is ignored; any other unknown option fails with the
-    list of the objective's options, so a typo in a config is an error, not a silent default.
+    A key ``name`` in ``cfg`` (the config's own) is ignored. An objective with a typed config
+    (``config_class``, an :class:`~r900ssl.objectives.base.ObjectiveConfig`) checks its options there; one
+    without (a plugin's) is checked against its keyword-only arguments. Either way an unknown option fails
+    with the list of the objective's options, so a typo in a config is an error, not a silent default.
     """
     factory = load_all().get(name)
     cfg = {k: v for k, v in cfg.items() if k != "name"}
+    if getattr(factory, "config_class", None) is not None:
+        factory.config_class.from_dict(cfg)
+        return factory(encoder, **cfg)
     params = inspect.signature(factory).parameters
     options = [p for p in params if p != "encoder" and params[p].kind is inspect.Parameter.KEYWORD_ONLY]
     unknown = sorted(set(cfg) - set(options))

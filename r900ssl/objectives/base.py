@@ -10,6 +10,7 @@ An objective is a :class:`r900ssl.engine.trainer.TrainModule` built around an
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
@@ -17,6 +18,7 @@ from torch import nn
 
 from r900ssl.engine.trainer import TrainModule, unwrap
 from r900ssl.errors import ConfigError, DataError
+from r900ssl.options import Options, register_schema
 
 __all__ = ["Objective", "frozen_copy", "paired_parameters", "unwrap"]
 
@@ -47,17 +49,30 @@ def paired_parameters(online: Sequence[nn.Module], target: Sequence[nn.Module]):
     return dst, src
 
 
+@dataclass
+class ObjectiveConfig(Options):
+    """Base of each objective's typed options (:mod:`r900ssl.options`); ``owner`` is its registry name."""
+
+
+def register_objective_schema(cls: type[ObjectiveConfig]) -> None:
+    """Store the objective's schema as ``objective/<name>_schema``: its fields plus the YAML's ``name``."""
+    register_schema(cls, "objective", [("name", str, field(default=cls.owner))])
+
+
 class Objective(TrainModule):
-    """Common part of MAE, MoCo v3 and DINO. Subclasses set ``name``, ``views``, ``num_views``."""
+    """Common part of MAE, MoCo v3 and DINO. Subclasses set ``name``, ``views``, ``num_views``, and
+    ``config_class`` (their :class:`ObjectiveConfig`); ``config`` holds the options as plain values."""
 
     name: str = ""
+    config_class: type | None = None
     views: str = ""
     #: number of views the batch must hold; ``None`` for "at least ``min_views``".
     num_views: int | None = 1
     min_views: int = 1
 
-    def __init__(self, encoder: nn.Module):
+    def __init__(self, encoder: nn.Module, config: ObjectiveConfig | None = None):
         super().__init__()
+        self.config = config.to_dict() if config is not None else {}
         if not hasattr(encoder, "feature_dim") or not hasattr(encoder, "backbone"):
             raise ConfigError(
                 f"objective {self.name!r} needs an r900ssl.encoders.Encoder, got {type(encoder).__name__}"

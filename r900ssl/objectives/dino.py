@@ -15,6 +15,7 @@ scale 0.05-0.4). DINO's optimiser settings (AdamW, lr 5e-4 x batch/256, weight d
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -22,7 +23,14 @@ from torch import nn
 from r900ssl.engine.ema import ema_update
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
-from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters, unwrap
+from r900ssl.objectives.base import (
+    Objective,
+    ObjectiveConfig,
+    frozen_copy,
+    paired_parameters,
+    register_objective_schema,
+    unwrap,
+)
 from r900ssl.objectives.heads import DINOHead
 from r900ssl.objectives.losses import (
     cosine_momentum,
@@ -94,6 +102,51 @@ def without_stochastic_depth(module: nn.Module) -> nn.Module:
     return module
 
 
+@dataclass
+class DINOConfig(ObjectiveConfig):
+    """DINO's options (``r900ssl/configs/objective/dino.yaml``: main_dino.py's ViT-S/16 defaults). Weight
+    decay 0.04 -> 0.4 and gradient clipping 3.0 are trainer settings."""
+
+    owner = "dino"
+
+    out_dim: int = 65536
+    """DINO head output dimension K (--out_dim)"""
+    hidden_dim: int = 2048
+    """DINO head MLP hidden width"""
+    bottleneck_dim: int = 256
+    """DINO head bottleneck before the weight-normed last layer"""
+    head_layers: int = 3
+    """DINO head MLP depth"""
+    use_bn_in_head: bool = False
+    """BatchNorm in the head MLP (--use_bn_in_head)"""
+    norm_last_layer: bool = True
+    """fix the weight-norm magnitude of the last layer at 1 (--norm_last_layer)"""
+    student_temp: float = 0.1
+    """student softmax temperature tau_s"""
+    teacher_temp: float = 0.04
+    """teacher softmax temperature tau_t after the warm-up (--teacher_temp)"""
+    warmup_teacher_temp: float = 0.04
+    """teacher temperature at step 0 (--warmup_teacher_temp)"""
+    warmup_teacher_temp_steps: int = 0
+    """linear warm-up length of the teacher temperature, in steps"""
+    center_momentum: float = 0.9
+    """EMA momentum of the teacher-output centre"""
+    momentum_teacher: float = 0.996
+    """base teacher EMA momentum, raised to 1 by a per-step cosine (--momentum_teacher)"""
+    freeze_last_layer_steps: int = 1251
+    """steps without last-layer updates (--freeze_last_layer: one epoch of 1.28M frames at batch 1024)"""
+
+    def __post_init__(self) -> None:
+        for key in ("student_temp", "teacher_temp", "warmup_teacher_temp"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"{key} must be > 0, got {getattr(self, key)}")
+        for key in ("center_momentum", "momentum_teacher"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                raise ConfigError(f"{key} must be in [0, 1], got {getattr(self, key)}")
+        if self.out_dim < 1:
+            raise ConfigError(f"out_dim must be >= 1, got {self.out_dim}")
+
+
 @OBJECTIVES.register("dino")
 class DINO(Objective):
     """DINO on a ViT or ResNet encoder. The teacher's encoder is what DINO releases and R900 exports.
@@ -104,64 +157,37 @@ class DINO(Objective):
 
     name = "dino"
     views = "dino"
+    config_class = DINOConfig
     num_views = None
     min_views = 2
     num_global_views = 2
 
-    def __init__(
-        self,
-        encoder: nn.Module,
-        *,
-        out_dim: int = 65536,
-        hidden_dim: int = 2048,
-        bottleneck_dim: int = 256,
-        head_layers: int = 3,
-        use_bn_in_head: bool = False,
-        norm_last_layer: bool = True,
-        student_temp: float = 0.1,
-        teacher_temp: float = 0.04,
-        warmup_teacher_temp: float = 0.04,
-        warmup_teacher_temp_steps: int = 0,
-        center_momentum: float = 0.9,
-        momentum_teacher: float = 0.996,
-        freeze_last_layer_steps: int = 1251,
-    ):
-        super().__init__(encoder)
-        for key, value in (
-            ("student_temp", student_temp),
-            ("teacher_temp", teacher_temp),
-            ("warmup_teacher_temp", warmup_teacher_temp),
-        ):
-            if not value > 0:
-                raise ConfigError(f"{key} must be > 0, got {value}")
-        for key, value in (("center_momentum", center_momentum), ("momentum_teacher", momentum_teacher)):
-            if not 0.0 <= value <= 1.0:
-                raise ConfigError(f"{key} must be in [0, 1], got {value}")
-        if out_dim < 1:
-            raise ConfigError(f"out_dim must be >= 1, got {out_dim}")
-        self.student_temp = float(student_temp)
-        self.teacher_temp = float(teacher_temp)
-        self.warmup_teacher_temp = float(warmup_teacher_temp)
-        self.warmup_teacher_temp_steps = int(warmup_teacher_temp_steps)
-        self.center_momentum = float(center_momentum)
-        self.base_momentum_teacher = float(momentum_teacher)
-        self.freeze_last_layer_steps = int(freeze_last_layer_steps)
+    def __init__(self, encoder: nn.Module, **options):
+        cfg = DINOConfig.from_dict(options)
+        super().__init__(encoder, cfg)
+        self.student_temp = float(cfg.student_temp)
+        self.teacher_temp = float(cfg.teacher_temp)
+        self.warmup_teacher_temp = float(cfg.warmup_teacher_temp)
+        self.warmup_teacher_temp_steps = int(cfg.warmup_teacher_temp_steps)
+        self.center_momentum = float(cfg.center_momentum)
+        self.base_momentum_teacher = float(cfg.momentum_teacher)
+        self.freeze_last_layer_steps = int(cfg.freeze_last_layer_steps)
         if self.is_vit:
             allow_any_image_size(encoder.backbone)
         self.head = DINOHead(
             encoder.feature_dim,
-            out_dim,
-            hidden_dim=hidden_dim,
-            bottleneck_dim=bottleneck_dim,
-            num_layers=head_layers,
-            use_bn=use_bn_in_head,
-            norm_last_layer=norm_last_layer,
+            cfg.out_dim,
+            hidden_dim=cfg.hidden_dim,
+            bottleneck_dim=cfg.bottleneck_dim,
+            num_layers=cfg.head_layers,
+            use_bn=cfg.use_bn_in_head,
+            norm_last_layer=cfg.norm_last_layer,
         )
         self.teacher_encoder = without_stochastic_depth(frozen_copy(self.encoder))
         self.teacher_head = frozen_copy(self.head)
-        self.register_buffer("center", torch.zeros(1, out_dim))
+        self.register_buffer("center", torch.zeros(1, cfg.out_dim))
         # the teacher momentum of the cosine schedule; a buffer so that a resumed run logs the same value
-        self.register_buffer("momentum_teacher", torch.tensor(float(momentum_teacher)))
+        self.register_buffer("momentum_teacher", torch.tensor(float(cfg.momentum_teacher)))
 
     def collapse(self, metrics: dict[str, float]) -> str | None:
         entropy = metrics.get("teacher_entropy")
@@ -223,3 +249,6 @@ class DINO(Objective):
             [self.encoder, self.head], [self.teacher_encoder, self.teacher_head]
         )
         ema_update(target, source, m)
+
+
+register_objective_schema(DINOConfig)

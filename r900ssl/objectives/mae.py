@@ -10,6 +10,8 @@ warm-up epochs) is the trainer's configuration; R900 keeps it except for the lea
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from timm.models.vision_transformer import Block
 from torch import nn
@@ -17,7 +19,7 @@ from torch import nn
 from r900ssl.encoders.posembed import fix_sincos_pos_embed, sincos_pos_embed_2d
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
-from r900ssl.objectives.base import Objective
+from r900ssl.objectives.base import Objective, ObjectiveConfig, register_objective_schema
 from r900ssl.objectives.losses import mae_loss, patchify, random_masking
 
 
@@ -79,6 +81,36 @@ def _init_like_mae(m: nn.Module) -> None:
         nn.init.zeros_(m.bias)
 
 
+@dataclass
+class MAEConfig(ObjectiveConfig):
+    """MAE's options (``r900ssl/configs/objective/mae.yaml``). ViT encoders only."""
+
+    owner = "mae"
+
+    mask_ratio: float = 0.75
+    """fraction of patches removed per image (MAE Sec. 4.1: 75 %, so 25 % are encoded)"""
+    norm_pix_loss: bool = True
+    """target = each patch normalised by its own mean and std (MAE Tab. 1d, the released default)"""
+    decoder_dim: int = 512
+    """decoder width (MAE Tab. 1b)"""
+    decoder_depth: int = 8
+    """decoder blocks (MAE Tab. 1a)"""
+    decoder_heads: int = 16
+    """decoder attention heads (MAE's models_mae.py)"""
+    decoder_mlp_ratio: float = 4.0
+    """decoder MLP hidden size / width (a standard ViT block)"""
+    fixed_pos_embed: bool = True
+    """a frozen 2-D sin-cos position embedding in the encoder, as MAE's ViT"""
+    keep_weights: bool = False
+    """freeze the position embedding as loaded (continued pre-training) instead of sin-cos"""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.mask_ratio < 1.0:
+            raise ConfigError(f"mask_ratio must be in [0, 1), got {self.mask_ratio}")
+        if int(self.decoder_dim) % int(self.decoder_heads):
+            raise ConfigError(f"decoder_dim {self.decoder_dim} is not divisible by decoder_heads {self.decoder_heads}")
+
+
 @OBJECTIVES.register("mae")
 class MAE(Objective):
     """Masked autoencoder around a timm ViT encoder; only the encoder is kept after pre-training.
@@ -91,44 +123,32 @@ class MAE(Objective):
     name = "mae"
     views = "mae"
     num_views = 1
+    config_class = MAEConfig
 
-    def __init__(
-        self,
-        encoder: nn.Module,
-        *,
-        mask_ratio: float = 0.75,
-        norm_pix_loss: bool = True,
-        decoder_dim: int = 512,
-        decoder_depth: int = 8,
-        decoder_heads: int = 16,
-        decoder_mlp_ratio: float = 4.0,
-        fixed_pos_embed: bool = True,
-        keep_weights: bool = False,
-    ):
-        super().__init__(encoder)
+    def __init__(self, encoder: nn.Module, **options):
+        cfg = MAEConfig.from_dict(options)
+        super().__init__(encoder, cfg)
         if not self.is_vit:
             raise ConfigError(
                 f"objective 'mae' needs a ViT encoder, got {getattr(encoder, 'name', type(encoder).__name__)!r}"
             )
-        if not 0.0 <= mask_ratio < 1.0:
-            raise ConfigError(f"mask_ratio must be in [0, 1), got {mask_ratio}")
         backbone = encoder.backbone
-        self.mask_ratio = float(mask_ratio)
-        self.norm_pix_loss = bool(norm_pix_loss)
+        self.mask_ratio = float(cfg.mask_ratio)
+        self.norm_pix_loss = bool(cfg.norm_pix_loss)
         self.patch_size = int(encoder.patch_size)
         self.grid = tuple(int(g) for g in backbone.patch_embed.grid_size)
         self.num_prefix = int(backbone.num_prefix_tokens)
-        if fixed_pos_embed:
-            fix_sincos_pos_embed(backbone, reinit=not keep_weights)
+        if cfg.fixed_pos_embed:
+            fix_sincos_pos_embed(backbone, reinit=not cfg.keep_weights)
         self.decoder = MAEDecoder(
             backbone.embed_dim,
             self.grid,
             self.patch_size,
             num_prefix=1 if backbone.cls_token is not None else 0,
-            dim=decoder_dim,
-            depth=decoder_depth,
-            num_heads=decoder_heads,
-            mlp_ratio=decoder_mlp_ratio,
+            dim=cfg.decoder_dim,
+            depth=cfg.decoder_depth,
+            num_heads=cfg.decoder_heads,
+            mlp_ratio=cfg.decoder_mlp_ratio,
         )
 
     def encode_visible(
@@ -175,3 +195,6 @@ class MAE(Objective):
         pred, mask = self.reconstruct(images)
         loss = mae_loss(pred, patchify(images, self.patch_size), mask, norm_pix=self.norm_pix_loss)
         return {"loss": loss, "mask_ratio": mask.mean().detach()}
+
+
+register_objective_schema(MAEConfig)

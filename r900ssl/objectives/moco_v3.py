@@ -23,6 +23,8 @@ wd 1e-6) belong to the trainer configuration.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 
@@ -30,7 +32,13 @@ from r900ssl.encoders.posembed import fix_sincos_pos_embed
 from r900ssl.engine.ema import ema_update
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
-from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
+from r900ssl.objectives.base import (
+    Objective,
+    ObjectiveConfig,
+    frozen_copy,
+    paired_parameters,
+    register_objective_schema,
+)
 from r900ssl.objectives.heads import freeze_patch_embedding, moco_mlp
 from r900ssl.objectives.losses import cosine_momentum, infonce_loss
 
@@ -38,9 +46,47 @@ _VIT_DEFAULTS = {"temperature": 0.2, "projector_layers": 3, "predictor_last_bn":
 _RESNET_DEFAULTS = {"temperature": 1.0, "projector_layers": 2, "predictor_last_bn": False}
 
 
+@dataclass
+class MoCoV3Config(ObjectiveConfig):
+    """MoCo v3's options (``r900ssl/configs/objective/moco_v3.yaml``); ``None`` takes the encoder family's
+    paper value."""
+
+    owner = "moco_v3"
+
+    temperature: float | None = None
+    """InfoNCE tau; None: 0.2 for a ViT, 1.0 for a ResNet (MoCo v3 CONFIG.md)"""
+    momentum: float = 0.99
+    """base momentum m0 of the key encoder, raised to 1 by a per-step cosine (--moco-m-cos)"""
+    hidden_dim: int = 4096
+    """hidden width of the projector and predictor MLPs (--moco-mlp-dim)"""
+    out_dim: int = 256
+    """output dimension of projector and predictor (--moco-dim)"""
+    projector_layers: int | None = None
+    """projector depth; None: 3 for a ViT, 2 for a ResNet (MoCo v3 Sec. 4)"""
+    predictor_layers: int = 2
+    """predictor depth (MoCo v3 Sec. 4)"""
+    predictor_last_bn: bool | None = None
+    """BatchNorm on the predictor output; None: on for a ViT, off for a ResNet (MoCo v3's builder)"""
+    freeze_patch_embed: bool = True
+    """ViT: a random, frozen patch projection (MoCo v3 Sec. 4.2's stability trick, --stop-grad-conv1)"""
+    fixed_pos_embed: bool = True
+    """ViT: a frozen 2-D sin-cos position embedding, as MoCo v3's ViTs"""
+    keep_weights: bool = False
+    """freeze the patch and position embeddings as loaded (continued pre-training) instead of re-drawing them"""
+
+    def __post_init__(self) -> None:
+        if self.temperature is not None and not self.temperature > 0:
+            raise ConfigError(f"temperature must be > 0, got {self.temperature}")
+        if not 0.0 <= self.momentum <= 1.0:
+            raise ConfigError(f"momentum must be in [0, 1], got {self.momentum}")
+        for name in ("hidden_dim", "out_dim", "predictor_layers"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
 @OBJECTIVES.register("moco_v3")
 class MoCoV3(Objective):
-    """MoCo v3 on a ViT or ResNet encoder; ``None`` options take the encoder family's paper default.
+    """MoCo v3 on a ViT or ResNet encoder (options: :class:`MoCoV3Config`).
 
     Under DDP each rank's keys are gathered (no gradient) so the negatives are the global batch; the
     trainer converts BatchNorm to SyncBatchNorm on multi-GPU runs (``trainer.sync_batchnorm``), as
@@ -50,41 +96,25 @@ class MoCoV3(Objective):
     name = "moco_v3"
     views = "moco_v3"
     num_views = 2
+    config_class = MoCoV3Config
 
-    def __init__(
-        self,
-        encoder: nn.Module,
-        *,
-        temperature: float | None = None,
-        momentum: float = 0.99,
-        hidden_dim: int = 4096,
-        out_dim: int = 256,
-        projector_layers: int | None = None,
-        predictor_layers: int = 2,
-        predictor_last_bn: bool | None = None,
-        freeze_patch_embed: bool = True,
-        fixed_pos_embed: bool = True,
-        keep_weights: bool = False,
-    ):
-        super().__init__(encoder)
+    def __init__(self, encoder: nn.Module, **options):
+        cfg = MoCoV3Config.from_dict(options)
+        super().__init__(encoder, cfg)
         defaults = _VIT_DEFAULTS if self.is_vit else _RESNET_DEFAULTS
-        self.temperature = float(defaults["temperature"] if temperature is None else temperature)
-        if not self.temperature > 0:
-            raise ConfigError(f"temperature must be > 0, got {temperature}")
-        if not 0.0 <= momentum <= 1.0:
-            raise ConfigError(f"momentum must be in [0, 1], got {momentum}")
-        self.base_momentum = float(momentum)
+        self.temperature = float(defaults["temperature"] if cfg.temperature is None else cfg.temperature)
+        self.base_momentum = float(cfg.momentum)
         # the current m of the cosine schedule; a buffer so that a resumed run logs the same value
-        self.register_buffer("momentum", torch.tensor(float(momentum)))
-        n_proj = int(defaults["projector_layers"] if projector_layers is None else projector_layers)
-        last_bn = bool(defaults["predictor_last_bn"] if predictor_last_bn is None else predictor_last_bn)
+        self.register_buffer("momentum", torch.tensor(float(cfg.momentum)))
+        n_proj = int(defaults["projector_layers"] if cfg.projector_layers is None else cfg.projector_layers)
+        last_bn = bool(defaults["predictor_last_bn"] if cfg.predictor_last_bn is None else cfg.predictor_last_bn)
         if self.is_vit:
-            if freeze_patch_embed:
-                freeze_patch_embedding(encoder.backbone, reinit=not keep_weights)
-            if fixed_pos_embed:
-                fix_sincos_pos_embed(encoder.backbone, reinit=not keep_weights)
-        self.projector = moco_mlp(n_proj, encoder.feature_dim, hidden_dim, out_dim)
-        self.predictor = moco_mlp(predictor_layers, out_dim, hidden_dim, out_dim, last_bn=last_bn)
+            if cfg.freeze_patch_embed:
+                freeze_patch_embedding(encoder.backbone, reinit=not cfg.keep_weights)
+            if cfg.fixed_pos_embed:
+                fix_sincos_pos_embed(encoder.backbone, reinit=not cfg.keep_weights)
+        self.projector = moco_mlp(n_proj, encoder.feature_dim, cfg.hidden_dim, cfg.out_dim)
+        self.predictor = moco_mlp(cfg.predictor_layers, cfg.out_dim, cfg.hidden_dim, cfg.out_dim, last_bn=last_bn)
         self.momentum_encoder = frozen_copy(self.encoder)
         self.momentum_projector = frozen_copy(self.projector)
 
@@ -126,3 +156,6 @@ class MoCoV3(Objective):
             [self.encoder, self.projector], [self.momentum_encoder, self.momentum_projector]
         )
         ema_update(target, source, m)
+
+
+register_objective_schema(MoCoV3Config)

@@ -85,7 +85,7 @@ class GMMHead(nn.Module):
 class BCGMMConfig(HeadConfig):
     """BC-GMM's options (``r900ssl/configs/policy/bc_gmm.yaml`` holds the paper's values)."""
 
-    head = "bc_gmm"
+    owner = "bc_gmm"
 
     num_modes: int = 5
     """mixture components (R900: "five kernels")"""

@@ -97,7 +97,7 @@ class DiffusionConfig(HeadConfig):
     """Diffusion Policy's options; ``r900ssl/configs/policy/diffusion.yaml`` holds the original's values
     (train_diffusion_unet_hybrid_workspace.yaml)."""
 
-    head = "diffusion"
+    owner = "diffusion"
 
     encoder: dict[str, Any] = field(default_factory=lambda: {"name": "resnet18"})
     """the vision net (name, checkpoint, freeze, kwargs), trained end to end from scratch as the original"""

@@ -12,9 +12,10 @@ from hydra.errors import ConfigCompositionException
 
 from r900ssl.cli import CONFIG_DIR
 from r900ssl.errors import ConfigError
+from r900ssl.options import field_docs
 from r900ssl.policies import POLICIES, load_all
 from r900ssl.policies.base import load_policy
-from r900ssl.policies.config import HeadConfig, field_docs
+from r900ssl.policies.config import HeadConfig
 
 FIXTURES = Path(__file__).parent / "fixtures"
 HEADS = ("bc_gmm", "diffusion")
@@ -27,7 +28,7 @@ def _config_class(head):
 @pytest.mark.parametrize("head", HEADS)
 def test_every_option_has_a_default_and_a_docstring(head):
     cls = _config_class(head)
-    assert issubclass(cls, HeadConfig) and cls.head == head
+    assert issubclass(cls, HeadConfig) and cls.owner == head
     docs = field_docs(cls)
     for f in dataclasses.fields(cls):
         assert f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING, f.name

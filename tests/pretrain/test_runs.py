@@ -40,6 +40,13 @@ def test_smoke_run_per_objective_and_encoder_family_exports_the_trained_backbone
         and len(meta["meta"]["config_hash"]) == 16
         and "collapse" not in meta["meta"]  # none of these runs ends collapsed
     )
+    # the objective's typed options, as plain values: every option, the smoke sizes among them
+    from r900ssl.objectives import OBJECTIVES
+
+    options = meta["meta"]["objective_config"]
+    name = meta["meta"]["objective"]
+    assert OBJECTIVES.get(name).config_class.from_dict(options).to_dict() == options
+    assert options.get("hidden_dim", options.get("decoder_dim")) in (32, 64)
     exported = load_encoder(tmp_path / "encoder.pt")
     # The export is the backbone the objective releases (MoCo: base encoder, DINO: teacher), as stored
     # in the run checkpoint under that prefix; load_encoder finds the same one in last.pt.

@@ -19,7 +19,7 @@ from torch import nn
 from r900ssl.engine.ema import ema_update
 from r900ssl.errors import ConfigError, DataError
 from r900ssl.objectives import OBJECTIVES
-from r900ssl.objectives.base import Objective, frozen_copy, paired_parameters
+from r900ssl.objectives.base import Objective, ObjectiveConfig, frozen_copy, paired_parameters
 from r900ssl.objectives.losses import cosine_momentum
 from r900ssl.policies import POLICIES
 from r900ssl.policies.base import Policy
@@ -45,6 +45,24 @@ def mlp(in_dim: int, hidden_dim: int, out_dim: int) -> nn.Sequential:
     )  # fmt: skip
 
 
+@dataclass
+class MyBYOLConfig(ObjectiveConfig):
+    """BYOL's options: defaults, what each is for, and checks."""
+
+    owner = "my_byol"
+
+    momentum: float = 0.99
+    """base EMA decay of the target network, raised to 1 by a cosine (BYOL Sec. 3.1)"""
+    hidden_dim: int = 4096
+    """hidden width of the projector and predictor MLPs"""
+    out_dim: int = 256
+    """projection size"""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.momentum <= 1.0:
+            raise ConfigError(f"momentum must be in [0, 1], got {self.momentum}")
+
+
 @OBJECTIVES.register("my_byol")
 class MyBYOL(Objective):
     """BYOL: the online encoder + projector + predictor regresses the EMA target's projection of the
@@ -53,15 +71,14 @@ class MyBYOL(Objective):
     name = "my_byol"
     views = "moco_v3"  # a recipe of r900ssl.data.views.VIEWS: two augmented views of a frame
     num_views = 2
+    config_class = MyBYOLConfig
 
-    def __init__(self, encoder: nn.Module, *, momentum: float = 0.99, hidden_dim: int = 4096,
-                 out_dim: int = 256):  # fmt: skip
-        super().__init__(encoder)
-        if not 0.0 <= momentum <= 1.0:
-            raise ConfigError(f"momentum must be in [0, 1], got {momentum}")
-        self.base_momentum = float(momentum)
-        self.projector = mlp(encoder.feature_dim, hidden_dim, out_dim)
-        self.predictor = mlp(out_dim, hidden_dim, out_dim)
+    def __init__(self, encoder: nn.Module, **options):
+        cfg = MyBYOLConfig.from_dict(options)  # an unknown option is a one-line error naming the choices
+        super().__init__(encoder, cfg)
+        self.base_momentum = float(cfg.momentum)
+        self.projector = mlp(encoder.feature_dim, cfg.hidden_dim, cfg.out_dim)
+        self.predictor = mlp(cfg.out_dim, cfg.hidden_dim, cfg.out_dim)
         self.target_encoder = frozen_copy(self.encoder)
         self.target_projector = frozen_copy(self.projector)
 
@@ -90,7 +107,7 @@ class MyMLPConfig(HeadConfig):
     """The head's options: defaults, what each is for, and checks (``encoder``, ``action_dim`` and
     ``proprio_dim`` come from HeadConfig; train_policy sets the widths from the data)."""
 
-    head = "my_mlp"
+    owner = "my_mlp"
 
     hidden_dim: int = 256
     """hidden units of the MLP"""

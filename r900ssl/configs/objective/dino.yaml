@@ -1,5 +1,10 @@
 # DINO: Caron et al., "Emerging Properties in Self-Supervised Vision Transformers", ICCV 2021 (R900 Eq. 4).
 # Defaults of main_dino.py (ViT-S/16). Weight decay 0.04 -> 0.4 cosine and clip 3.0 are trainer settings.
+# Keys and types: r900ssl.objectives.dino (its config class, stored as objective/dino_schema; an unknown key fails here).
+defaults:
+  - dino_schema
+  - _self_
+
 name: dino                      # registry name in r900ssl.objectives.OBJECTIVES; the views recipe is "dino" (2 global + local crops)
 out_dim: 65536                  # DINO head output dimension K (--out_dim; CPU smoke: 64)
 hidden_dim: 2048                # DINO head MLP hidden width (CPU smoke: 64)

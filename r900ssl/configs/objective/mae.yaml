@@ -1,4 +1,9 @@
 # MAE: He et al., "Masked Autoencoders Are Scalable Vision Learners", CVPR 2022 (R900 Eq. 2). ViT encoders only.
+# Keys and types: r900ssl.objectives.mae (its config class, stored as objective/mae_schema; an unknown key fails here).
+defaults:
+  - mae_schema
+  - _self_
+
 name: mae                 # registry name in r900ssl.objectives.OBJECTIVES; the views recipe is "mae" (1 view)
 mask_ratio: 0.75          # fraction of patches removed per image (MAE Sec. 4.1: 75 %, so 25 % are encoded)
 norm_pix_loss: true       # target = each patch normalised by its own mean/std (MAE Tab. 1d, the released default)

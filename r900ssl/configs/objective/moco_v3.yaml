@@ -1,5 +1,10 @@
 # MoCo v3: Chen, Xie & He, "An Empirical Study of Training Self-Supervised Vision Transformers", ICCV 2021
 # (R900 Eq. 3; the objective of R900's best encoder). null = the paper's value for the encoder family.
+# Keys and types: r900ssl.objectives.moco_v3 (its config class, stored as objective/moco_v3_schema; an unknown key fails here).
+defaults:
+  - moco_v3_schema
+  - _self_
+
 name: moco_v3             # registry name in r900ssl.objectives.OBJECTIVES; the views recipe is "moco_v3" (2 views)
 temperature: null         # InfoNCE tau; null: 0.2 for ViT, 1.0 for ResNet (MoCo v3 CONFIG.md)
 momentum: 0.99            # base momentum m0 of the key encoder, raised to 1 by a per-step cosine (--moco-m-cos)
