@@ -6,8 +6,9 @@ it), a frozen *random* resnet_tiny at 64 px, BC-GMM tiny for 6000 steps (lr 3e-3
 standardised features, 2 mm of proprio noise in training, the mixture's mode at evaluation, idle steps
 skipped (the default for one-step policies: docs/findings.md, "Why it failed and what fixed it").
 What is asserted: the head fits the demonstrations (PE in env units), in the simulator the policy,
-started where the demonstrations started, tracks them closely in closed loop, and it grasps the green
-cube (the simulator's latched `grasp` flag). Whether it then stacks is printed, not asserted: over 16
+started where the demonstrations started, stays on their path in closed loop (every state within the
+grasp tolerance of a state some demonstration passed through: the policy may move at another pace than
+any one of them), and it grasps the green cube (the simulator's latched `grasp` flag). Whether it then stacks is printed, not asserted: over 16
 training seeds every policy grasped and stacked, but on a perturbed float path 2 of 8 grasped without
 stacking (docs/findings.md, "Closed-loop tests over training seeds"), so a stack from one training
 is not a fact about the code.
@@ -30,6 +31,10 @@ STEPS = 6000
 # Training seed 0. With this noise every one of 16 training seeds grasped, and 8 of 8 on a perturbed float
 # path; without it 7 of 8 (docs/findings.md, "Closed-loop tests over training seeds").
 PROPRIO_NOISE = "[0.002,0.002,0.002,0.0,0.02]"
+# Closed-loop steps compared with the demonstrated path. Over 16 trainings (seeds 0-7, both float paths) the
+# farthest state lay 0.7-3.9 mm from it; the distance to the state a demonstration had at the same step reached
+# 8.5 mm (a policy that runs ahead of the demonstrations' pace is still on their path).
+TRACKED_STEPS = 8
 
 
 @pytest.fixture(scope="module")
@@ -104,14 +109,14 @@ def test_policy_tracks_the_demonstrations_in_closed_loop_and_is_evaluated_from_t
     env = make_env("stack_two_layer", image_size=64, cameras=("top",))
     obs, _ = env.reset(seed=ENV_SEED)
     policy.reset(seed=ENV_SEED)
+    path = np.concatenate([d.proprio[:, :3] for d in demos])  # every demonstrated (x, y, z), metres
     gaps = []
-    for t in range(8):
+    for _ in range(TRACKED_STEPS):
         action = policy.predict_action({"top_rgb": obs["top_rgb"][None], "proprio": obs["proprio"][None]})[0]
         obs, *_ = env.step(action)
-        # distance (xyz, metres) to the nearest demonstration's state at the same step
-        gaps.append(min(np.abs(obs["proprio"][:3] - d.proprio[t + 1][:3]).max() for d in demos))
+        gaps.append(float(np.abs(path - obs["proprio"][:3]).max(axis=1).min()))  # to the nearest demonstrated state
     env.close()
-    assert max(gaps) < GRASP_TOLERANCE[0], gaps  # within the 5 mm grasp tolerance of a demonstration
+    assert max(gaps) < GRASP_TOLERANCE[0], gaps  # within the 5 mm grasp tolerance of the demonstrated path
 
     out = SimRunner("stack_two_layer", workers=0, image_size=64, max_steps=80,
                     starts=[{"seed": ENV_SEED}]).run(summary["policy_path"])

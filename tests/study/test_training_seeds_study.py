@@ -22,7 +22,9 @@ OVERRIDES = [
 ]  # fmt: skip
 
 
+# A micro study of a dozen child processes: about 100 s inside make test, so it carries a timeout three times that.
 @pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_a_row_trained_with_two_seeds_is_reported_per_seed(tmp_path):
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
         cfg = compose(config_name="study", overrides=[*OVERRIDES, f"run_dir={tmp_path}"])

@@ -1,9 +1,9 @@
 # @package _global_
 # The whole study in minutes on 2 CPU cores: tiny encoders, a few hundred pre-training steps, scripted demos.
-# Set up to show a Paradigm-II policy learning from the full (varied) start distribution; as measured the
-# random-init spatial-softmax row grasped 12/20 with DART-style demonstrations (8/20 and 2/20 in two runs without), MoCo pooled 0/20 (docs/study.md). Beyond the paper, and said so
-# in the report: the policies see the bottom camera (the cube stays in view between the fingers; from the top
-# camera nothing grasped at this size) and predict the move from the current pose (policy.action_frame=relative).
+# Set up to show a Paradigm-II policy learning from the full (varied) start distribution; one training seed per
+# row, so a row's rate spreads from run to run (docs/findings.md). Beyond the paper, and said so in the report:
+# the policies see the bottom camera (the cube stays in view between the fingers; from the top camera nothing
+# grasped at this size) and predict the move from the current pose (policy.action_frame=relative).
 name: quickstart
 target_task: stack_two_layer  # the two-layer task (paper Paradigm I), short enough for a CPU
 image_size: 64  # px, both cameras: vit_tiny / resnet_tiny work at 64 px
@@ -41,6 +41,7 @@ policy_train:
     - policy.eval_sampling=mode  # deterministic mixture mode
     - policy.feature_norm=true  # standardised frozen features (the token grid per channel under spatial_softmax)
     - data.until_success=true  # train up to the step that completed the task (a rollout ends there)
+    - policy.proprio_noise=[0.002,0.002,0.002,0.0,0.02]  # proprio noise in training (2 mm, none on yaw, 0.02 opening), as the varied-starts test
     - trainer.progress=false  # no bar inside the study's output
 policies:
   moco_vit_tiny_bc_gmm:
