@@ -13,14 +13,15 @@ as the random grasp actor is measured).
 
 What is asserted: the Wilson 95 % lower bound of the pooled grasp rate exceeds the random grasp actor's
 rate over the same start square (3.9 %, 117/3000: docs/sim.md), so the policies' grasps are not luck;
-that needs 6 of 60. Per training the policies grasped 16 to 25 of 30 over seeds 0-7, and 0 to 25 of 30
+that needs 6 of 60. A first training that grasps 6 or more decides it alone, so the second is trained
+only when the first falls short. Per training the policies grasped 16 to 25 of 30 over seeds 0-7, and 0 to 25 of 30
 when retrained on a perturbed float path over seeds 0-5 (one training of 14 learned a readout that misses the cube:
 docs/findings.md, "Closed-loop tests over training seeds"). Smaller sizes did not clear the bar
 reliably: 300 grasp-only demonstrations and 8,000 steps grasped 2/30 and 6/30, 150 full demonstrations
 2/30 (docs/findings.md, "Resolving power from varied starts").
 
 It costs about 2 minutes of demonstrations (two workers), 3 minutes of training and half a minute of
-rollouts per training seed alone, and up to twice that beside the rest of the suite: hence its own
+rollouts per training alone, and up to twice that beside the rest of the suite: hence its own
 timeout, over three times the longest it took inside ``make test``.
 """
 
@@ -28,7 +29,7 @@ import pytest
 
 from r900ssl.sim.gl import preload_triton
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]  # about 9 minutes alone, up to twice that inside make test
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]  # 6-9 minutes alone, up to twice that inside make test
 
 preload_triton()  # triton must load before any MuJoCo EGL context (r900ssl.sim.gl)
 
@@ -58,7 +59,10 @@ def test_frozen_encoder_bc_gmm_grasps_from_varied_starts_above_the_random_rate(t
         ])  # fmt: skip
         made = generate(OmegaConf.to_container(gen, resolve=True))
     per_seed = {}
+    trials = N_ROLLOUTS * len(TRAINING_SEEDS)
     for seed in TRAINING_SEEDS:
+        if wilson_interval(sum(per_seed.values()), trials)[0] > RANDOM_GRASP_RATE:
+            break  # the pooled bar is met whatever the remaining trainings grasp: they cannot change the verdict
         with initialize_config_dir(CONFIG_DIR, version_base=None):
             cfg = compose("train_policy", overrides=[
                 "policy=bc_gmm_tiny", "policy.encoder.name=vit_tiny", "policy.encoder.freeze=true",
@@ -75,8 +79,8 @@ def test_frozen_encoder_bc_gmm_grasps_from_varied_starts_above_the_random_rate(t
                         env_options={"subtask": "grasp"}).run(summary["policy_path"])
         assert out["n_completed"] == N_ROLLOUTS
         per_seed[seed] = sum(bool(r["grasp"]) for r in out["rollouts"])
-    grasps, trials = sum(per_seed.values()), N_ROLLOUTS * len(TRAINING_SEEDS)
-    low, high = wilson_interval(grasps, trials)
-    print(f"varied starts: grasps of {N_ROLLOUTS} per training seed {per_seed}, pooled {grasps}/{trials} "
-          f"[{low:.2f}, {high:.2f}]; demos {made}")
+    grasps = sum(per_seed.values())
+    low = wilson_interval(grasps, trials)[0]  # the rollouts of a training not run count as misses
+    print(f"varied starts: grasps of {N_ROLLOUTS} per training seed {per_seed} (a seed left out was not needed), "
+          f"pooled lower bound {low:.2f} of {grasps}/{trials}; demos {made}")
     assert low > RANDOM_GRASP_RATE, (per_seed, low)
