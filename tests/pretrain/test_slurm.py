@@ -174,7 +174,7 @@ def test_scontrol_requeue_preempts_and_the_job_resumes_from_its_checkpoint(slurm
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(600)  # the 3-minute limit, the requeue and the uninterrupted rerun: about 4 minutes
+@pytest.mark.timeout(900)  # the 3-minute limit, the requeue and the uninterrupted rerun: 3.5-4.5 minutes inside make test
 def test_timeout_sends_sigusr2_requeues_and_the_resumed_curve_continues_the_uninterrupted_one(
     slurm, long_runs, compose_pretrain, monkeypatch, tmp_path
 ):
