@@ -20,6 +20,10 @@ class DataError(R900Error, ValueError):
     """Input data (episodes, shards, videos) are missing, corrupt or have the wrong shape."""
 
 
+class DistSetupError(R900Error, RuntimeError):
+    """The processes of a distributed run cannot form their group (too few GPUs, ranks that never join)."""
+
+
 def unknown_choice(kind: str, name: object, choices) -> ConfigError:
     """Build the standard 'unknown X' error: ``unknown encoder 'vit_smal'; choices: resnet18, vit_small``."""
     listed = ", ".join(sorted(str(c) for c in choices)) or "(none registered)"

@@ -184,7 +184,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     cfg = effective_config(cfg)
     trainer_cfg = TrainerConfig.from_dict(cfg.trainer)
     run_dir = run_dir_of(cfg)
-    dist.init_distributed(resolve_device(trainer_cfg.device))
+    dist.init_distributed(resolve_device(trainer_cfg.device), timeout_s=trainer_cfg.dist_timeout_s)
     seed_everything(trainer_cfg.seed)  # same initial weights on every rank (DDP also broadcasts rank 0's)
     check_run_folder(run_dir, OmegaConf.to_container(cfg), resume=trainer_cfg.resume)
     encoder, objective = build_model(cfg)

@@ -8,10 +8,14 @@ many GPUs.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
+from datetime import timedelta
 from typing import Any
 
 import torch
 import torch.distributed as dist
+
+from r900ssl.errors import DistSetupError
 
 
 def is_dist() -> bool:
@@ -34,38 +38,64 @@ def local_rank() -> int:
     return int(os.environ.get("LOCAL_RANK", "0"))
 
 
+def slurm_step_ranks(environ: Mapping[str, str]) -> dict[str, str] | None:
+    """torchrun's ``env://`` variables for a process that is one task of an srun step of several tasks;
+    None for any other process, which then runs alone.
+
+    Only the step counts: ``SLURM_NTASKS`` describes the allocation, and a plain ``python`` in an sbatch
+    script, a shell inside ``salloc -n 8`` or a child process of one task all see it without having any
+    peers, so deriving ranks from it leaves them waiting for processes that never come. A process that
+    torchrun (or anything else) already gave a ``RANK`` keeps it.
+    """
+    if "RANK" in environ or "SLURM_STEP_ID" not in environ or "SLURM_PROCID" not in environ:
+        return None
+    tasks = int(environ.get("SLURM_STEP_NUM_TASKS", "1"))
+    if tasks <= 1:
+        return None
+    return {
+        "RANK": environ["SLURM_PROCID"],
+        "WORLD_SIZE": str(tasks),
+        "LOCAL_RANK": environ.get("SLURM_LOCALID", "0"),
+        "MASTER_ADDR": environ.get("MASTER_ADDR", environ.get("SLURM_LAUNCH_NODE_IPADDR", "127.0.0.1")),
+        "MASTER_PORT": environ.get("MASTER_PORT", str(20000 + int(environ.get("SLURM_JOB_ID", "0")) % 40000)),
+    }
+
+
 def _export_slurm_env() -> None:
-    """Under ``srun``/submitit with several tasks (and no torchrun), derive torchrun's env:// variables."""
-    if (
-        "RANK" in os.environ
-        or int(os.environ.get("SLURM_NTASKS", "1")) <= 1
-        or "SLURM_PROCID" not in os.environ
-    ):
+    """Inside an srun step of several tasks (and no torchrun), export torchrun's env:// variables."""
+    ranks = slurm_step_ranks(os.environ)
+    if ranks is None:
         return
-    try:
+    try:  # submitit reads the first node of the step's node list, which multi-node steps need as the master
         from submitit.helpers import TorchDistributedEnvironment
 
         TorchDistributedEnvironment().export(set_cuda_visible_devices=False)
+        os.environ["WORLD_SIZE"] = ranks["WORLD_SIZE"]  # the step's tasks, not the allocation's
     except (ImportError, RuntimeError):  # plain srun without submitit: SLURM's own variables
-        os.environ.update(
-            RANK=os.environ["SLURM_PROCID"],
-            WORLD_SIZE=os.environ["SLURM_NTASKS"],
-            LOCAL_RANK=os.environ.get("SLURM_LOCALID", "0"),
-        )
-        os.environ.setdefault("MASTER_ADDR", os.environ.get("SLURM_LAUNCH_NODE_IPADDR", "127.0.0.1"))
-        os.environ.setdefault("MASTER_PORT", str(20000 + int(os.environ.get("SLURM_JOB_ID", "0")) % 40000))
+        os.environ.update(ranks)
 
 
 def launched_distributed() -> bool:
-    """True when a launcher (torchrun, or SLURM with several tasks) started several processes for this run."""
+    """True when a launcher (torchrun, or an srun step of several tasks) started several processes for this run."""
     _export_slurm_env()
     return int(os.environ.get("WORLD_SIZE", "1")) > 1
 
 
-def init_distributed(device: torch.device | str | None = None) -> bool:
+def check_local_gpu(local: int, visible: int) -> None:
+    """A rank's GPU is ``cuda:LOCAL_RANK``: refuse a node that shows fewer GPUs than its local ranks, rather
+    than put two ranks on one GPU or fail inside ``set_device``."""
+    if local >= visible:
+        raise DistSetupError(
+            f"LOCAL_RANK {local} but {visible} GPUs visible on {os.uname().nodename} (one process per GPU: "
+            "ask SLURM for one task per GPU: --ntasks-per-node equal to --gpus-per-node)"
+        )
+
+
+def init_distributed(device: torch.device | str | None = None, timeout_s: float = 600.0) -> bool:
     """Join the process group torchrun describes in the environment (``env://``); idempotent.
 
-    NCCL on CUDA, gloo on CPU. Returns whether the run is distributed.
+    NCCL on CUDA, gloo on CPU. Returns whether the run is distributed. A rank waits ``timeout_s`` for
+    the others (``trainer.dist_timeout_s``), then stops with one line that says how many joined.
     """
     if is_dist():
         return True
@@ -74,8 +104,19 @@ def init_distributed(device: torch.device | str | None = None) -> bool:
     device = torch.device(device) if device is not None else None
     use_cuda = device.type == "cuda" if device is not None else torch.cuda.is_available()
     if use_cuda:
+        check_local_gpu(local_rank(), torch.cuda.device_count())
         torch.cuda.set_device(local_rank())
-    dist.init_process_group(backend="nccl" if use_cuda else "gloo", init_method="env://")
+    try:
+        dist.init_process_group(
+            backend="nccl" if use_cuda else "gloo", init_method="env://", timeout=timedelta(seconds=float(timeout_s))
+        )
+    except dist.DistError as err:
+        detail = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise DistSetupError(
+            f"rank {os.environ.get('RANK')} of WORLD_SIZE={os.environ.get('WORLD_SIZE')} gave up on the other ranks "
+            f"at {os.environ.get('MASTER_ADDR')}:{os.environ.get('MASTER_PORT')} after {float(timeout_s):g} s "
+            f"(trainer.dist_timeout_s): {detail}"
+        ) from err
     return True
 
 

@@ -139,6 +139,7 @@ class TrainerConfig:
     num_workers: int = 4  # data-loader worker processes (used by the entry points that build loaders)
     resume: bool = True  # continue from run_dir/checkpoints/last.pt when it exists
     find_unused_parameters: bool = False  # DDP: set when some trainable parameters get no gradient
+    dist_timeout_s: float = 600.0  # DDP: how long a rank waits for the others to join (and for a collective)
     sync_batchnorm: bool = True  # DDP on CUDA: SyncBatchNorm (MoCo v3 ResNets use it)
     progress: bool = True  # tqdm progress bar on the main rank
     extra: dict[str, Any] = field(default_factory=dict)  # free-form settings recorded with the run
@@ -154,6 +155,8 @@ class TrainerConfig:
                 raise ConfigError(f"trainer.{key} must be >= 1, got {getattr(self, key)}")
         if self.warmup_steps < 0:
             raise ConfigError(f"trainer.warmup_steps must be >= 0, got {self.warmup_steps}")
+        if not float(self.dist_timeout_s) > 0:
+            raise ConfigError(f"trainer.dist_timeout_s must be > 0 seconds, got {self.dist_timeout_s}")
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> TrainerConfig:
@@ -400,7 +403,7 @@ class Trainer:
     def _setup(self) -> None:
         cfg = self.cfg
         self.device = resolve_device(cfg.device)
-        dist.init_distributed(self.device)
+        dist.init_distributed(self.device, timeout_s=cfg.dist_timeout_s)
         seed_everything(cfg.seed + dist.rank())
         if dist.is_main():
             self._remove_stale_temp_files()

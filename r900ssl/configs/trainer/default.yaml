@@ -25,5 +25,6 @@ device: ${device}  # auto | cpu | cuda
 num_workers: 8  # loader worker processes per GPU
 resume: true  # continue from run_dir/checkpoints/last.pt when it exists
 find_unused_parameters: false  # DDP: needed only if some trainable parameter gets no gradient
+dist_timeout_s: 600.0  # DDP: seconds a rank waits for the others to join (and for a collective) before it stops with the reason
 sync_batchnorm: true  # DDP on CUDA: SyncBatchNorm (MoCo v3 ResNets)
 progress: true  # tqdm bar on rank 0
